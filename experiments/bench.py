@@ -1,0 +1,60 @@
+"""``python -m experiments.bench [--json] [--quick] [--only PART,...]``: the performance
+figures of DESIGN.md, measured in one run.
+
+Each part lives in ``experiments/benchmarks/<part>.py`` and exposes ``run(quick) -> dict``
+of flat keys; a part whose module is not there yet is skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import time
+
+PARTS = ("nn", "dataset", "search", "policy")
+
+
+def _parts(only: str | None) -> tuple[str, ...]:
+  if not only:
+    return PARTS
+  names = tuple(p.strip() for p in only.split(",") if p.strip())
+  unknown = [p for p in names if p not in PARTS]
+  if unknown:
+    raise SystemExit(f"bench: unknown part {unknown[0]!r} (known: {', '.join(PARTS)})")
+  return names
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m experiments.bench", description=__doc__)
+  parser.add_argument("--json", action="store_true", help="print one flat JSON object")
+  parser.add_argument("--quick", action="store_true", help="fewer iterations per figure")
+  parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS))
+  args = parser.parse_args(argv)
+  results: dict = {}
+  for part in _parts(args.only):
+    try:
+      module = importlib.import_module(f"experiments.benchmarks.{part}")
+    except ModuleNotFoundError as e:
+      if e.name and e.name.startswith("experiments.benchmarks"):
+        print(f"[bench] {part}: not available yet, skipped", file=sys.stderr)
+        continue
+      raise
+    start = time.perf_counter()
+    print(f"[bench] {part} ...", file=sys.stderr)
+    results.update(module.run(quick=args.quick))
+    print(f"[bench] {part} done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+  if args.json:
+    print(json.dumps(results, sort_keys=True))
+  else:
+    width = max((len(k) for k in results), default=0)
+    for key in sorted(results):
+      value = results[key]
+      text = f"{value:.4g}" if isinstance(value, float) else str(value)
+      print(f"{key:<{width}}  {text}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,107 @@
+"""Benchmark of tsjax.nn: the scorer's ResNet-18 throughput and the small-map im2col gain.
+
+``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
+  scorer.infer_img_per_s, scorer.train_img_per_s  (width 64), with scorer.size / batch / width;
+  scorer.w32.infer_img_per_s, scorer.w32.train_img_per_s  (width 32);
+  nn.im2col_speedup_small_map  (lax conv time / im2col time for a 3x3 conv on a 2x2 map).
+A 1-output ResNet-18 at 96x128, batch 32, jitted; compilation and warm-up are excluded and
+every timed call ends with block_until_ready. The training step is forward + backward + an
+Adam update with train-mode batch norm. ``python -m experiments.benchmarks.nn [--quick]``
+prints the dict as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from tsjax.nn import layers, optim, resnet
+
+SIZE = (96, 128)
+BATCH = 32
+
+
+def _seconds_per_call(fn, args, iters: int, warmup: int = 2) -> float:
+  """Median wall time of ``fn(*args)`` over ``iters`` calls, after ``warmup`` calls."""
+  for _ in range(warmup):
+    jax.block_until_ready(fn(*args))
+  times = []
+  for _ in range(iters):
+    start = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    times.append(time.perf_counter() - start)
+  return statistics.median(times)
+
+
+def _scorer_throughput(width: int, infer_iters: int, train_iters: int) -> tuple[float, float]:
+  """(inference, training) images per second of a 1-output ResNet-18 of ``width``."""
+  key_init, key_x = jax.random.split(jax.random.PRNGKey(0))
+  params, state = resnet.init(key_init, resnet.ResNetConfig(num_outputs=1, width=width))
+  x = jax.random.normal(key_x, (BATCH, *SIZE, 3), jnp.float32)
+  target = jnp.linspace(0.0, 1.0, BATCH)
+
+  infer = jax.jit(lambda p, s, x: resnet.apply(p, s, x, train=False)[0])
+  infer_s = _seconds_per_call(infer, (params, state, x), infer_iters)
+
+  opt = optim.adam(1e-4)
+
+  def loss(p, s, x):
+    out, new_s = resnet.apply(p, s, x, train=True)
+    return jnp.mean(jnp.square(jax.nn.sigmoid(out[:, 0]) - target)), new_s
+
+  @jax.jit
+  def train_step(p, s, o, x):
+    (_, new_s), grads = jax.value_and_grad(loss, has_aux=True)(p, s, x)
+    updates, o = opt.update(grads, o, p)
+    return optim.apply_updates(p, updates), new_s, o
+
+  carry = [params, state, opt.init(params)]
+
+  def step(x):  # feeds each step's output to the next, as training does
+    carry[:] = train_step(*carry, x)
+    return carry[0]
+
+  train_s = _seconds_per_call(step, (x,), train_iters)
+  return BATCH / infer_s, BATCH / train_s
+
+
+def _im2col_speedup(iters: int) -> float:
+  """lax.conv time / im2col time for a 3x3, 512->512 conv on a [32, 2, 2, 512] map (the
+  stage-4 map of a 64x64 input)."""
+  kx, kw = jax.random.split(jax.random.PRNGKey(1))
+  x = jax.random.normal(kx, (BATCH, 2, 2, 512), jnp.float32)
+  w = layers.conv_init(kw, 3, 3, 512, 512)
+  direct = jax.jit(lambda w, x: layers.conv2d(w, x, 1, 1, im2col=False))
+  im2col = jax.jit(lambda w, x: layers.conv2d(w, x, 1, 1, im2col=True))
+  return _seconds_per_call(direct, (w, x), iters) / _seconds_per_call(im2col, (w, x), iters)
+
+
+def run(quick: bool = False) -> dict:
+  """The nn figures as a flat dict (see the module docstring)."""
+  infer_iters, train_iters, conv_iters = (3, 2, 5) if quick else (10, 5, 20)
+  results = {"scorer.size": f"{SIZE[0]}x{SIZE[1]}", "scorer.batch": BATCH, "scorer.width": 64}
+  for width, prefix in ((64, "scorer"), (32, "scorer.w32")):
+    infer, train = _scorer_throughput(width, infer_iters, train_iters)
+    results[f"{prefix}.infer_img_per_s"] = infer
+    results[f"{prefix}.train_img_per_s"] = train
+  results["nn.im2col_speedup_small_map"] = _im2col_speedup(conv_iters)
+  return results
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m experiments.benchmarks.nn",
+                                   description=__doc__.splitlines()[0])
+  parser.add_argument("--quick", action="store_true", help="fewer iterations")
+  args = parser.parse_args(argv)
+  print(json.dumps(run(quick=args.quick), sort_keys=True))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,276 @@
+"""The TTU-style dataset: layout and labels, byte-determinism (seeds, workers, resume), the
+loader's errors, frames/transitions views, the CLIs and the preview."""
+
+import hashlib
+import json
+import os
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+
+from experiments import dataset_stats
+from experiments import generate as generate_cli
+from tsjax import perception
+from tsjax.data import ttu
+from tsjax.render import camera
+from tsjax.world import objects
+
+N_TRAJ, SHARD = 6, 2
+
+
+def _digest(d):
+  return {f: hashlib.sha256(open(os.path.join(d, f), "rb").read()).hexdigest()
+          for f in sorted(os.listdir(d))}
+
+
+def _gen(d, **kw):
+  args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, progress=False)
+  args.update(kw)
+  return ttu.generate(str(d), **args)
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+  d = tmp_path_factory.mktemp("ttu") / "ds"
+  _gen(d)
+  return str(d)
+
+
+@pytest.fixture(scope="module")
+def traj(data_dir):
+  return ttu.load(data_dir)
+
+
+def test_manifest_and_shards(data_dir):
+  m = ttu.read_manifest(data_dir)
+  assert m["schema_version"] == ttu.SCHEMA_VERSION and m["complete"]
+  assert m["image_size"] == [96, 128] and m["T"] == 5 and m["grid"] == [12, 16]
+  assert m["max_objects"] == ttu.MAX_OBJECTS and m["renderer"] == "pybullet"
+  assert m["categories"] == list(objects.CATEGORY_NAMES)
+  assert len(m["catalog"]) == len(m["categories"])
+  assert len(m["templates"]) >= 100
+  assert set(m["splits"]) == {"train", "val"} and m["splits"]["val"]
+  assert m["shards"] == ["shard_00000.npz", "shard_00001.npz", "shard_00002.npz"]
+  assert sorted(os.listdir(data_dir)) == ["manifest.json"] + m["shards"]
+  assert sum(sum(c.values()) for c in m["counts"].values()) == N_TRAJ
+
+
+def test_arrays_shapes_dtypes_and_labels(traj, data_dir):
+  m = ttu.read_manifest(data_dir)
+  n, t, big_n = N_TRAJ, 5, ttu.MAX_OBJECTS
+  for name, (dtype, _) in ttu.ARRAYS.items():
+    assert getattr(traj, name).dtype == np.dtype(dtype), name
+  assert traj.rgb.shape == (n, t, 96, 128, 3) and traj.seg.shape == (n, t, 96, 128)
+  assert traj.poses.shape == (n, t, big_n, 7) and traj.actions.shape == (n, t - 1, 4)
+  np.testing.assert_array_equal(traj.index, np.arange(n))
+  np.testing.assert_array_equal(traj.environment, [0, 1, 2, 3, 0, 1])  # round robin
+  np.testing.assert_array_equal(traj.scores[0], [0.0, 0.25, 0.5, 0.75, 1.0])
+  for i in range(n):
+    k = int(traj.num_objects[i])
+    assert (traj.categories[i, :k] >= 0).all() and (traj.categories[i, k:] == -1).all()
+    assert (traj.poses[i, :, k:] == 0).all()
+    tpl = m["templates"][int(traj.template[i])]
+    assert tpl["environment"] == ttu.ENVIRONMENTS[traj.environment[i]]
+    assert sorted(tpl["categories"]) == sorted(m["categories"][c]
+                                               for c in traj.categories[i, :k])
+    assert traj.split[i] == ttu.SPLITS.index(tpl["split"])
+    ids = set(np.unique(traj.seg[i]))
+    assert ids <= set(range(-1, k + 1)) and 0 in ids
+    assert ((traj.depth[i] > 0.8) & (traj.depth[i] < 1.3)).mean() > 0.99  # metres
+
+
+def test_actions_undo_the_scattering(traj):
+  size, grid = (96, 128), camera.DEFAULT_GRID
+  for i in range(N_TRAJ):
+    for t in range(4):
+      o, row, col, rot = (int(v) for v in traj.actions[i, t])
+      assert 0 <= o < traj.num_objects[i]
+      before, after = traj.poses[i, t], traj.poses[i, t + 1]
+      changed = np.flatnonzero(np.any(before != after, axis=1))
+      np.testing.assert_array_equal(changed, [o])  # exactly the action's object moved
+      x, y, yaw = traj.actions_metric[i, t]
+      np.testing.assert_allclose((x, y), after[o, :2], atol=1e-6)  # its place pose
+      mask = traj.seg[i, t + 1] == o + 1
+      assert mask.any()
+      e = perception.fit_ellipse(mask)
+      want = camera.table_to_cell(*camera.pixel_to_table(*e.center, size), size, grid)
+      assert (row, col) == tuple(int(v) for v in want)
+      assert rot == perception.rotation_bin(e.major_yaw_deg, 2)
+      # the mask centroid is near the true place position (within two cells)
+      cr, cc = camera.table_to_cell(x, y, size, grid)
+      assert abs(int(cr) - row) <= 2 and abs(int(cc) - col) <= 2
+
+
+def test_frames_and_transitions(traj):
+  rgb, seg, scores = ttu.frames(traj)
+  assert rgb.shape == (N_TRAJ * 5, 96, 128, 3) and seg.shape == (N_TRAJ * 5, 96, 128)
+  np.testing.assert_array_equal(rgb[7], traj.rgb[1, 2])
+  np.testing.assert_array_equal(scores[:5], [0, 0.25, 0.5, 0.75, 1])
+  tr = ttu.transitions(traj)
+  e = N_TRAJ * 4
+  assert tr["s_rgb"].shape == (e, 96, 128, 3) and tr["action"].shape == (e, 4)
+  assert tr["s2_seg"].shape == (e, 96, 128)
+  np.testing.assert_array_equal(tr["reward"][:8], [0, 0, 0, 1, 0, 0, 0, 1])
+  np.testing.assert_array_equal(tr["done"], tr["reward"] == 1)
+  assert tr["reward"].dtype == np.float32 and tr["reward"].sum() == N_TRAJ
+  # s' of transition k is s of transition k + 1 within a trajectory, and s' of the last
+  # is the tidy frame
+  np.testing.assert_array_equal(tr["s2_rgb"][0], tr["s_rgb"][1])
+  np.testing.assert_array_equal(tr["s2_rgb"][3], traj.rgb[0, 4])
+  np.testing.assert_array_equal(tr["action"][5], traj.actions[1, 1])
+
+
+def test_split_filter(data_dir, traj):
+  train, val = ttu.load(data_dir, "train"), ttu.load(data_dir, "val")
+  assert len(train.index) + len(val.index) == N_TRAJ
+  assert (train.split == 0).all() and (val.split == 1).all()
+
+
+def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path, data_dir):
+  _gen(tmp_path / "again")
+  assert _digest(tmp_path / "again") == _digest(data_dir)
+  _gen(tmp_path / "other", seed=4, trajectories=2)
+  assert (_digest(tmp_path / "other")["shard_00000.npz"]
+          != _digest(data_dir)["shard_00000.npz"])
+
+
+def test_two_workers_write_the_same_bytes(tmp_path, data_dir):
+  _gen(tmp_path / "w2", workers=2)
+  assert _digest(tmp_path / "w2") == _digest(data_dir)
+
+
+def test_resume_after_a_lost_shard_and_a_leftover_tmp(tmp_path, data_dir):
+  d = tmp_path / "resume"
+  shutil.copytree(data_dir, d)
+  os.remove(d / "shard_00002.npz")
+  (d / "shard_00001.npz.tmp").write_bytes(b"half a shard")  # as a kill -9 leaves it
+  with open(d / "manifest.json") as f:  # as left before the first run ended
+    m = json.load(f)
+  m["complete"] = False
+  m.pop("counts")
+  (d / "manifest.json").write_text(json.dumps(m))
+  with pytest.raises(ttu.DatasetError, match="other settings"):
+    _gen(d, seed=9)
+  _gen(d)
+  assert _digest(d) == _digest(data_dir)
+
+
+def test_resume_refuses_a_foreign_shard(tmp_path, data_dir):
+  d = tmp_path / "foreign"
+  shutil.copytree(data_dir, d)
+  np.savez(d / "shard_00001.npz", x=np.zeros(3))
+  with pytest.raises(ttu.DatasetError, match="shard_00001.npz"):
+    _gen(d)
+
+
+def test_loader_errors(tmp_path, data_dir):
+  with pytest.raises(ttu.DatasetError, match="no such dataset folder"):
+    ttu.load(tmp_path / "missing")
+  (tmp_path / "empty").mkdir()
+  with pytest.raises(ttu.DatasetError, match="no manifest.json"):
+    ttu.load(tmp_path / "empty")
+  with pytest.raises(ttu.DatasetError, match="unknown split"):
+    ttu.load(data_dir, "test")
+
+  def copy(name):
+    d = tmp_path / name
+    shutil.copytree(data_dir, d)
+    return d
+
+  def edit_manifest(d, **kw):
+    m = json.loads((d / "manifest.json").read_text())
+    m.update(kw)
+    (d / "manifest.json").write_text(json.dumps(m))
+
+  d = copy("schema")
+  edit_manifest(d, schema_version=ttu.SCHEMA_VERSION + 1)
+  with pytest.raises(ttu.DatasetError, match="schema version"):
+    ttu.load(d)
+  d = copy("size")
+  edit_manifest(d, image_size=[48, 64])
+  with pytest.raises(ttu.DatasetError, match=r"shard_00000.npz: images are 96x128"):
+    ttu.load(d)
+  d = copy("truncated")
+  raw = (d / "shard_00001.npz").read_bytes()
+  (d / "shard_00001.npz").write_bytes(raw[: len(raw) // 2])
+  with pytest.raises(ttu.DatasetError, match=r"shard_00001.npz: truncated") as e:
+    ttu.load(d)
+  assert "\n" not in str(e.value)
+  d = copy("foreign")
+  np.savez(d / "shard_00002.npz", rgb=np.zeros((1, 5, 96, 128, 3), np.uint8))
+  with pytest.raises(ttu.DatasetError, match=r"shard_00002.npz: not a dataset shard"):
+    ttu.load(d)
+  d = copy("noshards")
+  for f in os.listdir(d):
+    if f.endswith(".npz"):
+      os.remove(d / f)
+  with pytest.raises(ttu.DatasetError, match="no shards"):
+    ttu.load(d)
+  with pytest.raises(ttu.DatasetError, match="not empty and holds no manifest"):
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("x")
+    _gen(tmp_path / "junk")
+
+
+def test_npz_writer_is_deterministic_and_numpy_readable(tmp_path):
+  a = {"b": np.arange(6, dtype=np.int16).reshape(2, 3), "a": np.ones(4, np.float16)}
+  ttu.write_npz(str(tmp_path / "x.npz"), a)
+  ttu.write_npz(str(tmp_path / "y.npz"), a)
+  assert (tmp_path / "x.npz").read_bytes() == (tmp_path / "y.npz").read_bytes()
+  with np.load(tmp_path / "x.npz") as z:
+    np.testing.assert_array_equal(z["b"], a["b"])
+  with zipfile.ZipFile(tmp_path / "x.npz") as zf:
+    assert zf.namelist() == ["a.npy", "b.npy"]
+  assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_generate_cli_errors_leave_nothing(tmp_path, capsys):
+  out = tmp_path / "cli"
+  for argv in (["--size", "95x128"], ["--trajectories", "0"], ["--shard-size", "0"],
+               ["--seed", "-1"], ["--workers", "0"]):
+    assert generate_cli.main(["--out", str(out), "--no-progress"] + argv) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error" in err
+    assert not out.exists()
+  with pytest.raises(SystemExit) as e:
+    generate_cli.main(["--out", str(out), "--env", "kitchen"])
+  assert e.value.code == 2 and capsys.readouterr().err.count("\n") == 1
+
+
+def test_generate_cli_with_preview_and_stats(tmp_path, capsys):
+  out = tmp_path / "cli"
+  assert generate_cli.main(["--out", str(out), "--env", "bathroom", "--trajectories", "2",
+                            "--shard-size", "2", "--no-progress", "--preview"]) == 0
+  assert "wrote 2 trajectories (10 frames" in capsys.readouterr().out
+  import imageio.v2 as imageio
+  png = imageio.imread(out / "preview.png")
+  assert png.ndim == 3 and png.shape[1] > png.shape[0]
+  stats = dataset_stats.compute(str(out))
+  assert list(stats["environments"]) == ["bathroom"]
+  row = stats["total"]
+  assert row["trajectories"] == 2 and row["frames"] == 10
+  assert 1 <= row["templates"] <= 2 and row["templates_available"] >= 20
+  assert row["categories"] >= 1 and row["instances"] >= row["categories"]
+  assert dataset_stats.main([str(out), "--json"]) == 0
+  assert json.loads(capsys.readouterr().out)["total"]["frames"] == 10
+  assert dataset_stats.main([str(tmp_path / "none")]) == 1
+  assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_benchmark_reports_both_keys():
+  from experiments.benchmarks import dataset as bench
+  out = bench.run(quick=True)
+  assert set(out) == {"dataset.frames_per_s", "dataset.frames_per_s_2workers"}
+  assert all(v > 0 for v in out.values())
+
+
+@pytest.mark.slow
+def test_mujoco_renderer_dataset_agrees_with_pybullet(tmp_path, data_dir):
+  _gen(tmp_path / "mj", renderer="mujoco", trajectories=2)
+  a, b = ttu.load(tmp_path / "mj"), ttu.load(data_dir)
+  assert ttu.read_manifest(tmp_path / "mj")["renderer"] == "mujoco"
+  np.testing.assert_array_equal(a.poses, b.poses[:2])  # the same scenes
+  assert (a.seg != b.seg[:2]).mean() < 0.01  # drawn nearly alike

@@ -1,0 +1,594 @@
+"""The TTU-style dataset (paper §III): generation, shards, manifest, loader and views.
+
+A dataset is a folder with ``manifest.json`` and ``shard_XXXXX.npz`` files of ``shard_size``
+whole trajectories each. Trajectory i is a messy-to-tidy sequence s_1 .. s_T (T = 5) of one
+template of one environment, labelled psi_t = (t - 1) / (T - 1) (Eq. 1), with the tidying
+move between consecutive frames stored on the default grid and in metres.
+
+Determinism: trajectory i draws all of its randomness from ``np.random.default_rng([seed,
+i])``, and shards are written with fixed zip metadata, so the bytes of a dataset depend only
+on its settings (not on the number of worker processes, nor on interruptions: a rerun keeps
+the whole shards already written and makes only the missing ones). Shards are written to
+``name.tmp`` and renamed.
+
+Per-shard arrays (n trajectories, T frames, N = ``max_objects``, padded):
+  rgb [n,T,H,W_,3] uint8, depth [n,T,H,W_] float16 (metres), seg [n,T,H,W_] int8 (-1 nothing,
+  0 table, i + 1 object i), scores [n,T] float32, poses [n,T,N,7] float32 (x, y, z, qx, qy,
+  qz, qw; zeros for padding), categories [n,N] int16 (index into the manifest's
+  ``categories``; -1 padding), instance_ids [n,N] int16, num_objects [n] int16,
+  actions [n,T-1,4] int32 (object, grid row, grid col, rotation bin: the move from frame t to
+  t + 1), actions_metric [n,T-1,3] float32 (x, y metres, yaw degrees of the place pose),
+  template [n] int32, environment [n] int8, split [n] int8 (0 train, 1 val), index [n] int64.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import multiprocessing
+import os
+import zipfile
+from typing import NamedTuple
+
+import numpy as np
+
+from tsjax import perception
+from tsjax.render import camera
+
+SCHEMA_VERSION = 1
+FORMAT = "tsjax-ttu"
+T_DEFAULT = 5
+MAX_OBJECTS = 9  # the largest template has 9 objects
+NUM_BINS = 2  # rotation bins of the stored grid actions (the published code's R)
+ENVIRONMENTS = ("coffee", "dining", "office", "bathroom")  # ``environment`` codes 0..3
+SPLITS = ("train", "val")  # ``split`` codes 0, 1
+RENDERERS = ("pybullet", "mujoco")
+DEFAULT_TRAJECTORIES = 800  # about a minute on 2 shared CPU cores
+DEFAULT_SHARD_SIZE = 32
+MANIFEST = "manifest.json"
+
+# name -> (dtype, shape after the leading n, in terms of T, N, H, W)
+ARRAYS = {
+    "rgb": (np.uint8, ("T", "H", "W", 3)),
+    "depth": (np.float16, ("T", "H", "W")),
+    "seg": (np.int8, ("T", "H", "W")),
+    "scores": (np.float32, ("T",)),
+    "poses": (np.float32, ("T", "N", 7)),
+    "categories": (np.int16, ("N",)),
+    "instance_ids": (np.int16, ("N",)),
+    "num_objects": (np.int16, ()),
+    "actions": (np.int32, ("T-1", 4)),
+    "actions_metric": (np.float32, ("T-1", 3)),
+    "template": (np.int32, ()),
+    "environment": (np.int8, ()),
+    "split": (np.int8, ()),
+    "index": (np.int64, ()),
+}
+
+
+class DatasetError(ValueError):
+  """A dataset folder, shard or generation request that cannot be used (one-line message)."""
+
+
+class Trajectories(NamedTuple):
+  """Trajectories of a dataset, concatenated over shards (n of them)."""
+
+  rgb: np.ndarray  # [n, T, H, W_, 3] uint8
+  depth: np.ndarray  # [n, T, H, W_] float16 metres
+  seg: np.ndarray  # [n, T, H, W_] int8: -1 nothing, 0 table, i + 1 object i
+  scores: np.ndarray  # [n, T] float32 psi_t = (t - 1) / (T - 1)
+  poses: np.ndarray  # [n, T, N, 7] float32 (x, y, z, qx, qy, qz, qw)
+  categories: np.ndarray  # [n, N] int16 index into manifest["categories"], -1 padding
+  instance_ids: np.ndarray  # [n, N] int16
+  num_objects: np.ndarray  # [n] int16
+  actions: np.ndarray  # [n, T-1, 4] int32 (object, grid row, grid col, rotation bin)
+  actions_metric: np.ndarray  # [n, T-1, 3] float32 (x, y metres, yaw degrees)
+  template: np.ndarray  # [n] int32 Template.index
+  environment: np.ndarray  # [n] int8 index into ENVIRONMENTS
+  split: np.ndarray  # [n] int8 0 train, 1 val
+  index: np.ndarray  # [n] int64 global trajectory index
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerateConfig:
+  """Everything that decides a dataset's bytes."""
+
+  env: str = "all"
+  trajectories: int = DEFAULT_TRAJECTORIES
+  renderer: str = "pybullet"
+  seed: int = 0
+  size: tuple[int, int] = camera.DEFAULT_SIZE
+  shard_size: int = DEFAULT_SHARD_SIZE
+  T: int = T_DEFAULT
+  max_objects: int = MAX_OBJECTS
+  grid: tuple[int, int] = camera.DEFAULT_GRID
+  num_bins: int = NUM_BINS
+
+  @property
+  def num_shards(self) -> int:
+    return math.ceil(self.trajectories / self.shard_size)
+
+  def shard_range(self, k: int) -> range:
+    return range(k * self.shard_size, min((k + 1) * self.shard_size, self.trajectories))
+
+  def settings(self) -> dict:
+    """The manifest's record of these settings (compared when a run is resumed)."""
+    return {"environment": self.env, "trajectories": self.trajectories,
+            "renderer": self.renderer, "seed": self.seed, "image_size": list(self.size),
+            "shard_size": self.shard_size, "T": self.T, "max_objects": self.max_objects,
+            "grid": list(self.grid), "rotation_bins": self.num_bins}
+
+
+def shard_name(k: int) -> str:
+  return f"shard_{k:05d}.npz"
+
+
+def check_config(cfg: GenerateConfig) -> GenerateConfig:
+  """Validate generation settings; raises DatasetError naming the bad one."""
+  if cfg.env not in ("all",) + ENVIRONMENTS:
+    raise DatasetError(f"unknown environment {cfg.env!r}; expected all, "
+                       f"{', '.join(ENVIRONMENTS)}")
+  if cfg.renderer not in RENDERERS:
+    raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected pybullet or mujoco")
+  for name in ("trajectories", "shard_size", "seed"):
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+      raise DatasetError(f"{name} must be an integer, got {v!r}")
+  if cfg.trajectories < 1:
+    raise DatasetError(f"trajectories must be at least 1, got {cfg.trajectories}")
+  if cfg.shard_size < 1:
+    raise DatasetError(f"shard size must be at least 1, got {cfg.shard_size}")
+  if cfg.seed < 0:
+    raise DatasetError(f"seed must be non-negative, got {cfg.seed}")
+  if cfg.T < 2:
+    raise DatasetError(f"T must be at least 2, got {cfg.T}")
+  h, w = cfg.size
+  if h <= 0 or w <= 0 or 4 * h != 3 * w:
+    raise DatasetError(f"image size {h}x{w} must be positive with H:W = 3:4 (e.g. 96x128)")
+  return dataclasses.replace(cfg, trajectories=int(cfg.trajectories),
+                             shard_size=int(cfg.shard_size), seed=int(cfg.seed),
+                             size=(int(h), int(w)))
+
+
+# ---------------------------------------------------------------------------------------
+# One trajectory.
+
+def _grid_action(seg: np.ndarray, move, cfg: GenerateConfig) -> tuple[int, int, int]:
+  """(row, col, bin) on the grid of a move, from the moved object's mask in s_{t+1}: the
+  cell of its centroid and the bin of its ellipse's major axis; from the pose if the mask
+  is empty (fully hidden)."""
+  mask = seg == move.obj + 1
+  if mask.any():
+    e = perception.fit_ellipse(mask)
+    x, y = camera.pixel_to_table(e.center[0], e.center[1], cfg.size)
+    yaw = e.major_yaw_deg
+  else:
+    x, y, yaw = move.x, move.y, move.yaw
+  row, col = camera.table_to_cell(x, y, cfg.size, cfg.grid)
+  return int(row), int(col), perception.rotation_bin(yaw, cfg.num_bins)
+
+
+def _pose7(obj) -> list[float]:
+  if obj.quat is not None:
+    q = [float(v) for v in obj.quat]
+  else:
+    h = math.radians(obj.yaw) / 2.0
+    q = [0.0, 0.0, math.sin(h), math.cos(h)]
+  return [float(obj.x), float(obj.y), float(obj.z)] + q
+
+
+def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
+                    ) -> dict[str, np.ndarray]:
+  """Trajectory ``index`` of a dataset: arrays of ``ARRAYS`` without the leading n.
+
+  All randomness comes from ``np.random.default_rng([cfg.seed, index])``; ``world`` is the
+  ``physics.World`` that settles the tidy scene (default: the process-wide one).
+  """
+  from tsjax.world import arrange, objects, templates  # pylint: disable=import-outside-toplevel
+
+  rng = np.random.default_rng([cfg.seed, index])
+  env = ENVIRONMENTS[index % len(ENVIRONMENTS)] if cfg.env == "all" else cfg.env
+  pool = templates.templates_for(env)
+  tpl = pool[int(rng.integers(len(pool)))]
+  tidy = arrange.tidy_scene(rng, tpl, tpl.split, world=world)
+  tidy = arrange.reorder(tidy, [int(k) for k in rng.permutation(len(tidy.objects))])
+  scenes, moves = arrange.untidy(rng, tidy, cfg.T)
+  n, big_n, t_len = len(tidy.objects), cfg.max_objects, cfg.T
+  if n > big_n:
+    raise DatasetError(f"template {tpl.id} has {n} objects, more than max_objects={big_n}")
+  h, w = cfg.size
+  out = {name: np.zeros(tuple({"T": t_len, "T-1": t_len - 1, "N": big_n, "H": h, "W": w}
+                              .get(d, d) for d in shape), dtype)
+         for name, (dtype, shape) in ARRAYS.items()}
+  for t, scene in enumerate(scenes):
+    obs = renderer.render(scene)
+    out["rgb"][t] = obs.rgb
+    out["depth"][t] = obs.depth.astype(np.float16)
+    out["seg"][t] = obs.seg.astype(np.int8)
+    out["poses"][t, :n] = [_pose7(o) for o in scene.objects]
+  out["scores"][:] = np.arange(t_len, dtype=np.float32) / (t_len - 1)
+  cat_index = {c: k for k, c in enumerate(objects.CATEGORY_NAMES)}
+  out["categories"][:] = -1
+  out["categories"][:n] = [cat_index[o.instance.category] for o in tidy.objects]
+  out["instance_ids"][:] = -1
+  out["instance_ids"][:n] = [o.instance.instance_id for o in tidy.objects]
+  out["num_objects"][...] = n
+  for t, m in enumerate(moves):
+    out["actions"][t] = (m.obj,) + _grid_action(out["seg"][t + 1], m, cfg)
+    out["actions_metric"][t] = (m.x, m.y, m.yaw)
+  out["template"][...] = tpl.index
+  out["environment"][...] = ENVIRONMENTS.index(env)
+  out["split"][...] = SPLITS.index(tpl.split)
+  out["index"][...] = index
+  return out
+
+
+# ---------------------------------------------------------------------------------------
+# Shards and the manifest on disk.
+
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def write_npz(path: str, arrays: dict[str, np.ndarray]) -> None:
+  """``np.savez_compressed``-compatible file with fixed metadata (same arrays -> same bytes),
+  written to ``path.tmp`` and renamed."""
+  tmp = path + ".tmp"
+  with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+    for name in sorted(arrays):
+      buf = io.BytesIO()
+      np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+      info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
+      info.compress_type = zipfile.ZIP_DEFLATED
+      info.external_attr = 0o644 << 16
+      zf.writestr(info, buf.getvalue(), compresslevel=1)
+  os.replace(tmp, path)
+
+
+def _write_json(path: str, obj) -> None:
+  tmp = path + ".tmp"
+  with open(tmp, "w", encoding="utf-8") as f:
+    f.write(json.dumps(obj, sort_keys=True, separators=(",", ":")))  # one shot: C encoder
+    f.write("\n")
+  os.replace(tmp, path)
+
+
+def make_shard(out_dir: str, k: int, cfg: GenerateConfig, renderer) -> int:
+  """Generate and write shard k; returns its number of trajectories.
+
+  The shard's scenes settle in a fresh physics world, so a shard's bytes do not depend on
+  which process made it or what it made before.
+  """
+  from tsjax.world import physics  # pylint: disable=import-outside-toplevel
+  world = physics.World()
+  try:
+    trajs = [make_trajectory(i, cfg, renderer, world) for i in cfg.shard_range(k)]
+  finally:
+    world.close()
+  write_npz(os.path.join(out_dir, shard_name(k)),
+            {name: np.stack([tr[name] for tr in trajs]) for name in ARRAYS})
+  return len(trajs)
+
+
+def _manifest(cfg: GenerateConfig, complete: bool, counts: dict | None = None) -> dict:
+  from tsjax.world import objects, templates  # pylint: disable=import-outside-toplevel
+
+  ts = templates.all_templates()
+  m = {
+      "format": FORMAT,
+      "schema_version": SCHEMA_VERSION,
+      "settings": cfg.settings(),
+      "renderer": cfg.renderer,
+      "image_size": list(cfg.size),
+      "grid": list(cfg.grid),
+      "rotation_bins": cfg.num_bins,
+      "T": cfg.T,
+      "max_objects": cfg.max_objects,
+      "environments": list(ENVIRONMENTS),
+      "split_names": list(SPLITS),
+      "categories": list(objects.CATEGORY_NAMES),
+      "catalog": objects.catalog(),
+      "templates": [t.to_json() for t in ts],
+      "splits": {s: [t.id for t in ts if t.split == s] for s in SPLITS},
+      "shards": [shard_name(k) for k in range(cfg.num_shards)],
+      "arrays": {name: [np.dtype(d).name, list(map(str, shape))]
+                 for name, (d, shape) in ARRAYS.items()},
+      "complete": complete,
+  }
+  if counts is not None:
+    m["counts"] = counts
+  return m
+
+
+def _counts(out_dir: str, cfg: GenerateConfig) -> dict:
+  """Trajectories per environment and split, read from the shards' small arrays."""
+  counts = {env: {s: 0 for s in SPLITS} for env in ENVIRONMENTS}
+  for k in range(cfg.num_shards):
+    with np.load(os.path.join(out_dir, shard_name(k))) as z:
+      for e, s in zip(z["environment"], z["split"]):
+        counts[ENVIRONMENTS[int(e)]][SPLITS[int(s)]] += 1
+  return counts
+
+
+def _check_existing_shard(path: str, cfg: GenerateConfig, k: int) -> None:
+  try:
+    with np.load(path) as z:
+      index = z["index"]
+      rgb_shape = z["rgb"].shape if "rgb" in z.files else None
+  except Exception as e:  # truncated, foreign or unreadable file
+    raise DatasetError(f"{path}: not a whole dataset shard ({type(e).__name__}); "
+                       f"delete it to regenerate it") from None
+  want = np.arange(cfg.shard_range(k).start, cfg.shard_range(k).stop)
+  if rgb_shape is None or not np.array_equal(index, want):
+    raise DatasetError(f"{path}: holds other trajectories than this dataset's shard {k}; "
+                       f"delete it to regenerate it")
+
+
+_WORKER: dict = {}
+
+
+def _worker_renderer(cfg: GenerateConfig):
+  key = (cfg.renderer, cfg.size)
+  if key not in _WORKER:
+    from tsjax import render  # pylint: disable=import-outside-toplevel
+    _WORKER[key] = render.get_renderer(cfg.renderer, cfg.size)
+  return _WORKER[key]
+
+
+def _worker_job(args) -> tuple[int, int]:
+  out_dir, k, cfg = args
+  return k, make_shard(out_dir, k, cfg, _worker_renderer(cfg))
+
+
+def generate(out_dir: str, env: str = "all", trajectories: int = DEFAULT_TRAJECTORIES,
+             renderer: str = "pybullet", seed: int = 0, size=camera.DEFAULT_SIZE,
+             workers: int = 1, shard_size: int = DEFAULT_SHARD_SIZE, T: int = T_DEFAULT,
+             progress: bool = True) -> dict:
+  """Write (or finish) a TTU-style dataset in ``out_dir``; returns its manifest.
+
+  A folder that already holds a dataset with the same settings is resumed: whole shards are
+  kept, leftover ``.tmp`` files removed, missing shards generated. Raises DatasetError for
+  bad settings or a folder that holds something else, before anything is written.
+  """
+  cfg = check_config(GenerateConfig(env=env, trajectories=trajectories, renderer=renderer,
+                                    seed=seed, size=tuple(size), shard_size=shard_size, T=T))
+  if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+    raise DatasetError(f"workers must be a positive integer, got {workers!r}")
+  out_dir = os.fspath(out_dir)
+  if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+    raise DatasetError(f"{out_dir} exists and is not a folder")
+  manifest_path = os.path.join(out_dir, MANIFEST)
+  if os.path.isdir(out_dir):
+    if os.path.exists(manifest_path):
+      old = read_manifest(out_dir)
+      if old.get("settings") != cfg.settings():
+        diff = [f"{k} {old.get('settings', {}).get(k)!r} != {v!r}"
+                for k, v in cfg.settings().items() if old.get("settings", {}).get(k) != v]
+        raise DatasetError(f"{out_dir} holds a dataset made with other settings "
+                           f"({'; '.join(diff)}); choose another folder")
+    else:
+      stray = [f for f in os.listdir(out_dir) if not f.endswith(".tmp")]
+      if stray:
+        raise DatasetError(f"{out_dir} is not empty and holds no {MANIFEST} "
+                           f"(e.g. {sorted(stray)[0]}); choose another folder")
+  try:  # a renderer that cannot start fails here, before anything is written
+    rend = _worker_renderer(cfg)
+  except Exception as e:  # pylint: disable=broad-except
+    raise DatasetError(f"renderer {cfg.renderer} is unavailable: "
+                       f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+  os.makedirs(out_dir, exist_ok=True)
+  for f in os.listdir(out_dir):  # leftovers of an interrupted run
+    if f.endswith(".tmp"):
+      os.remove(os.path.join(out_dir, f))
+  _write_json(manifest_path, _manifest(cfg, complete=False))
+  todo = []
+  for k in range(cfg.num_shards):
+    path = os.path.join(out_dir, shard_name(k))
+    if os.path.exists(path):
+      _check_existing_shard(path, cfg, k)
+    else:
+      todo.append(k)
+  done = cfg.trajectories - sum(len(cfg.shard_range(k)) for k in todo)
+  from tqdm import tqdm  # pylint: disable=import-outside-toplevel
+  bar = tqdm(total=cfg.trajectories, initial=done, unit="traj", disable=not progress,
+             desc=f"generate {os.path.basename(os.path.normpath(out_dir))}")
+  try:
+    if workers == 1 or len(todo) <= 1:
+      for k in todo:
+        bar.update(make_shard(out_dir, k, cfg, rend))
+    else:
+      ctx = multiprocessing.get_context("spawn")
+      with ctx.Pool(min(workers, len(todo))) as pool:
+        for _, count in pool.imap_unordered(_worker_job, [(out_dir, k, cfg) for k in todo]):
+          bar.update(count)
+  finally:
+    bar.close()
+  manifest = _manifest(cfg, complete=True, counts=_counts(out_dir, cfg))
+  _write_json(manifest_path, manifest)
+  return manifest
+
+
+# ---------------------------------------------------------------------------------------
+# Reading.
+
+def read_manifest(data_dir: str) -> dict:
+  """The manifest of a dataset folder, validated (format and schema version)."""
+  data_dir = os.fspath(data_dir)
+  if not os.path.isdir(data_dir):
+    raise DatasetError(f"{data_dir}: no such dataset folder")
+  path = os.path.join(data_dir, MANIFEST)
+  if not os.path.exists(path):
+    raise DatasetError(f"{data_dir}: no {MANIFEST} (not a dataset folder, or empty)")
+  try:
+    with open(path, encoding="utf-8") as f:
+      m = json.load(f)
+  except (OSError, ValueError) as e:
+    raise DatasetError(f"{path}: unreadable manifest ({type(e).__name__})") from None
+  if not isinstance(m, dict) or m.get("format") != FORMAT:
+    raise DatasetError(f"{path}: not a {FORMAT} manifest")
+  if m.get("schema_version") != SCHEMA_VERSION:
+    raise DatasetError(f"{path}: schema version {m.get('schema_version')!r}, this tsjax "
+                       f"reads version {SCHEMA_VERSION}")
+  for key in ("image_size", "T", "max_objects", "shards", "categories"):
+    if key not in m:
+      raise DatasetError(f"{path}: missing {key!r}")
+  return m
+
+
+def _expected_shape(name: str, m: dict) -> tuple:
+  h, w = m["image_size"]
+  dims = {"T": m["T"], "T-1": m["T"] - 1, "N": m["max_objects"], "H": h, "W": w}
+  return tuple(dims.get(d, d) for d in ARRAYS[name][1])
+
+
+def load_shard(path: str, m: dict) -> dict[str, np.ndarray]:
+  """One shard's arrays, checked against the manifest (names, dtypes, shapes)."""
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      missing = [name for name in ARRAYS if name not in z.files]
+      if missing:
+        raise DatasetError(f"{path}: not a dataset shard (no {missing[0]!r} array)")
+      arrays = {name: z[name] for name in ARRAYS}
+  except DatasetError:
+    raise
+  except Exception as e:  # truncated zip, bad member, foreign file
+    raise DatasetError(f"{path}: truncated or unreadable shard ({type(e).__name__})") from None
+  n = arrays["index"].shape[0] if arrays["index"].ndim == 1 else -1
+  for name, (dtype, _) in ARRAYS.items():
+    a = arrays[name]
+    want = (n,) + _expected_shape(name, m)
+    if a.dtype != np.dtype(dtype) or a.shape != want:
+      if name == "rgb" and a.ndim == 5 and a.shape[2:4] != tuple(m["image_size"]):
+        raise DatasetError(f"{path}: images are {a.shape[2]}x{a.shape[3]} but the manifest "
+                           f"says {m['image_size'][0]}x{m['image_size'][1]}")
+      raise DatasetError(f"{path}: array {name!r} is {a.dtype}{list(a.shape)}, expected "
+                         f"{np.dtype(dtype).name}{list(want)}")
+  return arrays
+
+
+def shard_paths(data_dir: str, m: dict | None = None) -> list[str]:
+  """The whole shards present in a dataset folder, in order."""
+  m = read_manifest(data_dir) if m is None else m
+  return [os.path.join(data_dir, s) for s in m["shards"]
+          if os.path.exists(os.path.join(data_dir, s))]
+
+
+def load(data_dir: str, split: str = "all") -> Trajectories:
+  """All trajectories of a dataset folder (or of one split: "train" or "val"/"unseen").
+
+  Raises DatasetError (one line) for a missing or empty folder, a wrong schema version, a
+  truncated or foreign shard, or images whose size disagrees with the manifest.
+  """
+  if split not in ("all", "train", "val", "unseen"):
+    raise DatasetError(f"unknown split {split!r}; expected all, train or val")
+  m = read_manifest(data_dir)
+  paths = shard_paths(data_dir, m)
+  if not paths:
+    raise DatasetError(f"{data_dir}: no shards (run experiments.generate first)")
+  parts = []
+  for p in paths:
+    a = load_shard(p, m)
+    if split != "all":
+      keep = a["split"] == (0 if split == "train" else 1)
+      a = {k: v[keep] for k, v in a.items()}
+    parts.append(a)
+  return Trajectories(**{name: np.concatenate([a[name] for a in parts])
+                         for name in Trajectories._fields})
+
+
+LABELS = tuple(name for name in ARRAYS if name not in ("rgb", "depth", "seg"))
+
+
+def load_labels(data_dir: str) -> dict[str, np.ndarray]:
+  """The small arrays of every whole shard (all of ``ARRAYS`` but rgb, depth and seg),
+  concatenated, without decompressing any image."""
+  m = read_manifest(data_dir)
+  paths = shard_paths(data_dir, m)
+  if not paths:
+    raise DatasetError(f"{data_dir}: no shards (run experiments.generate first)")
+  parts = []
+  for p in paths:
+    try:
+      with np.load(p, allow_pickle=False) as z:
+        parts.append({name: z[name] for name in LABELS})
+    except Exception as e:  # truncated zip, missing member, foreign file
+      raise DatasetError(f"{p}: truncated or unreadable shard ({type(e).__name__})") from None
+  return {name: np.concatenate([a[name] for a in parts]) for name in LABELS}
+
+
+def frames(traj: Trajectories) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """Every frame with its tidiness label: rgb [F,H,W_,3], seg [F,H,W_], scores [F], F = n*T."""
+  n, t = traj.scores.shape
+  h, w = traj.rgb.shape[2:4]
+  return (traj.rgb.reshape(n * t, h, w, 3), traj.seg.reshape(n * t, h, w),
+          traj.scores.reshape(n * t))
+
+
+def transitions(traj: Trajectories) -> dict[str, np.ndarray]:
+  """Offline-RL transitions (s_t, a_t, s_{t+1}, r_t) in the tidying direction (paper §IV-B).
+
+  Returns a dict of E = n * (T - 1) transitions: s_rgb [E,H,W_,3], s_seg [E,H,W_], action
+  [E,4] (object, row, col, bin), s2_rgb, s2_seg, reward [E] float32 (1 when s' is the tidy
+  frame s_T, else 0), done [E] bool (the same), and num_objects [E].
+  """
+  n, t = traj.scores.shape
+  h, w = traj.rgb.shape[2:4]
+  e = n * (t - 1)
+  last = np.zeros((n, t - 1), bool)
+  last[:, -1] = True
+  return {
+      "s_rgb": traj.rgb[:, :-1].reshape(e, h, w, 3),
+      "s_seg": traj.seg[:, :-1].reshape(e, h, w),
+      "action": traj.actions.reshape(e, 4),
+      "s2_rgb": traj.rgb[:, 1:].reshape(e, h, w, 3),
+      "s2_seg": traj.seg[:, 1:].reshape(e, h, w),
+      "reward": last.reshape(e).astype(np.float32),
+      "done": last.reshape(e),
+      "num_objects": np.repeat(traj.num_objects, t - 1),
+  }
+
+
+def preview(data_dir: str, out_png: str, k: int = 4) -> str:
+  """A PNG grid of frames t = 1 .. T (columns) of the first k trajectories (rows), each
+  titled with its psi_t; the moved object's place cell is marked with a cross."""
+  import matplotlib  # pylint: disable=import-outside-toplevel
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+
+  m = read_manifest(data_dir)
+  paths = shard_paths(data_dir, m)
+  if not paths:
+    raise DatasetError(f"{data_dir}: no shards to preview")
+  rows = []
+  for p in paths:
+    a = load_shard(p, m)
+    rows += [{name: a[name][i] for name in ARRAYS} for i in range(len(a["index"]))]
+    if len(rows) >= k:
+      break
+  rows = rows[:k]
+  t_len = m["T"]
+  size = tuple(m["image_size"])
+  fig, axes = plt.subplots(len(rows), t_len, figsize=(2.6 * t_len, 2.2 * len(rows)),
+                           squeeze=False)
+  for r, tr in enumerate(rows):
+    env = ENVIRONMENTS[int(tr["environment"])]
+    tid = m["templates"][int(tr["template"])]["id"]
+    for t in range(t_len):
+      ax = axes[r, t]
+      ax.imshow(tr["rgb"][t])
+      ax.set_xticks([])
+      ax.set_yticks([])
+      ax.set_title(f"t={t + 1}  \u03c8={tr['scores'][t]:.2f}", fontsize=8)
+      if t > 0:  # the move that made this frame: where the object was placed
+        o, gr, gc, b = (int(v) for v in tr["actions"][t - 1])
+        pr, pc = camera.cell_center_pixel(gr, gc, size, tuple(m["grid"]))
+        ax.plot([pc], [pr], "x", color="red", ms=6, mew=1.5)
+        ax.set_xlabel(f"move obj {o} -> ({gr},{gc}) r{b}", fontsize=7)
+    axes[r, 0].set_ylabel(f"#{int(tr['index'])} {env}\n{tid}", fontsize=7)
+  fig.tight_layout()
+  tmp = out_png + ".tmp.png"
+  fig.savefig(tmp, dpi=90)
+  plt.close(fig)
+  os.replace(tmp, out_png)
+  return out_png

@@ -1,0 +1,360 @@
+"""Low-level planner (grasp, place rotation) and the simulated Panda executors."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from tsjax import lowlevel
+from tsjax.render import camera
+from tsjax.types import Action
+from tsjax.world.scene import Instance, Part, PlacedObject, Scene
+
+SIZE = (240, 320)  # fine pixels for the synthetic tests: 2.9 mm per pixel
+
+
+def _box(length, width, height, mass=0.2, category="box"):
+  part = Part("box", (length / 2, width / 2, height / 2), (0.0, 0.0, height / 2),
+              rgba=(0.8, 0.2, 0.2, 1.0))
+  return Instance(category, 0, (part,), mass, (length, width), height)
+
+
+def _synthetic(boxes, size=SIZE):
+  """seg and depth of boxes seen from above with their tops only (no sides): pixel (r, c)
+  belongs to a box if its ray meets the box's top rectangle. boxes: (x, y, yaw, L, W, h)."""
+  rows, cols = np.indices(size)
+  seg = np.zeros(size, np.int16)
+  depth = np.full(size, camera.HEIGHT, np.float32)
+  for i, (x0, y0, yaw, length, width, h) in enumerate(boxes):
+    x, y = lowlevel.pixel_to_table_at_height(rows + 0.5, cols + 0.5, h, size)
+    t = math.radians(yaw)
+    u = (x - x0) * math.cos(t) + (y - y0) * math.sin(t)
+    v = -(x - x0) * math.sin(t) + (y - y0) * math.cos(t)
+    inside = (np.abs(u) <= length / 2) & (np.abs(v) <= width / 2)
+    seg[inside] = i + 1
+    depth[inside] = camera.HEIGHT - h
+  return seg, depth
+
+
+# --------------------------------------------------------------------------- arithmetic
+
+
+@pytest.mark.parametrize("current, target, expected", [
+    (10.0, 100.0, 90.0),     # a quarter turn
+    (10.0, 20.0, 10.0),
+    (170.0, 10.0, 20.0),     # 170 -> 190 is the same axis as 10
+    (10.0, 170.0, -20.0),
+    (0.0, 135.0, -45.0),     # -45 beats +135
+    (0.0, 90.0, 90.0),       # the tie goes to +90: the range is (-90, 90]
+    (30.0, 30.0, 0.0),
+    (179.0, 1.0, 2.0),
+])
+def test_place_rotation_takes_the_shorter_way(current, target, expected):
+  r = lowlevel.place_rotation(current, target)
+  assert r == pytest.approx(expected, abs=1e-9)
+  assert -90.0 < r <= 90.0
+  # Turning the axis by r lands on the target axis (mod 180).
+  assert lowlevel.wrap_deg(current + r - target, 180.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_back_projection_inverts_the_camera():
+  x, y, z = 0.21, -0.33, 0.12
+  row, col = camera.project(x, y, z, SIZE)
+  assert lowlevel.pixel_to_table_at_height(row, col, z, SIZE) == pytest.approx((x, y))
+  # At the table plane it is the camera's own inverse.
+  assert lowlevel.pixel_to_table_at_height(10.0, 20.0, 0.0, SIZE) == pytest.approx(
+      camera.pixel_to_table(10.0, 20.0, SIZE))
+
+
+def test_yaw_quaternion_helpers():
+  q = lowlevel.quat_mul(lowlevel.quat_from_yaw(30.0), lowlevel.quat_from_yaw(50.0))
+  assert lowlevel.yaw_from_quat(q) == pytest.approx(80.0)
+  assert lowlevel.yaw_from_quat(lowlevel.quat_from_yaw(-170.0)) == pytest.approx(-170.0)
+
+
+# --------------------------------------------------------------------------- grasp plan
+
+
+@pytest.mark.parametrize("yaw", [0.0, 30.0, 100.0])
+def test_grasp_on_synthetic_box(yaw):
+  x0, y0, length, width, h = 0.12, -0.2, 0.12, 0.05, 0.06
+  seg, depth = _synthetic([(x0, y0, yaw, length, width, h)])
+  g, major = lowlevel.plan_grasp(seg, depth, 0)
+  mpp = camera.metres_per_pixel(SIZE)[0]
+  assert (g.x, g.y) == pytest.approx((x0, y0), abs=mpp)  # the centroid
+  assert lowlevel.wrap_deg(major - yaw, 180.0) == pytest.approx(0.0, abs=2.0)
+  # The fingers close across the minor axis; the width is the box's width.
+  assert lowlevel.wrap_deg(g.yaw_deg - (yaw + 90.0), 180.0) == pytest.approx(0.0, abs=2.0)
+  assert g.width == pytest.approx(width, abs=2 * mpp)
+  assert g.top_z == pytest.approx(h, abs=1e-4)
+  # A flat-topped box alone: grasp_depth below the top, but the palm (0.039 above the
+  # grasp point) keeps palm_clearance (0.01) over the lid: 0.06 - min(0.035, 0.029).
+  assert g.z == pytest.approx(h - 0.029, abs=1e-4)
+
+
+def test_grasp_height_clamped_above_the_table_and_raised_for_the_palm():
+  cfg = lowlevel.PlannerConfig()
+  seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.15, 0.02, 0.004)])  # a fork-like flat thing
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.z == pytest.approx(cfg.min_grasp_height)
+  # A tall box 6 cm away along the closing direction (+y here) is under the palm.
+  seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.15, 0.02, 0.004),
+                           (0.0, 0.06, 0.0, 0.03, 0.03, 0.15)])
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.z == pytest.approx(0.15 - lowlevel.PALM_ABOVE_GRASP + cfg.palm_clearance,
+                              abs=1e-4)
+
+
+def test_centroid_corrected_for_perspective():
+  """A tall box far off the optical axis shows one side; its mask centroid moves towards
+  the image centre but the top-band centroid does not."""
+  from tsjax import perception
+  seg, depth = _synthetic([(0.2, 0.3, 0.0, 0.05, 0.05, 0.2)])
+  # Paint the visible side as the object too, at lower heights (the inner side faces +x?
+  # no: the camera is at the origin, so the sides facing the origin, -x and -y, show).
+  rows, cols = np.indices(SIZE)
+  for z in np.linspace(0.0, 0.2, 41):
+    x, y = lowlevel.pixel_to_table_at_height(rows + 0.5, cols + 0.5, z, SIZE)
+    side = (np.abs(x - 0.2) <= 0.025) & (np.abs(y - 0.3) <= 0.025) & (seg == 0)
+    seg[side] = 1
+    depth[side] = camera.HEIGHT - z
+  ell = perception.fit_ellipse(seg == 1)
+  naive = lowlevel.pixel_to_table_at_height(*ell.center, 0.2, SIZE)
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  mpp = camera.metres_per_pixel(SIZE)[0]
+  assert math.dist(naive, (0.2, 0.3)) > 0.01  # the plain centroid is off by > 1 cm
+  assert (g.x, g.y) == pytest.approx((0.2, 0.3), abs=1.5 * mpp)
+
+
+def test_plan_pick_place_fields():
+  seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06),
+                           (-0.1, 0.2, 0.0, 0.05, 0.05, 0.10)])
+  plan = lowlevel.plan_pick_place(seg, depth, 0, -0.05, 0.05, 170.0)
+  assert plan.obj == 0
+  assert plan.rotation_deg == pytest.approx(150.0 - 180.0, abs=2.0)
+  assert plan.target_major_yaw_deg == pytest.approx(170.0)
+  assert plan.support_z == 0.0
+  assert plan.place_z == pytest.approx(plan.grasp.z + 0.005)
+  # Carried with its bottom (grasp.z below the grasp point) 4 cm over the 10 cm box.
+  assert plan.travel_z == pytest.approx(0.10 + plan.grasp.z + 0.04, abs=1e-4)
+  assert plan.gripper_target == pytest.approx((-0.05, 0.05))  # grasp at the centre
+  off = plan._replace(center_x=plan.grasp.x - 0.01, rotation_deg=90.0)
+  assert off.gripper_target == pytest.approx((-0.05, 0.05 + 0.01))  # the offset turns
+
+
+def test_plan_action_goes_through_the_camera():
+  seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06)])
+  act = Action(obj=np.int32(0), row=np.int32(3), col=np.int32(11), rot=np.int32(1))
+  plan = lowlevel.plan_action(seg, depth, act, num_bins=2)
+  x, y = camera.cell_to_table(3, 11, SIZE, camera.DEFAULT_GRID)
+  assert (plan.target_x, plan.target_y) == pytest.approx((float(x), float(y)))
+  assert plan.target_major_yaw_deg == pytest.approx(90.0)
+
+
+def test_plan_errors_name_the_problem():
+  seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06)])
+  with pytest.raises(lowlevel.PlanError, match="object 3 is not visible"):
+    lowlevel.plan_pick_place(seg, depth, 3, 0.0, 0.0, 0.0)
+  with pytest.raises(lowlevel.PlanError, match="same"):
+    lowlevel.plan_grasp(seg, depth[:-1], 0)
+  with pytest.raises(ValueError, match="unknown executor"):
+    lowlevel.make_executor("gantry")
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def _scene(*objs):
+  return Scene("mixed", tuple(objs))
+
+
+def test_teleport_places_exactly():
+  box = _box(0.12, 0.05, 0.06)
+  scene = _scene(PlacedObject(box, 0.1, -0.1, 20.0), PlacedObject(box, -0.1, 0.2, 0.0))
+  seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06),
+                           (-0.1, 0.2, 0.0, 0.12, 0.05, 0.06)])
+  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.1, 90.0)
+  new, rep = lowlevel.TeleportExecutor().execute(scene, plan)
+  o = new.objects[0]
+  assert (o.x, o.y) == pytest.approx((0.0, 0.1))
+  assert o.yaw == pytest.approx(20.0 + plan.rotation_deg)
+  assert new.objects[1] == scene.objects[1]
+  assert rep.success and rep.yaw_error == pytest.approx(0.0, abs=1e-9)
+  assert rep.major_yaw_error < 2.0  # 20 + ~70 = 90
+  assert not (rep.collision or rep.grasp_missed or rep.dropped or rep.ik_failed)
+
+
+def test_report_flags_a_displaced_neighbour():
+  box = _box(0.12, 0.05, 0.06)
+  before = _scene(PlacedObject(box, 0.1, -0.1, 0.0), PlacedObject(box, -0.1, 0.2, 0.0))
+  after = _scene(PlacedObject(box, 0.0, 0.1, 90.0), PlacedObject(box, -0.1, 0.215, 0.0))
+  g = lowlevel.Grasp(0.1, -0.1, 0.03, 90.0, 0.05, 0.06)
+  plan = lowlevel.PlacePlan(0, g, 0.1, -0.1, 0.0, 0.0, 0.1, 90.0, 90.0, 0.035, 0.2, 0.0)
+  rep = lowlevel.make_report(before, after, plan, placed=True)
+  assert rep.collision and not rep.success
+  assert rep.max_displacement == pytest.approx(0.015)
+  assert rep.position_error == pytest.approx(0.0, abs=1e-12)
+  assert not rep.toppled
+  # Rolled onto its long side (90 deg about x, resting): its top drops from 6 to 5 cm,
+  # less than max(1.5 cm, 25 %): not toppled. Stood on its end (90 deg about y): toppled.
+  h = math.sqrt(0.5)
+  rolled = dataclasses.replace(after.objects[0], z=0.025, quat=(h, 0.0, 0.0, h))
+  on_end = dataclasses.replace(after.objects[0], z=0.06, quat=(0.0, h, 0.0, h))
+  for obj, fell in ((rolled, False), (on_end, True)):
+    rep = lowlevel.make_report(before, _scene(obj, before.objects[1]), plan, placed=True)
+    assert rep.toppled == fell
+
+
+# --------------------------------------------------------------------------- simulators
+
+
+@pytest.fixture(scope="module")
+def pybullet_arm():
+  from tsjax.robot.pybullet_arm import PyBulletArm
+  arm = PyBulletArm()
+  yield arm
+  arm.close()
+
+
+def _observe(scene):
+  from tsjax.render import render
+  obs = render(scene)
+  return obs.seg, obs.depth
+
+
+def _box_scene():
+  box, other = _box(0.10, 0.05, 0.06), _box(0.06, 0.06, 0.08, category="block")
+  return _scene(PlacedObject(box, 0.05, -0.1, 30.0), PlacedObject(other, 0.2, 0.15, 10.0))
+
+
+def test_hand_conventions_agree_with_pybullet_kinematics(pybullet_arm):
+  from tsjax.robot import motion
+  sim = pybullet_arm._sim
+  assert sim._hand_yaw_at(motion.HOME_Q) == pytest.approx(motion.HOME_YAW, abs=0.1)
+  q = sim.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  pos, _ = sim._fk(q)
+  assert pos - (0, 0, sim.cfg.table_z) == pytest.approx((0.1, 0.1, 0.05), abs=1e-3)
+  assert sim._hand_yaw_at(q) == pytest.approx(30.0, abs=1.0)
+
+
+def test_pybullet_pick_and_place_box(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  seg, depth = _observe(scene)
+  target = (scene.objects[0].x - 0.05, scene.objects[0].y + 0.19)  # ~0.2 m away
+  plan = lowlevel.plan_pick_place(seg, depth, 0, *target, 90.0)
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.02 and rep.origin_error < 0.02
+  assert rep.yaw_error < 10.0 and rep.major_yaw_error < 10.0
+  assert rep.max_displacement < 0.01
+  o = new.objects[0]
+  assert abs(o.z) < 0.005 and o.quat is not None
+  # Same plan, same world: the same outcome (the executor is deterministic).
+  new2, rep2 = pybullet_arm.execute(scene, plan)
+  assert (new2.objects[0].x, new2.objects[0].y) == pytest.approx((o.x, o.y), abs=1e-6)
+
+
+def test_pybullet_too_wide_object_is_a_missed_grasp(pybullet_arm):
+  wide = _box(0.14, 0.12, 0.04)
+  scene = pybullet_arm.settle(_scene(PlacedObject(wide, 0.05, 0.0, 0.0)))
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.2, 0.0)
+  assert plan.grasp.width > lowlevel.GRIPPER_MAX_OPENING
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.grasp_missed and not rep.success
+
+
+def test_pybullet_grasp_off_the_object_is_a_missed_grasp(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.0, 0.1, 0.0)
+  g = plan.grasp
+  off = plan._replace(grasp=g._replace(x=g.x + 0.12))  # 12 cm beside the box
+  new, rep = pybullet_arm.execute(scene, off)
+  assert rep.grasp_missed and not rep.success and not rep.collision
+  assert math.isnan(rep.position_error)
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.005)
+
+
+def test_pybullet_unreachable_target_is_an_ik_failure(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.9, 0.0, 0.0)  # 1.36 m from base
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.ik_failed and not rep.success
+  assert new.objects[0].x == pytest.approx(scene.objects[0].x, abs=1e-3)
+
+
+def test_mujoco_pick_and_place_box():
+  from tsjax.robot.mujoco_arm import MujocoArm
+  arm = MujocoArm()
+  scene = arm.settle(_box_scene())
+  seg, depth = _observe(scene)
+  target = (scene.objects[0].x - 0.05, scene.objects[0].y + 0.19)
+  plan = lowlevel.plan_pick_place(seg, depth, 0, *target, 90.0)
+  new, rep = arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.02 and rep.yaw_error < 10.0
+  assert rep.max_displacement < 0.01
+
+
+def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
+  from tsjax.robot import motion
+  from tsjax.robot.mujoco_arm import _Sim, default_config
+  mj = _Sim(_box_scene(), default_config())
+  q = np.array([0.3, 0.2, -0.1, -2.0, 0.1, 2.3, 0.4])
+  p_mj, r_mj, _ = mj._fk_jac(q)
+  p_pb, o_pb = pybullet_arm._sim._fk(q)
+  assert p_mj == pytest.approx(p_pb, abs=1e-5)
+  # mj_jacSite's linear part is the derivative of the site position.
+  _, _, jac = mj._fk_jac(q)
+  eps = 1e-6
+  num = np.stack([(mj._fk_jac(q + eps * np.eye(7)[k])[0] - p_mj) / eps for k in range(7)], 1)
+  assert jac[:3] == pytest.approx(num, abs=1e-4)
+  # Damped least squares on it reaches a top-down pose, as PyBullet's IK does.
+  q2 = mj.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  p2, r2, _ = mj._fk_jac(q2)
+  assert p2 == pytest.approx((0.1, 0.1, 0.05 + mj.cfg.table_z), abs=1e-3)
+  assert r2[:, 2] == pytest.approx((0.0, 0.0, -1.0), abs=0.02)  # the hand points down
+  assert math.degrees(math.atan2(r2[1, 1], r2[0, 1])) == pytest.approx(30.0, abs=1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["pybullet", "mujoco"])
+def test_random_pick_and_places_with_kit_objects(kind):
+  """Ten random pick-and-places of graspable kit objects among two others."""
+  from tsjax.world import objects
+  rng = np.random.default_rng(0)
+  arm = lowlevel.make_executor(kind)
+  cats = ["can_drink", "stapler", "remote", "soap", "toothpaste", "mouse", "glass", "fork",
+          "marker", "shampoo"]
+  reports = []
+  for cat in cats:
+    inst = objects.instances(cat)[int(rng.integers(3))]
+    others = [objects.instances(c)[0] for c in ("bowl", "book")]
+    while True:
+      pos = rng.uniform((-0.2, -0.3), (0.25, 0.3), (4, 2))
+      insts = [inst] + others
+      rad = [0.5 * math.hypot(*i.footprint) for i in insts] + [0.5 * math.hypot(*inst.footprint)]
+      if all(math.dist(pos[i], pos[j]) > rad[i] + rad[j] + 0.02 for i in range(4)
+             for j in range(i) if (i, j) != (3, 0)) and math.dist(pos[3], pos[0]) > 0.15:
+        break
+    scene = _scene(*(PlacedObject(i, p[0], p[1], rng.uniform(-180, 180))
+                     for i, p in zip(insts, pos[:3])))
+    scene = arm.settle(scene)
+    plan = lowlevel.plan_pick_place(*_observe(scene), 0, *pos[3], rng.uniform(0, 180))
+    reports.append(arm.execute(scene, plan)[1])
+  ok = [r for r in reports if r.success]
+  assert len(ok) >= 8, reports
+  assert np.mean([r.position_error for r in ok]) < 0.015
+
+
+def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
+  """Placing beside a 15 cm block: the 21 cm wide hand, closing towards the block, comes
+  down on it (the high-level planner only checks that the footprints do not overlap)."""
+  box, tower = _box(0.10, 0.05, 0.06), _box(0.04, 0.04, 0.15, category="tower")
+  scene = pybullet_arm.settle(_scene(PlacedObject(box, 0.05, -0.15, 0.0),
+                                     PlacedObject(tower, 0.0, 0.15, 0.0)))
+  # Major axis along x at the target, so the fingers close along y, towards the tower.
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.0, 0.07, 0.0)
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.collision and not rep.success

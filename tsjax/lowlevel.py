@@ -1,0 +1,415 @@
+"""Low-level planner: a high-level pick-and-place action -> a top-down grasp and a place pose
+(paper §V-B), and the report an executor gives back.
+
+The paper picks with Contact-GraspNet and places by turning the object from its ellipse's
+major axis to the target axis. Here the grasp is a top-down parallel-jaw grasp at the
+centroid of the object's mask, the fingers closing across the major axis, at a height read
+from the depth image; the place rotation is the smaller of the two rotations (they differ
+by 180 degrees) that bring the current major axis onto the target one.
+
+The mask is back-projected with the depth image (a pixel of depth d sees a surface at
+height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
+``tsjax.render.camera``), which removes the perspective of tall objects seen off the
+optical axis: the centroid is that of the object's top band and the axis the principal
+axis of its visible surface.
+
+Executors (``execute(scene, plan) -> (new_scene, ExecutionReport)``):
+  ``TeleportExecutor`` (here): puts the object exactly at the planned pose, no physics.
+  ``tsjax.robot.pybullet_arm.PyBulletArm``: a Franka Panda on a table, with physics.
+  ``tsjax.robot.mujoco_arm.MujocoArm``: the same Panda and objects in MuJoCo.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from tsjax import perception
+from tsjax.render import camera
+from tsjax.world.scene import PlacedObject, Scene
+
+__all__ = [
+    "ExecutionReport", "Executor", "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError",
+    "PlannerConfig", "TeleportExecutor", "execute_action", "make_executor", "make_report",
+    "pixel_to_table_at_height", "place_rotation", "plan_action", "plan_grasp",
+    "plan_pick_place",
+]
+
+GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
+PALM_ABOVE_GRASP = 0.039  # Franka hand: the palm's underside above the grasp point, metres
+HAND_HALF_LENGTH = 0.105  # the hand's half extent along the closing direction, metres
+HAND_HALF_WIDTH = 0.035  # and across it
+
+
+class PlanError(ValueError):
+  """A high-level action the low-level planner cannot turn into a grasp."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+  grasp_depth: float = 0.035  # grasp point below the object's top, metres
+  min_grasp_height: float = 0.0085  # grasp point never lower (fingertips 7 mm below it)
+  top_radius: float = 0.015  # the top is read within this radius of the grasp point, metres
+  top_band: float = 0.01  # surface this close to the object's top is its top face, metres
+  axis: str = "surface"  # major axis from the back-projected "surface" or the "mask" ellipse
+  palm_clearance: float = 0.01  # palm at least this far above anything under the hand
+  top_quantile: float = 0.9  # robust "top": this quantile of the heights there
+  travel_clearance: float = 0.04  # carried object's bottom above everything else, metres
+  min_lift: float = 0.08  # grasp point at least this far above the grasp height in transit
+  max_travel_height: float = 0.32  # cap on the transit height of the grasp point, metres
+  release_clearance: float = 0.005  # object bottom above its support when released
+
+
+class Grasp(NamedTuple):
+  """A top-down parallel-jaw grasp in the table frame (metres, degrees)."""
+
+  x: float  # grasp point (between the fingertip pads)
+  y: float
+  z: float  # height of the grasp point above the table
+  yaw_deg: float  # direction the fingers close along, from table +x towards +y, [0, 180)
+  width: float  # the object's extent along the closing direction, metres
+  top_z: float  # the object's top near the grasp point, metres
+
+
+class PlacePlan(NamedTuple):
+  """Pick ``obj`` with ``grasp``, move its centre to ``target`` and turn it by
+  ``rotation_deg``; heights are those of the grasp point."""
+
+  obj: int  # object index in the scene (segmentation id obj + 1)
+  grasp: Grasp
+  center_x: float  # the object's centre as perceived (= the grasp point), metres
+  center_y: float
+  major_yaw_deg: float  # perceived major-axis yaw, [0, 180)
+  target_x: float  # where the object's centre should end up, metres
+  target_y: float
+  target_major_yaw_deg: float  # where its major axis should point, [0, 180)
+  rotation_deg: float  # rotation about z to apply, (-90, 90]
+  place_z: float  # grasp-point height at release
+  travel_z: float  # grasp-point height while carrying
+  support_z: float  # surface height under the target (0 = the table)
+
+  @property
+  def gripper_target(self) -> tuple[float, float]:
+    """Where the grasp point goes so that the perceived centre lands on the target: the
+    grasp's offset from the centre turns with the object."""
+    t = math.radians(self.rotation_deg)
+    dx, dy = self.grasp.x - self.center_x, self.grasp.y - self.center_y
+    return (self.target_x + math.cos(t) * dx - math.sin(t) * dy,
+            self.target_y + math.sin(t) * dx + math.cos(t) * dy)
+
+
+class ExecutionReport(NamedTuple):
+  """What happened when a plan was executed. Errors are NaN when nothing was placed."""
+
+  success: bool  # placed, and no failure flag
+  position_error: float  # |final position of the perceived centre - target|, metres
+  origin_error: float  # |final body origin (footprint centre) - target|, metres
+  yaw_error: float  # |applied rotation - planned rotation|, degrees (mod 180)
+  major_yaw_error: float  # |final body x axis - target major axis|, degrees (mod 180)
+  grasp_missed: bool  # the object was not lifted
+  dropped: bool  # lost during transport
+  collision: bool  # another object was displaced, or the arm was stopped by something
+  ik_failed: bool  # a key pose was out of reach; nothing was executed
+  toppled: bool  # the placed object's top moved by > max(1.5 cm, 25 %): it fell over
+  max_displacement: float  # largest displacement of any other object, metres
+  seconds: float  # wall time of the execution
+  sim_steps: int  # physics steps taken
+
+
+class Executor(Protocol):
+  def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
+    ...
+
+
+def wrap_deg(angle, period: float = 360.0):
+  """Wrap degrees into (-period/2, period/2]."""
+  half = period / 2.0
+  return half - (half - np.asarray(angle, float)) % period
+
+
+def place_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
+  """The rotation about z, in (-90, 90] degrees, that takes a major axis at the current yaw
+  to the target yaw. An axis is a line, so r and r + 180 do the same; the smaller wins."""
+  return float(wrap_deg(target_major_yaw_deg - current_major_yaw_deg, 180.0))
+
+
+def heights_from_depth(depth: np.ndarray) -> np.ndarray:
+  """Depth [H, W] (z-distance from the top-down camera) -> height above the table [H, W]."""
+  return camera.HEIGHT - np.asarray(depth, np.float64)
+
+
+def pixel_to_table_at_height(row, col, z, size: tuple[int, int]):
+  """Continuous pixel (row, col) of a point at height ``z`` -> its table (x, y): the
+  inverse of ``camera.project`` for a known height."""
+  x0, y0 = camera.pixel_to_table(row, col, size)
+  s = (camera.HEIGHT - np.asarray(z)) / camera.HEIGHT
+  return x0 * s, y0 * s
+
+
+def _extent_along(points: np.ndarray, yaw_deg: float, pixel_m: float) -> float:
+  """Extent of a point set [n, 2] along a table direction, counting whole pixels."""
+  t = math.radians(yaw_deg)
+  proj = points @ np.array([math.cos(t), math.sin(t)])
+  return float(proj.max() - proj.min() + pixel_m)
+
+
+def _backproject(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """Every pixel's surface point: table (x, y) [H, W_, 2] and height [H, W_]."""
+  size = depth.shape
+  h = np.maximum(heights_from_depth(depth), 0.0)
+  rows, cols = np.indices(size)
+  x, y = pixel_to_table_at_height(rows + 0.5, cols + 0.5, h, size)
+  return np.stack([x, y], axis=-1), h
+
+
+def _check_images(seg: np.ndarray, depth: np.ndarray, obj_index: int) -> np.ndarray:
+  if seg.ndim != 2 or seg.shape != depth.shape:
+    raise PlanError(f"plan_grasp: seg {seg.shape} and depth {depth.shape} must be the same "
+                    "[H, W] shape")
+  mask = seg == obj_index + 1
+  if not mask.any():
+    raise PlanError(f"plan_grasp: object {obj_index} is not visible (no pixel with "
+                    f"segmentation id {obj_index + 1})")
+  return mask
+
+
+def principal_yaw(points: np.ndarray) -> float:
+  """Yaw in [0, 180) of the principal (largest-variance) axis of points [n, 2]."""
+  p = points - points.mean(axis=0)
+  _, vecs = np.linalg.eigh(p.T @ p)
+  return math.degrees(math.atan2(vecs[1, -1], vecs[0, -1])) % 180.0
+
+
+def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
+               config: PlannerConfig = PlannerConfig()) -> tuple[Grasp, float]:
+  """A top-down grasp at the centroid of object ``obj_index``'s mask (paper §V-B).
+
+  Off the optical axis the camera sees a tall object's top and one side, which pulls the
+  plain mask centroid and distorts its ellipse. So every mask pixel is back-projected with
+  its depth to a surface point. The grasp point is the centroid of the top band (points
+  within ``top_band`` of the object's top): the centre of a box's lid or a cup's rim; for a
+  flat object the whole mask, i.e. the mask centroid. The major axis is the principal axis
+  of the surface points (``axis="surface"``, perspective-free) or the mask ellipse's
+  (``axis="mask"``, ``perception.fit_ellipse``). The fingers close across it; ``width`` is
+  the surface's extent along the closing direction. The grasp height is ``grasp_depth``
+  below the top near the grasp point, raised if needed so that the palm clears everything
+  under the hand's footprint, and never below ``min_grasp_height``.
+
+  Args:
+    obs_seg: [H, W_] int segmentation (object i has id i + 1).
+    obs_depth: [H, W_] float depth in metres.
+    obj_index: the object to grasp.
+    config: planner constants.
+
+  Returns:
+    (grasp, major-axis yaw in degrees [0, 180)).
+
+  Raises:
+    PlanError: if the object is not visible or the images disagree in shape.
+  """
+  if config.axis not in ("surface", "mask"):
+    raise PlanError(f"PlannerConfig.axis must be 'surface' or 'mask', got {config.axis!r}")
+  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
+  mask = _check_images(seg, depth, obj_index)
+  xy, heights = _backproject(depth)
+  pts, h = xy[mask], heights[mask]
+  top_all = float(np.quantile(h, config.top_quantile))
+  band = h >= top_all - max(config.top_band, 0.25 * top_all)
+  x, y = pts[band].mean(axis=0)
+  near = np.sum((pts - (x, y)) ** 2, axis=1) <= config.top_radius ** 2
+  top_z = float(np.quantile(h[near] if near.any() else h, config.top_quantile))
+  if config.axis == "surface":
+    major = principal_yaw(pts)
+  else:
+    major = perception.fit_ellipse(mask).major_yaw_deg
+  close_yaw = (major + 90.0) % 180.0
+  pixel_m = float(np.mean(camera.metres_per_pixel(seg.shape)))
+  width = _extent_along(pts, close_yaw, pixel_m * (camera.HEIGHT - top_z) / camera.HEIGHT)
+  # The palm (PALM_ABOVE_GRASP over the grasp point) must clear what lies under the hand.
+  t = math.radians(close_yaw)
+  d = xy.reshape(-1, 2) - (x, y)
+  along = np.abs(d @ (math.cos(t), math.sin(t)))
+  across = np.abs(d @ (-math.sin(t), math.cos(t)))
+  under = (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
+  highest = float(heights.reshape(-1)[under].max(initial=0.0))
+  z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
+          config.min_grasp_height)
+  return Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z), float(major)
+
+
+def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
+                    target_x: float, target_y: float, target_major_yaw_deg: float,
+                    config: PlannerConfig = PlannerConfig()) -> PlacePlan:
+  """High-level action (object, place position in metres, major-axis yaw) -> PlacePlan.
+
+  The grasp is ``plan_grasp``'s and its point is taken as the object's centre. The
+  rotation is ``place_rotation(φ, target)`` with φ the perceived major-axis yaw (paper
+  §V-B, Fig. 4). The support under the target is the height seen there if another object
+  covers it, else the table. The object is carried with its bottom ``travel_clearance``
+  above the highest other object seen.
+  """
+  grasp, major = plan_grasp(obs_seg, obs_depth, obj_index, config)
+  seg = np.asarray(obs_seg)
+  size = seg.shape
+  heights = heights_from_depth(obs_depth)
+  row, col = camera.table_to_pixel(target_x, target_y, size)
+  r = int(np.clip(np.floor(row), 0, size[0] - 1))
+  c = int(np.clip(np.floor(col), 0, size[1] - 1))
+  under = seg[r, c]
+  support_z = float(max(heights[r, c], 0.0)) if under > 0 and under != obj_index + 1 else 0.0
+  others = (seg > 0) & (seg != obj_index + 1)
+  highest = float(max(heights[others].max(), 0.0)) if others.any() else 0.0
+  hang = grasp.z  # grasp point above the object's bottom (it rests on the table)
+  travel_z = max(highest, support_z) + hang + config.travel_clearance
+  travel_z = min(max(travel_z, grasp.z + config.min_lift), config.max_travel_height)
+  return PlacePlan(
+      obj=int(obj_index), grasp=grasp, center_x=grasp.x, center_y=grasp.y,
+      major_yaw_deg=major, target_x=float(target_x), target_y=float(target_y),
+      target_major_yaw_deg=float(target_major_yaw_deg % 180.0),
+      rotation_deg=place_rotation(major, target_major_yaw_deg),
+      place_z=support_z + hang + config.release_clearance, travel_z=float(travel_z),
+      support_z=support_z)
+
+
+def plan_action(obs_seg: np.ndarray, obs_depth: np.ndarray, action, num_bins: int,
+                grid: tuple[int, int] = camera.DEFAULT_GRID,
+                config: PlannerConfig = PlannerConfig()) -> PlacePlan:
+  """A grid action ``tsjax.types.Action`` (object, cell row, cell col, rotation bin) ->
+  PlacePlan: the cell centre in metres and the bin's major-axis yaw via the camera."""
+  size = np.asarray(obs_seg).shape
+  x, y = camera.cell_to_table(int(action.row), int(action.col), size, grid)
+  yaw = float(camera.bin_angle_deg(int(action.rot), num_bins))
+  return plan_pick_place(obs_seg, obs_depth, int(action.obj), float(x), float(y), yaw, config)
+
+
+# ------------------------------------------------------------------ executor helpers
+
+
+def yaw_from_quat(quat) -> float:
+  """Yaw (degrees) of the body x axis projected on the table, from (x, y, z, w)."""
+  qx, qy, qz, qw = quat
+  return math.degrees(math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+
+
+def quat_from_yaw(yaw_deg: float) -> tuple[float, float, float, float]:
+  h = math.radians(yaw_deg) / 2.0
+  return (0.0, 0.0, math.sin(h), math.cos(h))
+
+
+def quat_mul(a, b) -> tuple[float, float, float, float]:
+  """Hamilton product of (x, y, z, w) quaternions: rotation b, then a."""
+  ax, ay, az, aw = a
+  bx, by, bz, bw = b
+  return (aw * bx + ax * bw + ay * bz - az * by,
+          aw * by - ax * bz + ay * bw + az * bx,
+          aw * bz + ax * by - ay * bx + az * bw,
+          aw * bw - ax * bx - ay * by - az * bz)
+
+
+def object_yaw(obj: PlacedObject) -> float:
+  return yaw_from_quat(obj.quat) if obj.quat is not None else float(obj.yaw)
+
+
+def top_height(obj: PlacedObject) -> float:
+  """Height of the object's highest point above the table at its (full 3-D) pose."""
+  from tsjax.world.objects import part_points, quat_to_matrix
+  quat = obj.quat if obj.quat is not None else quat_from_yaw(obj.yaw)
+  pts = np.concatenate([part_points(p) for p in obj.instance.parts])
+  return float((pts @ quat_to_matrix(quat).T)[:, 2].max() + obj.z)
+
+
+def _rotate(v, yaw_deg: float) -> np.ndarray:
+  t = math.radians(yaw_deg)
+  return np.array([math.cos(t) * v[0] - math.sin(t) * v[1],
+                   math.sin(t) * v[0] + math.cos(t) * v[1]])
+
+
+def make_report(before: Scene, after: Scene, plan: PlacePlan, *, placed: bool,
+                grasp_missed: bool = False, dropped: bool = False, ik_failed: bool = False,
+                blocked: bool = False, collision_threshold: float = 0.01,
+                seconds: float = 0.0, sim_steps: int = 0) -> ExecutionReport:
+  """Compare the scenes before and after executing ``plan``.
+
+  The position error follows the object-fixed point that was perceived as the centre
+  (``plan.center_x, center_y``): that point was planned to land on the target. A collision
+  is another object displaced by more than ``collision_threshold``, or the arm ``blocked``
+  short of a waypoint.
+  """
+  disp = [math.hypot(a.x - b.x, a.y - b.y) for i, (b, a) in
+          enumerate(zip(before.objects, after.objects)) if i != plan.obj]
+  max_disp = max(disp, default=0.0)
+  collision = max_disp > collision_threshold or blocked
+  toppled = False
+  if placed:
+    o0, o1 = before.objects[plan.obj], after.objects[plan.obj]
+    local = _rotate((plan.center_x - o0.x, plan.center_y - o0.y), -object_yaw(o0))
+    point = np.array([o1.x, o1.y]) + _rotate(local, object_yaw(o1))
+    pos_err = float(np.hypot(*(point - (plan.target_x, plan.target_y))))
+    origin_err = math.hypot(o1.x - plan.target_x, o1.y - plan.target_y)
+    turned = object_yaw(o1) - object_yaw(o0)
+    yaw_err = abs(float(wrap_deg(turned - plan.rotation_deg, 180.0)))
+    major_err = abs(float(wrap_deg(object_yaw(o1) - plan.target_major_yaw_deg, 180.0)))
+    h0, h1 = top_height(o0), top_height(o1)
+    toppled = abs(h1 - h0) > max(0.015, 0.25 * h0)
+  else:
+    pos_err = origin_err = yaw_err = major_err = float("nan")
+  failed = grasp_missed or dropped or ik_failed or collision or toppled
+  return ExecutionReport(bool(placed and not failed), pos_err, origin_err, yaw_err,
+                         major_err, bool(grasp_missed), bool(dropped), bool(collision),
+                         bool(ik_failed), bool(toppled), float(max_disp), float(seconds),
+                         int(sim_steps))
+
+
+def _replace_object(scene: Scene, index: int, obj: PlacedObject) -> Scene:
+  objs = list(scene.objects)
+  objs[index] = obj
+  return dataclasses.replace(scene, objects=tuple(objs))
+
+
+class TeleportExecutor:
+  """Places the object exactly at the planned pose (no physics): centre at the target, body
+  turned by the planned rotation, resting on the planned support. The fast evaluator and
+  the 'perfect robot' ablation."""
+
+  def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
+    if not 0 <= plan.obj < len(scene.objects):
+      raise PlanError(f"execute: object {plan.obj} is not in a scene of "
+                      f"{len(scene.objects)} objects")
+    o = scene.objects[plan.obj]
+    yaw = object_yaw(o) + plan.rotation_deg
+    quat = None
+    if o.quat is not None:
+      quat = quat_mul(quat_from_yaw(plan.rotation_deg), o.quat)
+    new = dataclasses.replace(o, x=plan.target_x, y=plan.target_y,
+                              yaw=float(wrap_deg(yaw)), z=plan.support_z, quat=quat)
+    after = _replace_object(scene, plan.obj, new)
+    return after, make_report(scene, after, plan, placed=True)
+
+
+def execute_action(executor: Executor, scene: Scene, action, num_bins: int,
+                   size: tuple[int, int] = camera.DEFAULT_SIZE,
+                   grid: tuple[int, int] = camera.DEFAULT_GRID, backend: str = "pybullet",
+                   config: PlannerConfig = PlannerConfig()):
+  """One closed-loop step: render ``scene`` (``tsjax.render``), plan the grid ``action``
+  (``plan_action``) and execute it. Returns (new_scene, report, plan)."""
+  from tsjax.render import render
+  obs = render(scene, size, backend)
+  plan = plan_action(obs.seg, obs.depth, action, num_bins, grid, config)
+  new_scene, report = executor.execute(scene, plan)
+  return new_scene, report, plan
+
+
+def make_executor(kind: str = "pybullet", **kwargs) -> Executor:
+  """'teleport' | 'pybullet' | 'mujoco' -> an executor."""
+  if kind == "teleport":
+    return TeleportExecutor()
+  if kind == "pybullet":
+    from tsjax.robot.pybullet_arm import PyBulletArm
+    return PyBulletArm(**kwargs)
+  if kind == "mujoco":
+    from tsjax.robot.mujoco_arm import MujocoArm
+    return MujocoArm(**kwargs)
+  raise ValueError(f"make_executor: unknown executor {kind!r} (teleport, pybullet, mujoco)")

@@ -1,0 +1,243 @@
+"""The same Franka Panda, table height and pick-and-place script in MuJoCo.
+
+The arm is ``pybullet_data/franka_panda/panda.urdf`` compiled by MuJoCo's URDF importer
+(collision meshes, the finger mimic joint becomes an equality constraint, static links
+kept so that ``panda_grasptarget`` carries the grasp site), attached to the scene of
+``tsjax.render.mujoco.scene_xml(scene, table_z=...)`` with ``mujoco.MjSpec``. Joint
+position actuators (gravity compensated links), a force-limited position actuator on the
+fingers, elliptic friction cones with noslip iterations for grasping by friction. IK is
+damped least squares on ``mj_jacSite`` (``motion.dls_ik``) in a kinematic copy of the data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import tempfile
+import time
+
+import mujoco
+import numpy as np
+import pybullet_data
+
+from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report, yaw_from_quat
+from tsjax.robot import motion
+from tsjax.robot.motion import HOME_Q, ArmConfig
+from tsjax.robot.pybullet_arm import hand_quat
+from tsjax.world.scene import Scene
+
+ARM_KP = (3000.0, 3000.0, 3000.0, 3000.0, 1500.0, 1500.0, 1500.0)
+ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch objects and table, not itself
+PAD_HALF = (0.0085, 0.002, 0.011)  # fingertip pad boxes, half extents in the finger frame
+PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, 40 N squeeze
+
+
+def default_config() -> ArmConfig:
+  return ArmConfig(time_step=0.002)
+
+
+@functools.lru_cache(maxsize=1)
+def _urdf_path() -> str:
+  """panda.urdf with absolute mesh paths and MuJoCo compiler options, in a temp dir."""
+  root = os.path.join(pybullet_data.getDataPath(), "franka_panda")
+  with open(os.path.join(root, "panda.urdf")) as f:
+    text = f.read()
+  text = text.replace("package://", root + "/")
+  head = text.index(">", text.index("<robot")) + 1
+  text = (text[:head] + '<mujoco><compiler discardvisual="true" strippath="false" '
+          'fusestatic="false" balanceinertia="true"/></mujoco>' + text[head:])
+  out = os.path.join(tempfile.mkdtemp(prefix="tsjax_panda_"), "panda.urdf")
+  with open(out + ".tmp", "w") as f:
+    f.write(text)
+  os.replace(out + ".tmp", out)
+  return out
+
+
+def build_spec(scene: Scene, cfg: ArmConfig) -> mujoco.MjSpec:
+  """The scene's MJCF with the Panda attached at its base and its actuators added."""
+  from tsjax.render.mujoco import scene_xml
+  spec = mujoco.MjSpec.from_string(scene_xml(scene, table_z=cfg.table_z))
+  spec.option.timestep = cfg.time_step
+  spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+  spec.option.impratio = 10.0
+  spec.option.noslip_iterations = 3
+  robot = mujoco.MjSpec.from_file(_urdf_path())
+  for body in robot.bodies:
+    body.gravcomp = 1.0
+  for geom in robot.geoms:
+    geom.contype, geom.conaffinity = ROBOT_CONTYPE, ROBOT_CONAFFINITY
+    geom.friction = [1.0, 0.02, 0.001]
+    geom.condim = 4
+  for joint in robot.joints:
+    joint.armature = 0.1
+    joint.damping = [5.0 if joint.name.startswith("panda_joint") else 2.0, 0.0, 0.0]
+  # Box pads on the inner fingertips (the convex hull of finger.obj slants and rounds
+  # there), protruding 0.5 mm so that thin objects are squeezed by flat vertical faces.
+  for name, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
+    robot.body(name).add_geom(
+        name=f"{name}_pad", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PAD_HALF),
+        pos=[0.0, side * (PAD_HALF[1] - 0.0005), 0.054 - PAD_HALF[2]],
+        contype=ROBOT_CONTYPE, conaffinity=ROBOT_CONAFFINITY, friction=[1.2, 0.02, 0.001],
+        condim=6, priority=1, solref=list(PAD_SOLREF), solimp=[0.95, 0.99, 0.001, 0.5, 2.0],
+        rgba=[0.2, 0.2, 0.2, 1.0])
+  robot.body("panda_grasptarget").add_site(name="grasp", size=[0.005, 0, 0])
+  frame = spec.worldbody.add_frame(pos=[cfg.base_x, cfg.base_y, cfg.table_z])
+  frame.attach_body(robot.body("panda_link0"), "panda/", "")
+  for k in range(7):
+    act = spec.add_actuator(name=f"a{k}", target=f"panda/panda_joint{k + 1}",
+                            trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_position(kp=ARM_KP[k], kv=2.0 * np.sqrt(ARM_KP[k] * 0.1))
+    act.forcelimited, act.forcerange = True, [-ARM_FORCE[k], ARM_FORCE[k]]
+  act = spec.add_actuator(name="fingers", target="panda/panda_finger_joint1",
+                          trntype=mujoco.mjtTrn.mjTRN_JOINT)
+  act.set_to_position(kp=2000.0, kv=50.0)
+  act.forcelimited, act.forcerange = True, [-cfg.grip_force, cfg.grip_force]
+  return spec
+
+
+class _Sim:
+  """The ``motion.ArmSim`` of one compiled MuJoCo model of a scene."""
+
+  def __init__(self, scene: Scene, cfg: ArmConfig):
+    self.cfg = cfg
+    self.model = build_spec(scene, cfg).compile()
+    m = self.model
+    self.data = mujoco.MjData(m)
+    self.kin = mujoco.MjData(m)
+    jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"panda/panda_joint{k + 1}")
+           for k in range(7)]
+    self.qadr = np.array([m.jnt_qposadr[j] for j in jid])
+    self.dadr = np.array([m.jnt_dofadr[j] for j in jid])
+    self.lower = np.array([m.jnt_range[j][0] for j in jid])
+    self.upper = np.array([m.jnt_range[j][1] for j in jid])
+    fid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"panda/panda_finger_joint{k}")
+           for k in (1, 2)]
+    self.fadr = np.array([m.jnt_qposadr[j] for j in fid])
+    self.site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "panda/grasp")
+    self.bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"obj{i}")
+                   for i in range(len(scene.objects))]
+    self.steps = 0
+    d = self.data
+    d.qpos[self.qadr] = HOME_Q
+    d.qpos[self.fadr] = 0.04
+    d.ctrl[:7] = HOME_Q
+    d.ctrl[7] = 0.04
+    mujoco.mj_forward(m, d)
+
+  def step(self, n: int):
+    mujoco.mj_step(self.model, self.data, nstep=n)
+    self.steps += n
+
+  def object_pose(self, i: int):
+    d = self.data
+    pos = d.xpos[self.bodies[i]].copy()
+    w, x, y, z = d.xquat[self.bodies[i]]
+    pos[2] -= self.cfg.table_z
+    return pos, (float(x), float(y), float(z), float(w))
+
+  def read_scene(self, scene: Scene) -> Scene:
+    objs = []
+    for i, o in enumerate(scene.objects):
+      pos, quat = self.object_pose(i)
+      objs.append(dataclasses.replace(o, x=float(pos[0]), y=float(pos[1]), z=float(pos[2]),
+                                      yaw=yaw_from_quat(quat), quat=quat))
+    return dataclasses.replace(scene, objects=tuple(objs))
+
+  # ---------------------------------------------------------------- ArmSim
+  def _fk_jac(self, q):
+    m, d = self.model, self.kin
+    d.qpos[self.qadr] = q
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, self.site)
+    return (d.site_xpos[self.site].copy(), d.site_xmat[self.site].reshape(3, 3).copy(),
+            np.vstack([jp[:, self.dadr], jr[:, self.dadr]]))
+
+  def ik(self, pos, yaw_deg, seed):
+    cfg = self.cfg
+    target = np.array([pos[0], pos[1], pos[2] + cfg.table_z], float)
+    x, y, z, w = hand_quat(yaw_deg)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
+    q, ep, er = motion.dls_ik(self._fk_jac, seed, target, rot.reshape(3, 3), self.lower,
+                              self.upper)
+    if ep > cfg.ik_position_tolerance or np.degrees(er) > cfg.ik_angle_tolerance:
+      return None
+    return q
+
+  def joints(self) -> np.ndarray:
+    return self.data.qpos[self.qadr].copy()
+
+  def track(self, targets, steps_each, finger_width, finger_force):
+    d = self.data
+    d.ctrl[7] = finger_width / 2.0
+    for q in targets:
+      d.ctrl[:7] = q
+      self.step(steps_each)
+    for _ in range(self.cfg.settle_steps // 10):
+      if np.max(np.abs(self.joints() - d.ctrl[:7])) < self.cfg.settle_tolerance:
+        break
+      self.step(10)
+
+  def grip(self, width, force, seconds):
+    self.data.ctrl[7] = width / 2.0
+    self.step(int(round(seconds / self.cfg.time_step)))
+
+  def finger_gap(self) -> float:
+    return float(np.sum(self.data.qpos[self.fadr]))
+
+  def object_position(self, index):
+    return self.object_pose(index)[0]
+
+  def grasp_point(self):
+    p = self.data.site_xpos[self.site].copy()
+    p[2] -= self.cfg.table_z
+    return p
+
+
+class MujocoArm:
+  """``Executor`` with the physical Franka Panda in MuJoCo. A model is compiled for each
+  scene (objects come from ``scene_xml``)."""
+
+  def __init__(self, config: ArmConfig | None = None, settle_seconds: float = 0.1):
+    self.config = config if config is not None else default_config()
+    self.settle_seconds = settle_seconds
+
+  def settle(self, scene: Scene, seconds: float = 0.5) -> Scene:
+    """Let ``scene``'s objects come to rest on the table (arm at home); their poses."""
+    sim = _Sim(scene, self.config)
+    sim.step(int(round(seconds / self.config.time_step)))
+    return sim.read_scene(scene)
+
+  def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
+    """Pick object ``plan.obj`` and place it as planned, with physics; every object's pose
+    is read back from the simulation."""
+    if not 0 <= plan.obj < len(scene.objects):
+      raise PlanError(f"execute: object {plan.obj} is not in a scene of "
+                      f"{len(scene.objects)} objects")
+    t0 = time.perf_counter()
+    sim = _Sim(scene, self.config)
+    n_settle = int(round(self.settle_seconds / self.config.time_step))
+    sim.step(n_settle)
+    before = sim.read_scene(scene)
+    out = motion.pick_and_place(sim, plan, self.config)
+    sim.step(n_settle)
+    after = sim.read_scene(scene)
+    report = make_report(before, after, plan, placed=out.placed,
+                         grasp_missed=out.grasp_missed, dropped=out.dropped,
+                         ik_failed=out.ik_failed, blocked=out.blocked,
+                         collision_threshold=self.config.collision_threshold,
+                         seconds=time.perf_counter() - t0, sim_steps=sim.steps)
+    return after, report
+
+  def close(self):
+    pass
+
+  def __enter__(self):
+    return self
+
+  def __exit__(self, *exc):
+    self.close()

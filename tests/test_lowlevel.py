@@ -127,6 +127,51 @@ def test_centroid_corrected_for_perspective():
   assert (g.x, g.y) == pytest.approx((0.2, 0.3), abs=1.5 * mpp)
 
 
+def test_narrow_objects_keep_the_centroid_grasp():
+  seg, depth = _synthetic([(0.1, -0.05, 30.0, 0.12, 0.05, 0.06)])
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.strategy == "centroid"
+  assert (g.x, g.y) == pytest.approx((0.1, -0.05), abs=camera.metres_per_pixel(SIZE)[0])
+
+
+def test_wide_flat_box_has_no_grasp_unless_the_old_mode_is_asked_for():
+  seg, depth = _synthetic([(0.05, 0.0, 0.0, 0.14, 0.12, 0.04)],  # a 12 cm wide block
+                          camera.DEFAULT_SIZE)
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.strategy == "none"
+  old, _ = lowlevel.plan_grasp(seg, depth, 0, lowlevel.PlannerConfig(grasp_mode="centroid"))
+  assert old.strategy == "centroid" and old.width > lowlevel.GRIPPER_MAX_OPENING
+  with pytest.raises(lowlevel.PlanError, match="grasp_mode"):
+    lowlevel.plan_grasp(seg, depth, 0, lowlevel.PlannerConfig(grasp_mode="rim"))
+
+
+def _open_box(x0, y0, side, wall, h):
+  """Four walls of a square open box (no floor seen: the table shows inside)."""
+  c = side / 2 - wall / 2
+  return [(x0 + c, y0, 0.0, wall, side, h), (x0 - c, y0, 0.0, wall, side, h),
+          (x0, y0 + c, 0.0, side, wall, h), (x0, y0 - c, 0.0, side, wall, h)]
+
+
+def test_rim_grasp_straddles_the_wall_of_a_wide_container():
+  x0, y0, side, wall, h = 0.05, 0.05, 0.14, 0.008, 0.05
+  size = camera.DEFAULT_SIZE  # 7.3 mm pixels: the wall is about one pixel wide
+  seg, depth = _synthetic(_open_box(x0, y0, side, wall, h), size)
+  seg = (seg > 0).astype(np.int16)  # one object
+  g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.strategy == "rim"
+  # On a wall's centre line, closing across it (along x for the x walls, y for the y ones).
+  c = side / 2 - wall / 2
+  mpp = camera.metres_per_pixel(size)[0]
+  on_x_wall = abs(abs(g.x - x0) - c) <= 1.5 * mpp and abs(g.yaw_deg % 180.0) < 1.0
+  on_y_wall = abs(abs(g.y - y0) - c) <= 1.5 * mpp and abs(g.yaw_deg - 90.0) < 1.0
+  assert on_x_wall or on_y_wall, g
+  assert g.width == pytest.approx(wall, abs=2 * mpp)
+  # The inner finger goes down inside: the fingertips below the rim, above the table.
+  assert 0.0 < g.z - lowlevel.FINGERTIP_BELOW_GRASP < h - 0.02
+  # The nearest wall to the robot (base at x = -0.46) wins: the -x wall.
+  assert on_x_wall and g.x < x0
+
+
 def test_plan_pick_place_fields():
   seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06),
                            (-0.1, 0.2, 0.0, 0.05, 0.05, 0.10)])
@@ -160,6 +205,8 @@ def test_plan_errors_name_the_problem():
     lowlevel.plan_grasp(seg, depth[:-1], 0)
   with pytest.raises(ValueError, match="unknown executor"):
     lowlevel.make_executor("gantry")
+  with pytest.raises(ValueError, match="unknown fallback"):
+    lowlevel.make_executor("pybullet", fallback="magic")
 
 
 # --------------------------------------------------------------------------- reports
@@ -264,6 +311,81 @@ def test_pybullet_too_wide_object_is_a_missed_grasp(pybullet_arm):
   assert rep.grasp_missed and not rep.success
 
 
+def hollow_bowl(r=0.07, h=0.05, wall=0.008, n=12):
+  """A container with a real cavity (the kit's are solid hulls): a floor disc and n wall
+  boxes, 0.2 kg."""
+  white = (0.9, 0.9, 0.9, 1.0)
+  parts = [Part("cylinder", (r, 0.003), (0.0, 0.0, 0.003), rgba=white)]
+  seg = 2 * r * math.tan(math.pi / n) + 0.002
+  for k in range(n):
+    a = 2 * math.pi * k / n
+    c = r - wall / 2
+    parts.append(Part("box", (wall / 2, seg / 2, h / 2), (c * math.cos(a), c * math.sin(a),
+                                                           h / 2),
+                      (0.0, 0.0, math.sin(a / 2), math.cos(a / 2)), white))
+  return Instance("bowl", 99, tuple(parts), 0.2, (2 * r, 2 * r), h)
+
+
+@pytest.mark.parametrize("x, y, dy", [(0.05, -0.1, 0.19), (0.1, 0.1, -0.2)])
+def test_pybullet_rim_grasp_moves_a_hollow_bowl(pybullet_arm, x, y, dy):
+  scene = pybullet_arm.settle(_scene(PlacedObject(hollow_bowl(), x, y, 10.0)))
+  o = scene.objects[0]
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, o.x, o.y + dy, 0.0)
+  assert plan.grasp.strategy == "rim"
+  assert math.hypot(plan.grasp.x - o.x, plan.grasp.y - o.y) > 0.05  # on the rim
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and rep.reason == "ok" and rep.grasp_strategy == "rim", rep
+  assert rep.position_error < 0.03 and not rep.teleported
+  assert math.hypot(new.objects[0].x - o.x, new.objects[0].y - o.y) > 0.17
+
+
+def test_pybullet_kit_mug_by_its_wall_or_handle(pybullet_arm):
+  from tsjax.world import objects
+  mug = objects.instances("mug")[1]
+  scene = pybullet_arm.settle(_scene(PlacedObject(mug, 0.05, -0.05, 0.0)))
+  o = scene.objects[0]
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.15, 0.0)
+  assert plan.grasp.strategy in ("rim", "part")  # 8.2 cm across: no centroid grasp
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.03
+
+
+def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
+  from tsjax.world import objects
+  plate = objects.instances("plate")[0]
+  box = _box(0.10, 0.05, 0.06)
+  scene = pybullet_arm.settle(_scene(PlacedObject(plate, 0.0, -0.1, 0.0),
+                                     PlacedObject(box, 0.1, 0.2, 0.0)))
+  seg, depth = _observe(scene)
+  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0)
+  assert plan.grasp.strategy == "none"
+  # The arm alone tries the centroid grasp, misses and says why.
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert not rep.success and rep.reason == "no_grasp" and rep.grasp_missed
+  assert not rep.teleported and rep.grasp_strategy == "none"
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.01)
+  # ... or does not try at all.
+  from tsjax.robot.motion import ArmConfig
+  from tsjax.robot.pybullet_arm import PyBulletArm
+  with PyBulletArm(ArmConfig(attempt_without_grasp=False)) as lazy:
+    _, rep = lazy.execute(scene, plan)
+  assert rep.reason == "no_grasp" and rep.sim_steps < 100
+  both = lowlevel.FallbackExecutor(pybullet_arm, lowlevel.TeleportExecutor())
+  new, rep = both.execute(scene, plan)
+  assert rep.success and rep.teleported and rep.reason == "no_grasp"
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx((0.05, 0.05), abs=0.01)
+  # A graspable object still goes to the arm.
+  plan = lowlevel.plan_pick_place(seg, depth, 1, 0.15, 0.0, 90.0)
+  assert plan.grasp.strategy == "centroid"
+  _, rep = both.execute(scene, plan)
+  assert rep.success and not rep.teleported and rep.sim_steps > 1000
+  arm = lowlevel.make_executor("pybullet", fallback="teleport")
+  assert isinstance(arm, lowlevel.FallbackExecutor)
+  arm.close()
+
+
 def test_pybullet_grasp_off_the_object_is_a_missed_grasp(pybullet_arm):
   scene = pybullet_arm.settle(_box_scene())
   plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.0, 0.1, 0.0)
@@ -271,6 +393,7 @@ def test_pybullet_grasp_off_the_object_is_a_missed_grasp(pybullet_arm):
   off = plan._replace(grasp=g._replace(x=g.x + 0.12))  # 12 cm beside the box
   new, rep = pybullet_arm.execute(scene, off)
   assert rep.grasp_missed and not rep.success and not rep.collision
+  assert rep.reason == "grasp_missed" and rep.grasp_strategy == "centroid"
   assert math.isnan(rep.position_error)
   assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
       (scene.objects[0].x, scene.objects[0].y), abs=0.005)

@@ -7,6 +7,20 @@ centroid of the object's mask, the fingers closing across the major axis, at a h
 from the depth image; the place rotation is the smaller of the two rotations (they differ
 by 180 degrees) that bring the current major axis onto the target one.
 
+Objects wider than the gripper (``GRIPPER_MAX_OPENING``) across the minor axis get a
+grasp from ``sample_grasps``: parallel-jaw candidates over the object's surface points and
+closing directions, checked on the back-projected height map like a real tabletop robot's
+depth-based grasp sampler: the object's slice between the fingertips and its top must fit
+between the fingers, both fingers must come down on free space (heights below the
+fingertips: a rim grasp's inner finger goes inside a hollow container, a handle grasp's
+fingers beside the handle), and the palm must clear everything under the hand. The best
+one is a ``"rim"`` grasp (the object continues beyond one finger: a container wall, a
+plate's raised rim) or a ``"part"`` grasp (a handle, a knob, a lid, a neck). If none is
+feasible the grasp's ``strategy`` is ``"none"`` (its other fields are the centroid
+grasp's): the arm executors try that anyway (``ArmConfig.attempt_without_grasp``) and a
+miss is reported as ``reason="no_grasp"``; ``make_executor(..., fallback="teleport")``
+teleports such objects instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the old behaviour.
+
 The mask is back-projected with the depth image (a pixel of depth d sees a surface at
 height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
 ``tsjax.render.camera``), which removes the perspective of tall objects seen off the
@@ -32,16 +46,28 @@ from tsjax.render import camera
 from tsjax.world.scene import PlacedObject, Scene
 
 __all__ = [
-    "ExecutionReport", "Executor", "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError",
-    "PlannerConfig", "TeleportExecutor", "execute_action", "make_executor", "make_report",
+    "ExecutionReport", "Executor", "FallbackExecutor", "GRASP_STRATEGIES",
+    "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
+    "TeleportExecutor", "execute_action", "make_executor", "make_report",
     "pixel_to_table_at_height", "place_rotation", "plan_action", "plan_grasp",
-    "plan_pick_place",
+    "plan_pick_place", "sample_grasps",
 ]
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
 PALM_ABOVE_GRASP = 0.039  # Franka hand: the palm's underside above the grasp point, metres
 HAND_HALF_LENGTH = 0.105  # the hand's half extent along the closing direction, metres
 HAND_HALF_WIDTH = 0.035  # and across it
+FINGERTIP_BELOW_GRASP = 0.007  # fingertips below the grasp point (panda_grasptarget)
+FINGER_HALF_WIDTH = 0.011  # a finger's half extent across the closing direction, metres
+FINGER_THICKNESS = 0.014  # a finger's extent along the closing direction, metres
+
+# Grasp.strategy: "centroid" (top-down at the mask centroid, across the minor axis), "rim"
+# (fingers straddling a wall or rim, the object continuing beyond one finger), "part" (a
+# narrower section elsewhere: a handle, knob, lid), "none" (no feasible grasp was found).
+GRASP_STRATEGIES = ("centroid", "rim", "part", "none")
+# ExecutionReport.reason: why it went as it did, the first that applies in this order.
+REASONS = ("ok", "ik_failed", "no_grasp", "grasp_missed", "dropped", "collision", "toppled",
+           "not_placed")
 
 
 class PlanError(ValueError):
@@ -61,6 +87,17 @@ class PlannerConfig:
   min_lift: float = 0.08  # grasp point at least this far above the grasp height in transit
   max_travel_height: float = 0.32  # cap on the transit height of the grasp point, metres
   release_clearance: float = 0.005  # object bottom above its support when released
+  grasp_mode: str = "auto"  # "auto": centroid if it fits, else sample_grasps; "centroid"
+  finger_margin: float = 0.012  # fingers open this much wider than the object per side
+  min_finger_margin: float = 0.004  # ... and at least this much (opening permitting)
+  finger_clearance: float = 0.004  # fingertips at least this far above what is under them
+  min_engagement: float = 0.008  # fingertips at least this far below the grasped top
+  sample_spacing: float = 0.008  # spacing of sampled grasp points, metres
+  sample_yaws: int = 12  # closing directions sampled over [0, 180)
+  max_candidates: int = 250  # at most this many sampled grasp points (coarser grid if more)
+  contact_tolerance: float = 0.004  # antipodal test: face misalignment allowed, metres
+  robot_base: tuple[float, float] = (-0.46, 0.0)  # table (x, y) of the arm's base
+  base_weight: float = 0.3  # cost per metre of distance from the base (prefer near rims)
 
 
 class Grasp(NamedTuple):
@@ -72,6 +109,7 @@ class Grasp(NamedTuple):
   yaw_deg: float  # direction the fingers close along, from table +x towards +y, [0, 180)
   width: float  # the object's extent along the closing direction, metres
   top_z: float  # the object's top near the grasp point, metres
+  strategy: str = "centroid"  # one of GRASP_STRATEGIES
 
 
 class PlacePlan(NamedTuple):
@@ -117,6 +155,9 @@ class ExecutionReport(NamedTuple):
   max_displacement: float  # largest displacement of any other object, metres
   seconds: float  # wall time of the execution
   sim_steps: int  # physics steps taken
+  grasp_strategy: str = "centroid"  # the plan's Grasp.strategy (GRASP_STRATEGIES)
+  reason: str = "ok"  # the first of REASONS that applies ("ok": success)
+  teleported: bool = False  # placed by teleporting (the arm had no feasible grasp)
 
 
 class Executor(Protocol):
@@ -210,8 +251,18 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   Raises:
     PlanError: if the object is not visible or the images disagree in shape.
   """
+  grasp, major, _ = _plan_grasp(obs_seg, obs_depth, obj_index, config)
+  return grasp, major
+
+
+def _plan_grasp(obs_seg, obs_depth, obj_index: int, config: PlannerConfig):
+  """``plan_grasp``, and the perceived centre (x, y) of the object (the top-band centroid,
+  which is also the centroid grasp's point)."""
   if config.axis not in ("surface", "mask"):
     raise PlanError(f"PlannerConfig.axis must be 'surface' or 'mask', got {config.axis!r}")
+  if config.grasp_mode not in ("auto", "centroid"):
+    raise PlanError("PlannerConfig.grasp_mode must be 'auto' or 'centroid', got "
+                    f"{config.grasp_mode!r}")
   seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
   mask = _check_images(seg, depth, obj_index)
   xy, heights = _backproject(depth)
@@ -237,7 +288,173 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   highest = float(heights.reshape(-1)[under].max(initial=0.0))
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
-  return Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z), float(major)
+  grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
+  centre = (float(x), float(y))
+  if (config.grasp_mode == "centroid"
+      or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
+    return grasp, float(major), centre
+  found = sample_grasps(xy, heights, mask, centre, config)
+  if found is None:
+    return grasp._replace(strategy="none"), float(major), centre
+  return found, float(major), centre
+
+
+def _finger_opening(width, config: PlannerConfig):
+  """The pre-shaped opening for an object slice of ``width``: ``finger_margin`` per side,
+  less if the gripper cannot open that far (the executors use the same rule)."""
+  return np.minimum(width + 2.0 * config.finger_margin, GRIPPER_MAX_OPENING)
+
+
+def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
+  """Per row of ``sel`` [C, M] (points at coordinates ``u`` [C, M]), the selected points of
+  the run through u = 0: consecutive selected points (sorted by u) closer than ``gap``. A
+  row whose u = 0 falls in a gap of at least ``gap`` (a finger fits there) selects nothing."""
+  s = np.sort(np.where(sel, u, np.inf), axis=1)
+  nxt = s[:, 1:]
+  with np.errstate(invalid="ignore"):
+    split = (nxt - s[:, :-1] >= gap) & np.isfinite(nxt)
+  lo = np.where(split & (nxt <= 0.0), nxt, -np.inf).max(axis=1)
+  hi = np.where(split & (s[:, :-1] >= 0.0), s[:, :-1], np.inf).min(axis=1)
+  in_gap = np.any(split & (s[:, :-1] < 0.0) & (nxt > 0.0), axis=1)
+  return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
+
+
+def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                  config: PlannerConfig = PlannerConfig()) -> Grasp | None:
+  """The best feasible top-down parallel-jaw grasp of one object, checked on the height map.
+
+  Candidates: the object's surface points on a ``sample_spacing`` grid times
+  ``sample_yaws`` closing directions. In a candidate's frame (u along the closing
+  direction, v across it), with the fingertips ``FINGERTIP_BELOW_GRASP`` under the grasp
+  point:
+    * the grasp point is ``grasp_depth`` below the top of the object's slab
+      (|v| <= FINGER_HALF_WIDTH, |u| <= HAND_HALF_LENGTH), raised until the palm
+      clears everything under the hand by ``palm_clearance`` (as ``plan_grasp``);
+    * the grasped slice is the run of the slab's points above the fingertips through the
+      candidate (gaps a finger fits in end it: a container's far wall is not in the
+      slice of a rim grasp); the grasp point moves
+      to the middle of its u-extent and its width must leave ``min_finger_margin`` per side;
+    * both fingers (|v| <= FINGER_HALF_WIDTH, FINGER_THICKNESS thick, at the pre-shaped
+      opening) must come down on free space: every height there ``finger_clearance``
+      below the fingertips, raising the grasp (once) if that keeps ``min_engagement``;
+    * antipodal: the slice's two halves across the fingers (v < 0, v >= 0) end within
+      ``contact_tolerance`` of each other on both sides, so the faces the pads squeeze
+      run across them (no corners, no tangent caps of round edges), and the slice's
+      outermost points stand ``min_engagement`` above the fingertips (faces, not the
+      rounded top of a fruit squeezed above its equator).
+  Of the feasible ones the cheapest wins: distance from the object's centre (torque) plus
+  ``base_weight`` times the distance from the robot's base, less the engagement depth.
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    config: planner constants.
+
+  Returns:
+    The grasp (strategy "rim" or "part"), or None if no candidate is feasible.
+  """
+  size = mask.shape
+  pixel_m = float(np.mean(camera.metres_per_pixel(size)))
+  # Candidate pixels: the object's on a grid of about sample_spacing (and at most
+  # max_candidates of them); for each, the window of pixels the hand can cover.
+  rows, cols = np.nonzero(mask)
+  stride = max(1, int(round(config.sample_spacing / pixel_m)))
+  while True:
+    keep = (rows % stride == 0) & (cols % stride == 0)
+    if keep.sum() <= config.max_candidates:
+      break
+    stride += 1
+  rows, cols = rows[keep], cols[keep]
+  if rows.size == 0:
+    return None
+  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
+  far = np.array([1e3, 1e3])
+  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
+  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
+  h_p = np.pad(heights, rad)
+  obj_p = np.pad(mask, rad)
+  off = np.arange(-rad, rad + 1)
+  wr = (rows[:, None, None] + rad + off[None, :, None])  # [C, 2R+1, 1]
+  wc = (cols[:, None, None] + rad + off[None, None, :])  # [C, 1, 2R+1]
+  cand = xy[rows, cols]  # [C, 2]
+  p = xy_p[wr, wc].reshape(len(rows), -1, 2)  # [C, M, 2]
+  hh = h_p[wr, wc].reshape(len(rows), -1)  # [C, M]
+  obj = obj_p[wr, wc].reshape(len(rows), -1)
+  d = p - cand[:, None, :]
+  best, best_cost = None, np.inf
+  for k in range(config.sample_yaws):
+    yaw = 180.0 * k / config.sample_yaws
+    t = math.radians(yaw)
+    eu, ev = np.array([math.cos(t), math.sin(t)]), np.array([-math.sin(t), math.cos(t)])
+    u, v = d @ eu, d @ ev  # [C, M]
+    in_v = np.abs(v) <= FINGER_HALF_WIDTH
+    slab = obj & in_v & (np.abs(u) <= HAND_HALF_LENGTH)
+    top = np.where(slab, hh, -np.inf).max(axis=1)
+    under_hand = (np.abs(u) <= HAND_HALF_LENGTH) & (np.abs(v) <= HAND_HALF_WIDTH)
+    highest = np.where(under_hand, hh, 0.0).max(axis=1)
+    z = np.maximum.reduce([top - config.grasp_depth,
+                           highest - PALM_ABOVE_GRASP + config.palm_clearance,
+                           np.full_like(top, config.min_grasp_height)])
+    tip = z - FINGERTIP_BELOW_GRASP
+    shift = width = ok = fh = None
+    for _ in range(2):  # check the fingers; if they land on something, raise the grasp once
+      grasped = _run_through_zero(slab & (hh > tip[:, None]), u,
+                                  FINGER_THICKNESS + config.min_finger_margin)
+      umin = np.where(grasped, u, np.inf).min(axis=1)
+      umax = np.where(grasped, u, -np.inf).max(axis=1)
+      with np.errstate(invalid="ignore"):
+        # Pixel centres: the surface reaches about half a pixel beyond each extreme one.
+        shift, width = (umin + umax) / 2.0, umax - umin + pixel_m
+      opening = _finger_opening(width, config)
+      uu = np.abs(u - shift[:, None])
+      finger = in_v & (uu >= opening[:, None] / 2.0) & (
+          uu <= opening[:, None] / 2.0 + FINGER_THICKNESS)
+      fh = np.where(finger, hh, 0.0).max(axis=1)
+      # Antipodal: the slice's halves across the fingers (v < 0, v >= 0) end at the same
+      # faces, else the pads squeeze a corner or a curved edge, which slips out.
+      lo_half, hi_half = grasped & (v < 0.0), grasped & (v >= 0.0)
+      with np.errstate(invalid="ignore"):
+        skew = np.maximum(
+            np.abs(np.where(lo_half, u, np.inf).min(1) - np.where(hi_half, u, np.inf).min(1)),
+            np.abs(np.where(lo_half, u, -np.inf).max(1)
+                   - np.where(hi_half, u, -np.inf).max(1)))
+      # Faces, not a rounded top: the slice's outermost points stand min_engagement above
+      # the fingertips (a lid's or a wall's edge), else the pads squeeze above a bulge.
+      edge_lo = grasped & (u <= umin[:, None] + pixel_m)
+      edge_hi = grasped & (u >= umax[:, None] - pixel_m)
+      face = np.minimum(np.where(edge_lo, hh, -np.inf).max(1),
+                        np.where(edge_hi, hh, -np.inf).max(1)) - tip
+      ok = (np.isfinite(top) & lo_half.any(axis=1) & hi_half.any(axis=1)
+            & (face >= config.min_engagement)
+            & (width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING)
+            & (top - tip >= config.min_engagement)
+            & (skew <= config.contact_tolerance))
+      clear = fh <= tip - config.finger_clearance
+      if np.all(clear | ~ok):
+        break
+      tip = np.where(ok & ~clear, fh + config.finger_clearance, tip)
+    ok &= fh <= tip - config.finger_clearance + 1e-9
+    if not ok.any():
+      continue
+    gx = cand[:, 0] + shift * eu[0]
+    gy = cand[:, 1] + shift * eu[1]
+    cost = (np.hypot(gx - centre[0], gy - centre[1])
+            + config.base_weight * np.hypot(gx - config.robot_base[0],
+                                            gy - config.robot_base[1])
+            - np.minimum(top - tip, 0.03))
+    cost = np.where(ok, cost, np.inf)
+    i = int(np.argmin(cost))
+    if cost[i] < best_cost:
+      # A rim: the object goes on beyond exactly one finger (its wall's other side).
+      uu = u[i] - shift[i]
+      beyond = obj[i] & in_v[i] & (
+          np.abs(uu) > _finger_opening(width[i], config) / 2.0 + FINGER_THICKNESS)
+      sides = int(np.any(beyond & (uu > 0))) + int(np.any(beyond & (uu < 0)))
+      best_cost = cost[i]
+      best = Grasp(float(gx[i]), float(gy[i]), float(tip[i] + FINGERTIP_BELOW_GRASP),
+                   float(yaw), float(width[i]), float(top[i]),
+                   "rim" if sides == 1 else "part")
+  return best
 
 
 def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
@@ -245,13 +462,15 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
                     config: PlannerConfig = PlannerConfig()) -> PlacePlan:
   """High-level action (object, place position in metres, major-axis yaw) -> PlacePlan.
 
-  The grasp is ``plan_grasp``'s and its point is taken as the object's centre. The
+  The grasp is ``plan_grasp``'s; the object's centre is the top-band centroid (the
+  centroid grasp's point; a rim or handle grasp is off it and ``gripper_target`` turns
+  that offset with the object). The
   rotation is ``place_rotation(φ, target)`` with φ the perceived major-axis yaw (paper
   §V-B, Fig. 4). The support under the target is the height seen there if another object
   covers it, else the table. The object is carried with its bottom ``travel_clearance``
   above the highest other object seen.
   """
-  grasp, major = plan_grasp(obs_seg, obs_depth, obj_index, config)
+  grasp, major, (cx, cy) = _plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
   size = seg.shape
   heights = heights_from_depth(obs_depth)
@@ -266,7 +485,7 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   travel_z = max(highest, support_z) + hang + config.travel_clearance
   travel_z = min(max(travel_z, grasp.z + config.min_lift), config.max_travel_height)
   return PlacePlan(
-      obj=int(obj_index), grasp=grasp, center_x=grasp.x, center_y=grasp.y,
+      obj=int(obj_index), grasp=grasp, center_x=cx, center_y=cy,
       major_yaw_deg=major, target_x=float(target_x), target_y=float(target_y),
       target_major_yaw_deg=float(target_major_yaw_deg % 180.0),
       rotation_deg=place_rotation(major, target_major_yaw_deg),
@@ -330,14 +549,20 @@ def _rotate(v, yaw_deg: float) -> np.ndarray:
 def make_report(before: Scene, after: Scene, plan: PlacePlan, *, placed: bool,
                 grasp_missed: bool = False, dropped: bool = False, ik_failed: bool = False,
                 blocked: bool = False, collision_threshold: float = 0.01,
-                seconds: float = 0.0, sim_steps: int = 0) -> ExecutionReport:
+                seconds: float = 0.0, sim_steps: int = 0, no_grasp: bool = False,
+                teleported: bool = False) -> ExecutionReport:
   """Compare the scenes before and after executing ``plan``.
 
   The position error follows the object-fixed point that was perceived as the centre
   (``plan.center_x, center_y``): that point was planned to land on the target. A collision
   is another object displaced by more than ``collision_threshold``, or the arm ``blocked``
-  short of a waypoint.
+  short of a waypoint. ``no_grasp``: the planner found no feasible grasp
+  (``Grasp.strategy == "none"``) and the arm did not try, or tried the centroid grasp and
+  missed; it also counts as a missed grasp. ``reason`` is the first of ``REASONS`` that
+  applies.
   """
+  no_grasp = no_grasp or (plan.grasp.strategy == "none" and grasp_missed)
+  grasp_missed = grasp_missed or no_grasp
   disp = [math.hypot(a.x - b.x, a.y - b.y) for i, (b, a) in
           enumerate(zip(before.objects, after.objects)) if i != plan.obj]
   max_disp = max(disp, default=0.0)
@@ -357,10 +582,12 @@ def make_report(before: Scene, after: Scene, plan: PlacePlan, *, placed: bool,
   else:
     pos_err = origin_err = yaw_err = major_err = float("nan")
   failed = grasp_missed or dropped or ik_failed or collision or toppled
+  flags = (ik_failed, no_grasp, grasp_missed, dropped, collision, toppled, not placed)
+  reason = next((r for r, f in zip(REASONS[1:], flags) if f), "ok")
   return ExecutionReport(bool(placed and not failed), pos_err, origin_err, yaw_err,
                          major_err, bool(grasp_missed), bool(dropped), bool(collision),
                          bool(ik_failed), bool(toppled), float(max_disp), float(seconds),
-                         int(sim_steps))
+                         int(sim_steps), plan.grasp.strategy, reason, bool(teleported))
 
 
 def _replace_object(scene: Scene, index: int, obj: PlacedObject) -> Scene:
@@ -402,14 +629,51 @@ def execute_action(executor: Executor, scene: Scene, action, num_bins: int,
   return new_scene, report, plan
 
 
-def make_executor(kind: str = "pybullet", **kwargs) -> Executor:
-  """'teleport' | 'pybullet' | 'mujoco' -> an executor."""
+class FallbackExecutor:
+  """An arm that hands the objects it cannot grasp to another executor (a
+  ``TeleportExecutor``): those with no feasible grasp (``plan.grasp.strategy == "none"``)
+  that the arm then missed (``reason == "no_grasp"``, nothing else displaced). Their
+  reports say ``teleported=True``, ``reason="no_grasp"`` and the arm's time and steps
+  (``seconds``, ``sim_steps``). Everything else is the arm's, failures included."""
+
+  def __init__(self, arm: Executor, fallback: Executor):
+    self.arm, self.fallback = arm, fallback
+
+  def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
+    after, report = self.arm.execute(scene, plan)
+    if report.reason != "no_grasp" or report.collision:
+      return after, report
+    placed, teleported = self.fallback.execute(after, plan)
+    return placed, teleported._replace(teleported=True, reason="no_grasp",
+                                       seconds=report.seconds, sim_steps=report.sim_steps)
+
+  def settle(self, scene: Scene, *args, **kwargs) -> Scene:
+    return self.arm.settle(scene, *args, **kwargs)
+
+  def close(self):
+    if hasattr(self.arm, "close"):
+      self.arm.close()
+
+
+def make_executor(kind: str = "pybullet", fallback: str | None = None,
+                  **kwargs) -> Executor:
+  """'teleport' | 'pybullet' | 'mujoco' -> an executor.
+
+  ``fallback="teleport"`` (arms only): objects with no feasible grasp that the arm misses
+  are teleported (``FallbackExecutor``) instead of reported as ``no_grasp`` failures, so
+  closed-loop evaluation with the arm runs whole episodes. ``None`` (default): the arm.
+  """
+  if fallback not in (None, "teleport"):
+    raise ValueError(f"make_executor: unknown fallback {fallback!r} (None, 'teleport')")
   if kind == "teleport":
     return TeleportExecutor()
   if kind == "pybullet":
     from tsjax.robot.pybullet_arm import PyBulletArm
-    return PyBulletArm(**kwargs)
-  if kind == "mujoco":
+    arm = PyBulletArm(**kwargs)
+  elif kind == "mujoco":
     from tsjax.robot.mujoco_arm import MujocoArm
-    return MujocoArm(**kwargs)
-  raise ValueError(f"make_executor: unknown executor {kind!r} (teleport, pybullet, mujoco)")
+    arm = MujocoArm(**kwargs)
+  else:
+    raise ValueError(f"make_executor: unknown executor {kind!r} (teleport, pybullet, "
+                     "mujoco)")
+  return arm if fallback is None else FallbackExecutor(arm, TeleportExecutor())

@@ -59,6 +59,9 @@ class ArmConfig:
   ik_position_tolerance: float = 0.003
   ik_angle_tolerance: float = 3.0  # degrees
   ik_restarts: int = 4  # random IK seeds for the hover pose, after the structured ones
+  # A plan with no feasible grasp (Grasp.strategy "none") still carries the centroid
+  # grasp: try it anyway (objects a little wider than the opening sometimes hold), or not.
+  attempt_without_grasp: bool = True
 
 
 def orientation_error(rot: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -144,6 +147,7 @@ class Outcome(NamedTuple):
   dropped: bool = False
   ik_failed: bool = False
   blocked: bool = False  # the arm stopped short of a waypoint: it ran into something
+  no_grasp: bool = False  # no feasible grasp (strategy "none") and not attempted
 
 
 class Segment(NamedTuple):
@@ -234,6 +238,8 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   """Run the script; the arm starts at home with the fingers open. The path is planned in
   full first (``plan_path``), so an unreachable plan moves nothing. A move that ends more
   than ``block_tolerance`` from its goal was stopped by a contact."""
+  if plan.grasp.strategy == "none" and not cfg.attempt_without_grasp:
+    return Outcome(False, no_grasp=True)
   path = plan_path(sim, plan, cfg)
   if path is None:
     return Outcome(False, ik_failed=True)
@@ -269,6 +275,10 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     return Outcome(True, blocked=True)
   offset = sim.object_position(plan.obj) - sim.grasp_point()
   reached = go(4, 0.0)  # carry and turn
+  # The object turns with the hand: an off-centre grasp's offset turns with it.
+  t = math.radians(plan.rotation_deg)
+  offset[:2] = (math.cos(t) * offset[0] - math.sin(t) * offset[1],
+                math.sin(t) * offset[0] + math.cos(t) * offset[1])
   moved = np.linalg.norm(sim.object_position(plan.obj) - sim.grasp_point() - offset)
   if moved > cfg.hold_tolerance or sim.finger_gap() < cfg.min_finger_gap:
     release()

@@ -223,12 +223,13 @@ class MujocoArm:
     n_settle = int(round(self.settle_seconds / self.config.time_step))
     sim.step(n_settle)
     before = sim.read_scene(scene)
-    out = motion.pick_and_place(sim, plan, self.config)
+    out = motion.pick_and_place(sim, plan, self.config)  # "none": does nothing
     sim.step(n_settle)
     after = sim.read_scene(scene)
     report = make_report(before, after, plan, placed=out.placed,
                          grasp_missed=out.grasp_missed, dropped=out.dropped,
                          ik_failed=out.ik_failed, blocked=out.blocked,
+                         no_grasp=out.no_grasp,
                          collision_threshold=self.config.collision_threshold,
                          seconds=time.perf_counter() - t0, sim_steps=sim.steps)
     return after, report

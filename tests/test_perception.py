@@ -43,3 +43,88 @@ def test_tiny_mask_falls_back():
   m[4, 3:6] = True
   e = perception.fit_ellipse(m)
   assert e.major >= e.minor
+
+
+# --- observe: observation -> PatchScene ---------------------------------------------------
+
+
+def _observation(objects, size=(96, 128), table=(150, 120, 90)):
+  """rgb, seg with each (center_rc, length, width, yaw, colour) drawn as a rectangle."""
+  rgb = np.zeros(size + (3,), np.uint8)
+  rgb[:] = table
+  seg = np.zeros(size, np.int16)
+  for i, (center, length, width, yaw, colour) in enumerate(objects):
+    m = _rect_mask(center, length, width, yaw, size)
+    rgb[m] = colour
+    seg[m] = i + 1
+  return rgb, seg
+
+
+def test_observe_poses_patches_and_background():
+  import jax
+
+  from tsjax import dynamics
+  from tsjax.render import camera
+
+  # Object 0 centred on cell (4, 6)'s centre (36, 52) (cv2 box centre 35.5, 51.5), long
+  # side along table x (yaw 0);
+  # object 1 at yaw 60 (nearest bin of R = 2: 90 -> bin 1), centre in cell (9, 12).
+  objects = [((35.5, 51.5), 30, 8, 0.0, (200, 30, 30)), ((76.3, 99.6), 24, 8, 60.0, (30, 200, 30))]
+  rgb, seg = _observation(objects)
+  scene = perception.observe(rgb, seg, num_objects_max=4, num_bins=2, patch=48)
+  assert scene.patches.shape == (4, 2, 48, 48, 4)
+  np.testing.assert_array_equal(np.asarray(scene.valid), [True, True, False, False])
+  np.testing.assert_array_equal(np.asarray(scene.poses[:2]), [[4, 6, 0], [9, 12, 1]])
+  # The background is the table everywhere (uniform table: exact up to inpaint rounding).
+  np.testing.assert_allclose(np.asarray(scene.background), np.broadcast_to(
+      np.array([150, 120, 90]) / 255.0, rgb.shape), atol=4 / 255)
+  # In bin r the major axis lies at bin_angle_deg(r) from the table's x axis.
+  for obj in range(2):
+    for r in range(2):
+      e = perception.fit_ellipse(np.asarray(scene.patches[obj, r, ..., 3]) > 0.5)
+      diff = (e.major_yaw_deg - camera.bin_angle_deg(r, 2) + 90) % 180 - 90
+      assert abs(diff) < 3.0, (obj, r, e.major_yaw_deg)
+  # At its own pose, object 0 (on a cell centre, at a bin angle) is reproduced in place.
+  draw = jax.jit(lambda s, v: (dynamics.composite(s, s.poses)[0],
+                               dynamics.occupancy(s, s.poses, v)))
+  img, mask = draw(scene, np.ones(4, bool))
+  only0 = np.asarray(draw(scene, np.array([1, 0, 0, 0], bool))[1])
+  true0 = seg == 1
+  iou = (only0 & true0).sum() / (only0 | true0).sum()
+  assert iou > 0.9
+  np.testing.assert_allclose(np.asarray(img)[true0 & only0].mean(0), np.array([200, 30, 30]) / 255,
+                             atol=0.03)
+  # Object 1 is snapped to its cell centre and bin: same area, rotated to the y axis.
+  only1 = np.asarray(draw(scene, np.array([0, 1, 0, 0], bool))[1])
+  assert abs(only1.sum() - (seg == 2).sum()) < 0.15 * (seg == 2).sum()
+  e1 = perception.fit_ellipse(only1)
+  assert abs((e1.major_yaw_deg - 90 + 90) % 180 - 90) < 3.0
+  assert mask.sum() == (only0 | only1).sum()
+
+
+def test_observe_masks_equals_observe():
+  rgb, seg = _observation([((40.0, 40.0), 20, 10, 30.0, (10, 10, 200))])
+  a = perception.observe(rgb, seg, 2, patch=32)
+  b = perception.observe_masks(rgb, np.stack([seg == 1, seg == 2]), 2, patch=32)
+  for x, y in zip(a, b):
+    np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1 / 255)
+
+
+def test_observe_errors_name_the_object():
+  rgb, seg = _observation([((40.0, 40.0), 20, 10, 30.0, (10, 10, 200))] * 1)
+  seg[seg == 1] = 3
+  with pytest.raises(perception.ObservationError, match="object id 3"):
+    perception.observe(rgb, seg, 2)
+  with pytest.raises(perception.ObservationError, match="uint8"):
+    perception.observe(rgb.astype(np.float32), seg, 4)
+  with pytest.raises(perception.ObservationError, match="masks"):
+    perception.observe_masks(rgb, np.zeros((2, 10, 10), bool))
+
+
+def test_fill_median_and_inpaint_remove_objects():
+  rgb, seg = _observation([((40.0, 60.0), 30, 12, 20.0, (250, 250, 250))])
+  rgb[:, :64] = (100, 100, 100)  # a two-tone table: inpainting follows it
+  rgb[seg == 1] = (250, 250, 250)
+  for fill in ("inpaint", "median"):
+    bg = perception.fill_background(rgb, seg == 1, seg == 0, fill)
+    assert bg[seg == 1].max() < 200  # no object left

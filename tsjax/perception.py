@@ -54,3 +54,181 @@ def rotation_bin(major_yaw_deg: float, num_bins: int) -> int:
   """The rotation bin nearest to a major-axis angle (degrees from table +x, mod 180)."""
   step = 180.0 / num_bins
   return int(np.round((major_yaw_deg % 180.0) / step)) % num_bins
+
+
+# --- Observation -> PatchScene (paper §V-C: the patch-shift state) -------------------------
+
+
+class ObservationError(ValueError):
+  """An observation that cannot be turned into a PatchScene (shapes, ids, object count)."""
+
+
+def default_patch_size(size: tuple[int, int]) -> int:
+  """The default patch side P for an image of ``size``: 64 at 96×128, scaled with H, even."""
+  return max(2, 2 * int(round(32 * size[0] / 96)))
+
+
+def fill_background(rgb: np.ndarray, objects: np.ndarray, table: np.ndarray | None = None,
+                    fill: str = "inpaint", dilate: int = 1) -> np.ndarray:
+  """The table with every object removed: object pixels replaced by the table's appearance.
+
+  Args:
+    rgb: [H, W_, 3] uint8 image.
+    objects: [H, W_] bool union of the object masks.
+    table: [H, W_] bool table pixels, used by ``fill="median"`` (all non-object pixels if
+      None).
+    fill: "inpaint" (cv2 Telea inpainting, keeps shading gradients and textures) or
+      "median" (the median table colour everywhere an object was).
+    dilate: pixels the object region is grown by first, to also cover anti-aliased edges.
+
+  Returns:
+    [H, W_, 3] uint8 background image.
+  """
+  hole = objects.astype(np.uint8)
+  if dilate > 0:
+    hole = cv2.dilate(hole, np.ones((2 * dilate + 1,) * 2, np.uint8))
+  if not hole.any():
+    return rgb.copy()
+  if fill == "inpaint":
+    return cv2.inpaint(np.ascontiguousarray(rgb), hole, 3, cv2.INPAINT_TELEA)
+  if fill == "median":
+    keep = ~hole.astype(bool) if table is None else (table & ~hole.astype(bool))
+    if not keep.any():
+      keep = ~hole.astype(bool)
+    colour = np.median(rgb[keep], axis=0) if keep.any() else np.zeros(3)
+    out = rgb.copy()
+    out[hole.astype(bool)] = np.round(colour).astype(np.uint8)
+    return out
+  raise ObservationError(f"fill_background: unknown fill {fill!r} (use 'inpaint' or 'median')")
+
+
+def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int):
+  """Pre-rotated RGBA patches of one object (paper §V-C, Fig. 4).
+
+  The crop is centred at the mask centroid; in bin r the object is rotated about that
+  centroid so that its ellipse major axis lies at ``camera.bin_angle_deg(r, R)`` from the
+  table's x axis. Table angles run from +x towards +y; the image maps (x, y) to
+  (-row, -col), a reflection, so a table rotation by d is an image rotation by -d in
+  OpenCV's (col, row) frame, which ``cv2.getRotationMatrix2D`` writes as angle +d.
+  RGB is warped premultiplied by alpha and divided back, so no table colour bleeds into
+  the object's edge. The crop is shifted by whole pixels (the centroid lands within half a
+  pixel of the patch centre), so a bin that needs no rotation copies the object exactly.
+
+  Returns:
+    (patches [R, P, P, 4] float32 RGBA in [0, 1] (RGB not premultiplied),
+     Ellipse of the mask).
+  """
+  e = fit_ellipse(mask)
+  alpha = mask.astype(np.float32)
+  src = np.concatenate([rgb.astype(np.float32) / 255.0 * alpha[..., None], alpha[..., None]],
+                       axis=-1)
+  # cv2 coordinates put pixel centres at integers; Ellipse centres at k + 0.5.
+  cy, cx = e.center[0] - 0.5, e.center[1] - 0.5
+  mid = patch / 2.0 - 0.5
+  out = np.zeros((num_bins, patch, patch, 4), np.float32)
+  for r in range(num_bins):
+    delta = float(camera.bin_angle_deg(r, num_bins)) - e.major_yaw_deg
+    m = cv2.getRotationMatrix2D((cx, cy), delta, 1.0)
+    m[:, 2] += (np.round(mid - cx), np.round(mid - cy))  # integer: no resampling at 0°
+    warped = cv2.warpAffine(src, m, (patch, patch), flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    a = np.clip(warped[..., 3], 0.0, 1.0)
+    rgb_r = np.where(a[..., None] > 1e-6, warped[..., :3] / np.maximum(a[..., None], 1e-6), 0.0)
+    out[r, ..., :3] = np.clip(rgb_r, 0.0, 1.0)
+    out[r, ..., 3] = a
+  return out, e
+
+
+def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int = 2,
+                  patch: int | None = None, grid: tuple[int, int] = camera.DEFAULT_GRID,
+                  table=None, fill: str = "inpaint"):
+  """Observation (image + one boolean mask per object) -> PatchScene (paper §V-C).
+
+  Args:
+    rgb: [H, W_, 3] uint8 top-down image.
+    masks: [N_obs, H, W_] bool, object i's mask (an empty mask makes a padding slot).
+    num_objects_max: N, slots in the scene (defaults to N_obs); must be >= N_obs.
+    num_bins: R rotation bins.
+    patch: P, patch side in pixels (default ``default_patch_size``: 64 at 96×128).
+    grid: (Hg, Wg) placement grid.
+    table: optional [H, W_] bool table pixels (for ``fill="median"``).
+    fill: how the background is filled where objects were ("inpaint" | "median").
+
+  Returns:
+    PatchScene with background [H, W_, 3], patches [N, R, P, P, 4], valid [N] and poses
+    [N, 3] int32 = (grid cell of the centroid, ``rotation_bin`` of the major axis).
+
+  Raises:
+    ObservationError: on bad shapes or dtypes, or more objects than ``num_objects_max``.
+  """
+  import jax.numpy as jnp  # local: perception's ellipse helpers stay importable without jax
+
+  from tsjax.types import PatchScene
+
+  rgb = np.asarray(rgb)
+  masks = np.asarray(masks)
+  if rgb.ndim != 3 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8:
+    raise ObservationError(f"observe: rgb must be [H, W, 3] uint8, got {rgb.shape} {rgb.dtype}")
+  h, w = rgb.shape[:2]
+  if masks.ndim != 3 or masks.shape[1:] != (h, w):
+    raise ObservationError(f"observe: masks must be [N, {h}, {w}], got {masks.shape}")
+  masks = masks.astype(bool)
+  n_obs = masks.shape[0]
+  n = n_obs if num_objects_max is None else int(num_objects_max)
+  if n_obs > n:
+    extra = [i for i in range(n, n_obs) if masks[i].any()]
+    if extra:
+      raise ObservationError(f"observe: object {extra[0]} is beyond num_objects_max={n}")
+    masks, n_obs = masks[:n], n
+  if num_bins < 1:
+    raise ObservationError(f"observe: num_bins must be >= 1, got {num_bins}")
+  p = default_patch_size((h, w)) if patch is None else int(patch)
+  if p < 2:
+    raise ObservationError(f"observe: patch must be >= 2 pixels, got {p}")
+  hg, wg = grid
+  if not (1 <= hg <= h and 1 <= wg <= w):
+    raise ObservationError(f"observe: grid {grid} does not fit an image of {(h, w)}")
+
+  background = fill_background(rgb, masks.any(0), table, fill)
+  patches = np.zeros((n, num_bins, p, p, 4), np.float32)
+  valid = np.zeros((n,), bool)
+  poses = np.zeros((n, 3), np.int32)
+  for i in range(n_obs):
+    if not masks[i].any():
+      continue
+    patches[i], e = object_patches(rgb, masks[i], num_bins, p)
+    x, y = camera.pixel_to_table(e.center[0], e.center[1], (h, w))
+    row, col = camera.table_to_cell(x, y, (h, w), grid)
+    poses[i] = (int(row), int(col), rotation_bin(e.major_yaw_deg, num_bins))
+    valid[i] = True
+  return PatchScene(background=jnp.asarray(background, jnp.float32) / 255.0,
+                    patches=jnp.asarray(patches), valid=jnp.asarray(valid),
+                    poses=jnp.asarray(poses))
+
+
+def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None = None,
+            grid: tuple[int, int] = camera.DEFAULT_GRID, fill: str = "inpaint"):
+  """Observation (image + segmentation) -> PatchScene; see ``observe_masks``.
+
+  Args:
+    rgb: [H, W_, 3] uint8.
+    seg: [H, W_] int segmentation: -1 nothing, 0 table, i + 1 object i.
+    num_objects_max: N slots; an id above N is an error.
+
+  Raises:
+    ObservationError: on bad shapes or an object id beyond ``num_objects_max``.
+  """
+  from tsjax.types import TABLE_ID
+
+  seg = np.asarray(seg)
+  if seg.ndim != 2:
+    raise ObservationError(f"observe: seg must be [H, W], got {seg.shape}")
+  ids = np.unique(seg)
+  too_big = ids[ids > num_objects_max]
+  if too_big.size:
+    raise ObservationError(
+        f"observe: object id {int(too_big[0])} (object {int(too_big[0]) - 1}) exceeds "
+        f"num_objects_max={num_objects_max}")
+  masks = seg[None] == (np.arange(num_objects_max) + 1)[:, None, None]
+  return observe_masks(rgb, masks, num_objects_max, num_bins, patch, grid,
+                       table=seg == TABLE_ID, fill=fill)

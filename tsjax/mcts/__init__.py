@@ -1,0 +1,14 @@
+"""Batched Tidiness Score-guided MCTS (paper §V-C) on a preallocated tree, after mctx."""
+
+from tsjax.mcts.policies import uniform_prior, uniform_rollout
+from tsjax.mcts.reference import ReferenceOutput, reference_search
+from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchOutput, SearchParams,
+                               root_move, search)
+from tsjax.mcts.selection import Selection, select, select_candidate, uct
+from tsjax.mcts.tree import NO_ACTION, NO_PARENT, Tree
+
+__all__ = [
+    "NO_ACTION", "NO_PARENT", "ReferenceOutput", "SearchConfig", "SearchConfigError",
+    "SearchOutput", "SearchParams", "Selection", "Tree", "reference_search", "root_move", "search", "select",
+    "select_candidate", "uct", "uniform_prior", "uniform_rollout",
+]

@@ -1,0 +1,103 @@
+"""Benchmark of the tidying policy pi_rho (``tsjax.iql``): full policy evaluations per second.
+
+``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
+  policy.states_per_s           states per second at the search's batch (B·W = 64 states of
+                                N = 8 objects, 96×128): the search's ``prior_fn``
+                                (``iql.make_prior_fn``: I_{-o_i} composites, trunk, patch
+                                encoder, head, padding masked; the search masks validity)
+  policy.states_per_s_batch1    the same at batch 1 (one state, its 8 objects in one batch)
+  policy.cached.states_per_s    at batch 64 with the object features precomputed
+                                (``iql.prepare``: they depend on the patches only, so a
+                                search can compute them once per root)
+  policy.masked.states_per_s    at batch 64 with ``mask=True`` (footprint tables and validity
+                                recomputed on every call)
+  policy.composite_share        time of the I_{-o_i} composites alone / policy.states_per_s time
+  policy.composite_vmap_vs_loop  composite time as a vmap (scatters) over the CPU
+                                ``fori_loop`` of in-place pastes that ``removed_images`` uses
+  policy.full_res.states_per_s  the unpooled stride-8 trunk at 96×128 (trunk_stride 8,
+                                downsample 1), batch 64
+and context: policy.batch, policy.objects, policy.width, policy.trunk.
+The actor is a freshly initialised quick-preset network (``iql.quick()``: width 16, trunk
+on the 48×64-pooled image, stride 4). Scenes are the search benchmark's synthetic
+observations. Every timing excludes compilation and is the minimum over repeats (the CPU
+is shared). ``python -m experiments.benchmarks.policy [--quick]`` prints the dict as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from experiments.benchmarks.search import B, NUM_OBJECTS, W, synthetic_scenes
+from tsjax import iql
+
+BATCH = B * W  # states per policy call in the search (B trees x W leaves)
+
+
+def _min_time(fn, args, repeats: int) -> float:
+  jax.block_until_ready(fn(*args))  # compile
+  best = float("inf")
+  for _ in range(repeats):
+    start = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    best = min(best, time.perf_counter() - start)
+  return best
+
+
+def _take(scenes, n: int):
+  return jax.tree_util.tree_map(lambda x: x[:n], scenes)
+
+
+def run(quick: bool = False) -> dict:
+  jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
+  repeats = 2 if quick else 5
+  config = iql.quick()
+  state = iql.init(jax.random.PRNGKey(0), config)
+  params, bn = state.actor.params, state.actor.bn
+  scenes = synthetic_scenes(BATCH)
+  poses = scenes.poses
+  out = {"policy.batch": BATCH, "policy.objects": NUM_OBJECTS, "policy.width": config.width,
+         "policy.trunk": f"stride {config.trunk_stride} on 1/{config.downsample} pooled"}
+
+  prior = jax.jit(iql.make_prior_fn(params, bn, config))
+  t_full = _min_time(prior, (scenes, poses), repeats)
+  out["policy.states_per_s"] = BATCH / t_full
+  one = _take(scenes, 1)
+  out["policy.states_per_s_batch1"] = 1 / _min_time(prior, (one, poses[:1]), repeats * 4)
+
+  feats = jax.jit(jax.vmap(lambda s: iql.prepare(params, bn, s, config, False).features))(
+      scenes)
+  cached = jax.jit(lambda s, q, f: iql.batch_logits(params, bn, s, q, f, config))
+  out["policy.cached.states_per_s"] = BATCH / _min_time(cached, (scenes, poses, feats),
+                                                        repeats)
+  composites = jax.jit(lambda s, q: iql.removed_images(s, q, config.grid))
+  out["policy.composite_share"] = _min_time(composites, (scenes, poses), repeats) / t_full
+  vmapped = jax.jit(lambda s, q: iql.removed_images(s, q, config.grid, use_map=False))
+  out["policy.composite_vmap_vs_loop"] = (_min_time(vmapped, (scenes, poses), repeats)
+                                          / (out["policy.composite_share"] * t_full))
+  if not quick:
+    masked = jax.jit(iql.make_prior_fn(params, bn, config, mask=True))
+    out["policy.masked.states_per_s"] = BATCH / _min_time(masked, (scenes, poses), repeats)
+    full_cfg = dataclasses.replace(config, downsample=1, trunk_stride=8)
+    full_state = iql.init(jax.random.PRNGKey(0), full_cfg)
+    full = jax.jit(iql.make_prior_fn(full_state.actor.params, full_state.actor.bn, full_cfg))
+    out["policy.full_res.states_per_s"] = BATCH / _min_time(full, (scenes, poses), repeats)
+  return out
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m experiments.benchmarks.policy")
+  parser.add_argument("--quick", action="store_true", help="fewer repeats, fewer variants")
+  args = parser.parse_args(argv)
+  print(json.dumps(run(quick=args.quick), sort_keys=True))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,64 @@
+"""``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
+[--scenes FILE] [--methods tsmcts,...] [--K K] [--executor teleport|panda|mujoco]
+[--seed S] --out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
+
+Writes the results JSON of DESIGN.md to FILE.json and its Markdown table to FILE.md (both
+atomically, only once every episode is done) and prints the table. Bad input (an unknown
+method or environment, a bad scene file, a folder that is not a run) is one line on
+stderr and exit status 2; nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tsjax import evaluate
+
+
+def parser() -> argparse.ArgumentParser:
+  p = argparse.ArgumentParser(prog="python -m experiments.evaluate",
+                              description=__doc__.split("\n\n")[0])
+  p.add_argument("--run", required=True, help="run folder of experiments.train")
+  p.add_argument("--env", default="all",
+                 help="all or a comma-separated list of " + ",".join(evaluate.ENVIRONMENTS))
+  p.add_argument("--scenarios", type=int, default=evaluate.DEFAULT_SCENARIOS,
+                 help="sampled scenarios per environment (default %(default)s)")
+  p.add_argument("--scenes", default=None,
+                 help="a scene-spec JSON file to run instead of sampled scenarios")
+  p.add_argument("--methods", default="all",
+                 help="all or a comma-separated list of " + ",".join(evaluate.METHODS))
+  p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS,
+                 help="simulations per search (default %(default)s)")
+  p.add_argument("--batch", type=int, default=evaluate.DEFAULT_BATCH,
+                 help="episodes run in lockstep, one batched search per step")
+  p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
+  p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS,
+                 help="teleport (exact placement) or panda (PyBullet arm with physics)")
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
+  return p
+
+
+def main(argv=None) -> int:
+  args = parser().parse_args(argv)
+  try:
+    res = evaluate.evaluate_run(
+        args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
+        methods=args.methods, simulations=args.K, batch=args.batch,
+        max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True)
+  except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
+    print(f"evaluate: {e}", file=sys.stderr)
+    return 2
+  table = evaluate.write_results(args.out, res)
+  print(table, end="")
+  for note in res.get("notes", []):
+    print(f"note: {note}")
+  print(f"wrote {args.out} and {evaluate.markdown_path(args.out)}")
+  return 0
+
+
+if __name__ == "__main__":
+  import jax
+  jax.config.update("jax_threefry_partitionable", False)  # fast CPU compiles, as train does
+  sys.exit(main())

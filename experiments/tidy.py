@@ -1,0 +1,58 @@
+"""``python -m experiments.tidy --run RUN --scene FILE.json --out DIR [--method tsmcts]
+[--K K] [--executor teleport|panda|mujoco] [--seed S]``: tidy one scene and save its
+frames (paper Fig. 8).
+
+Writes into DIR: ``step_TT_observed.png`` and ``step_TT_predicted.png`` (scores in the
+titles), ``episode.png`` (predicted over observed frames), ``episode.gif`` and
+``episode.json``. Bad input (a bad scene file, a folder that is not a run) is one line
+on stderr and exit status 2, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tsjax import evaluate
+
+
+def parser() -> argparse.ArgumentParser:
+  p = argparse.ArgumentParser(prog="python -m experiments.tidy",
+                              description=__doc__.split("\n\n")[0])
+  p.add_argument("--run", required=True, help="run folder of experiments.train")
+  p.add_argument("--scene", required=True, help="a scene-spec JSON file")
+  p.add_argument("--index", type=int, default=0, help="which scene of the file")
+  p.add_argument("--out", required=True, help="output folder")
+  p.add_argument("--method", default="tsmcts", choices=evaluate.METHODS)
+  p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS)
+  p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
+  p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS)
+  p.add_argument("--seed", type=int, default=0)
+  return p
+
+
+def main(argv=None) -> int:
+  args = parser().parse_args(argv)
+  try:
+    episode, notes = evaluate.tidy_scene(
+        args.run, args.scene, method=args.method, simulations=args.K,
+        max_steps=args.max_steps, executor=args.executor, seed=args.seed, index=args.index)
+  except evaluate.input_errors() as e:
+    print(f"tidy: {e}", file=sys.stderr)
+    return 2
+  written = evaluate.save_episode(episode, args.out, args.method)
+  for t, f in enumerate(episode.frames):
+    move = "" if f.action is None else f"  -> move {f.action}, predicted ψ={f.predicted_score:.3f}"
+    print(f"step {t}: ψ={f.observed_score:.3f} judge={f.judge_score:.3f}{move}")
+  outcome = "success" if episode.success else f"failure ({episode.failure or 'not tidy'})"
+  print(f"{episode.name}: {outcome} after {episode.steps} steps")
+  for note in notes:
+    print(f"note: {note}")
+  print(f"wrote {len(written)} files to {args.out}")
+  return 0
+
+
+if __name__ == "__main__":
+  import jax
+  jax.config.update("jax_threefry_partitionable", False)  # fast CPU compiles, as train does
+  sys.exit(main())

@@ -1,0 +1,318 @@
+"""The main job: ``python -m experiments.train [--data DIR] [--out RUN] [--preset P] [--seed S]
+[--resume]``.
+
+With no arguments: the quick preset, the dataset ``data/quick`` (generated if missing or
+unfinished) and the run folder ``runs/quick``. Stages, each resumable (a rerun continues an
+unfinished run where it stopped; a finished run is refused unless ``--resume`` or another
+``--out`` is given)::
+
+  data -> scorer -> scorer_binary -> judge -> policy -> evaluation
+
+``policy`` runs when ``tsjax.iql.train_policy`` exists; ``evaluation`` when a closed-loop
+evaluation is wired into ``STAGES``. Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
+``RUN/scorer_binary.ckpt``, ``RUN/judge.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the
+plots ``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
+
+Data split of the scorers: the main and binary scorers train on the training trajectories
+with ``index % judge_every != judge_every - 1``, the judge on the others (disjoint), with
+seed + 1; all three are validated on the val split (unseen objects and templates).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import os
+import sys
+import time
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+# The partitionable threefry PRNG (the default) takes XLA's CPU compiler ~20 s per random
+# op here; the classic one compiles in < 1 s. Set before any key is made.
+import jax  # noqa: E402  pylint: disable=wrong-import-position
+jax.config.update("jax_threefry_partitionable", False)
+
+from tsjax import config as config_lib  # noqa: E402
+from tsjax import run as run_lib  # noqa: E402
+from tsjax import scorer  # noqa: E402
+from tsjax.data import ttu  # noqa: E402
+from tsjax.nn import checkpoint  # noqa: E402
+
+SCORERS = ("scorer", "scorer_binary", "judge")
+_ERRORS = tuple(e for e in (ttu.DatasetError, run_lib.RunError, config_lib.ConfigError,
+                            checkpoint.CheckpointError, scorer.TrainingDiverged)
+                if e is not None)
+
+
+class _Parser(argparse.ArgumentParser):
+  def error(self, message):  # one line, exit 2
+    self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+  p = _Parser(prog="experiments.train", description=__doc__.splitlines()[0])
+  p.add_argument("--preset", default="quick", choices=config_lib.PRESETS)
+  p.add_argument("--data", default=None,
+                 help="an existing dataset folder (default data/PRESET, made if missing)")
+  p.add_argument("--out", default=None, help="run folder (default runs/PRESET)")
+  p.add_argument("--seed", type=int, default=None, help="training seed (default: preset's)")
+  p.add_argument("--resume", action="store_true",
+                 help="reopen a finished run (its missing stages run)")
+  p.add_argument("--no-progress", action="store_true", help="no progress bars")
+  return p.parse_args(argv)
+
+
+# ----------------------------------------------------------------------------- context
+
+
+@dataclasses.dataclass
+class Context:
+  """What the stages share: the config, the folders and the (lazily loaded) dataset."""
+
+  config: config_lib.TrainConfig
+  data_dir: str
+  run_dir: str
+  make_data: bool  # generate data_dir if it is missing or unfinished
+  progress: bool = True
+  _traj: ttu.Trajectories | None = None
+  _frames: dict = dataclasses.field(default_factory=dict)
+
+  def trajectories(self) -> ttu.Trajectories:
+    if self._traj is None:
+      check_dataset(self.data_dir, self.config)
+      self._traj = ttu.load(self.data_dir, "all")
+    return self._traj
+
+  def frames(self, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """rgb, seg, ψ of the frames of ``part``: "main" / "judge" (disjoint parts of the
+    training split) or "val"."""
+    if part not in self._frames:
+      traj = self.trajectories()
+      keep = part_mask(traj.split, traj.index, part, self.config.judge_every)
+      self._frames[part] = ttu.frames(_select(traj, keep))
+    return self._frames[part]
+
+  def release(self) -> None:
+    """Drop the loaded dataset (it is reloaded on demand)."""
+    self._traj, self._frames = None, {}
+
+  @property
+  def num_frames(self) -> int:
+    return int(self.trajectories().scores.shape[1])
+
+
+def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int) -> np.ndarray:
+  """[n] bool: trajectories of "main", "judge" (by ``index % judge_every`` within the
+  training split) or "val"."""
+  split, index = np.asarray(split), np.asarray(index)
+  judge = index % judge_every == judge_every - 1
+  if part == "main":
+    return (split == 0) & ~judge
+  if part == "judge":
+    return (split == 0) & judge
+  if part == "val":
+    return split == 1
+  raise ValueError(f"unknown part {part!r}")
+
+
+def _select(traj: ttu.Trajectories, keep: np.ndarray) -> ttu.Trajectories:
+  return ttu.Trajectories(*(a[keep] for a in traj))
+
+
+def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
+  """The manifest of ``data_dir`` if it is a finished dataset of the config's image size.
+
+  Raises:
+    DatasetError: missing/empty folder, other schema version, unfinished, other size.
+  """
+  m = ttu.read_manifest(data_dir)
+  if not m.get("complete", False):
+    raise ttu.DatasetError(f"{data_dir}: the dataset is unfinished; finish it with "
+                           "python -m experiments.generate (same settings)")
+  size = tuple(m["image_size"])
+  if size != tuple(config.scorer.size):
+    raise ttu.DatasetError(f"{data_dir}: images are {size[0]}x{size[1]}, the "
+                           f"{config.preset} preset needs {config.scorer.size[0]}x"
+                           f"{config.scorer.size[1]}")
+  return m
+
+
+# ------------------------------------------------------------------------------ stages
+
+
+class Stage(NamedTuple):
+  """One resumable step of the job: ``run(ctx) -> dict`` becomes ``metrics[name]``."""
+
+  name: str
+  run: Callable[[Context], dict]
+  available: Callable[[Context], bool] = lambda ctx: True
+
+
+def data_stage(ctx: Context) -> dict:
+  """Make (or finish) the dataset when it is the run's own, then check it."""
+  d = ctx.config.data
+  if ctx.make_data:
+    kwargs = dict(env=d.env, trajectories=_num_trajectories(d), renderer=d.renderer,
+                  seed=d.seed, size=d.size)
+    wanted = ttu.check_config(ttu.GenerateConfig(**kwargs)).settings()
+    manifest = os.path.join(ctx.data_dir, ttu.MANIFEST)
+    existing = ttu.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
+    if not (existing.get("complete") and existing.get("settings") == wanted):
+      ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
+  m = check_dataset(ctx.data_dir, ctx.config)
+  traj = ctx.trajectories()
+  parts = {p: int(part_mask(traj.split, traj.index, p, ctx.config.judge_every).sum())
+           for p in ("main", "judge", "val")}
+  return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],
+          "trajectories": int(len(traj.index)), "T": ctx.num_frames,
+          "trajectories_by_part": parts, "counts": m.get("counts")}
+
+
+def _num_trajectories(d: config_lib.DataConfig) -> int:
+  return 4 * d.trajectories_per_env if d.env == "all" else d.trajectories_per_env
+
+
+def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig],
+                                                         config_lib.ScorerConfig]) -> Stage:
+  """A stage that trains one scorer on ``part`` and validates it on the val split."""
+
+  def run(ctx: Context) -> dict:
+    cfg = recipe(ctx.config)
+    rgb, seg, psi = ctx.frames(part)
+    t0 = time.perf_counter()
+    params, state, history = scorer.fit(cfg, rgb, seg, psi,
+                                        os.path.join(ctx.run_dir, f"{name}.ckpt"), name=name,
+                                        progress=ctx.progress)
+    t_train = time.perf_counter() - t0
+    v_rgb, v_seg, v_psi = ctx.frames("val")
+    scores = scorer.predict(params, state, v_rgb, v_seg, cfg.eval_batch, ctx.progress,
+                            desc=f"{name} val")
+    res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames)
+    res.update(train_frames=int(len(psi)), train_loss=history,
+               train_seconds=round(t_train, 1),
+               val_seconds=round(time.perf_counter() - t0 - t_train, 1))
+    return res
+
+  return Stage(name, run)
+
+
+def _optional(module: str, attr: str):
+  """``module.attr`` if the module exists and has it, else None."""
+  try:
+    return getattr(importlib.import_module(module), attr, None)
+  except ModuleNotFoundError as e:
+    if e.name and module.startswith(e.name):
+      return None
+    raise
+
+
+def policy_stage(ctx: Context) -> dict:
+  """IQL policy (``tsjax.iql.train_policy``) on the same dataset."""
+  iql = importlib.import_module("tsjax.iql")
+  ctx.release()  # train_policy loads the dataset itself
+  cfg = ctx.config.policy
+  if cfg is None:
+    cfg = getattr(iql, ctx.config.preset, iql.IQLConfig)()
+  key = jax.random.PRNGKey(getattr(cfg, "seed", 0))
+  res = iql.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress)
+  return {**res, "config": config_lib.to_dict(cfg)}
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("data", data_stage),
+    scorer_stage("scorer", "main", lambda c: c.scorer),
+    scorer_stage("scorer_binary", "main", lambda c: c.binary()),
+    scorer_stage("judge", "judge", lambda c: c.judge()),
+    Stage("policy", policy_stage,
+          lambda ctx: _optional("tsjax.iql", "train_policy") is not None),
+    # The closed-loop evaluation goes here: Stage("evaluation", fn, available).
+)
+
+
+# -------------------------------------------------------------------------------- driver
+
+
+def write_plots(run_dir: str, metrics: dict) -> None:
+  results = {n: metrics[n] for n in SCORERS if n in metrics and "pr_curve" in metrics[n]}
+  if results:
+    scorer.plot_precision_recall(results, os.path.join(run_dir, "scorer_pr.png"))
+    scorer.plot_score_by_t(results, os.path.join(run_dir, "scorer_by_t.png"))
+
+
+def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
+  """Run every available stage not yet done (``data`` always: it checks the dataset),
+  saving ``metrics.json`` after each; wall seconds per stage and in total (all sessions)."""
+  t_start = time.perf_counter()
+  seconds = metrics.setdefault("seconds", {})
+  before = seconds.get("total", 0.0)
+  done = metrics.setdefault("stages_done", [])
+  load = metrics.setdefault("load_average", {})
+  load.setdefault("start", round(os.getloadavg()[0], 2))
+  active = [s for s in stages if s.available(ctx)]
+  metrics["finished"] = False
+  for stage in active:
+    if stage.name in done and stage.name != "data":
+      continue
+    t0 = time.perf_counter()
+    metrics[stage.name] = stage.run(ctx)
+    if stage.name not in done:
+      seconds[stage.name] = round(time.perf_counter() - t0, 1)
+      done.append(stage.name)
+    load[stage.name] = round(os.getloadavg()[0], 2)
+    if stage.name in SCORERS:
+      write_plots(ctx.run_dir, metrics)
+    seconds["total"] = round(before + time.perf_counter() - t_start, 1)
+    run_lib.save_metrics(ctx.run_dir, metrics)
+  seconds["total"] = round(before + time.perf_counter() - t_start, 1)
+  metrics["finished"] = all(s.name in done for s in active)
+  run_lib.save_metrics(ctx.run_dir, metrics)
+  return metrics
+
+
+def summary(metrics: dict) -> str:
+  lines = [scorer.SUMMARY_HEADER + "   seconds"]
+  for name in SCORERS:
+    if name in metrics:
+      lines.append(scorer.summary_row(name, metrics[name], metrics["seconds"].get(name)))
+  if "policy" in metrics:
+    p = metrics["policy"]
+    lines.append("policy         " + "  ".join(f"{k} {p[k]:.3f}" for k in
+                                               ("top1", "top5", "chance_top5", "object_top1")
+                                               if isinstance(p.get(k), (int, float))))
+  s = metrics["seconds"]
+  lines.append("seconds: " + ", ".join(f"{k} {v}" for k, v in s.items()))
+  return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+  args = parse_args(argv)
+  try:
+    config = config_lib.preset(args.preset)
+    if args.seed is not None:
+      config = config_lib.with_seed(config, args.seed)
+    data_dir = args.data or os.path.join("data", args.preset)
+    run_dir = args.out or os.path.join("runs", args.preset)
+    if args.data is not None:
+      check_dataset(args.data, config)  # before anything is written
+    metrics = run_lib.open_run(run_dir, config_lib.to_dict(config), resume=args.resume)
+    metrics.update(preset=config.preset, config=config_lib.to_dict(config))
+    ctx = Context(config, data_dir, run_dir, make_data=args.data is None,
+                  progress=not args.no_progress)
+    metrics = run_stages(ctx, metrics)
+  except _ERRORS as e:
+    print(f"experiments.train: error: {e}", file=sys.stderr)
+    return 1
+  except KeyboardInterrupt:
+    print("experiments.train: interrupted; rerun the same command to resume",
+          file=sys.stderr)
+    return 130
+  print(summary(metrics))
+  print(f"run folder: {run_dir} (metrics.json, scorer_pr.png, scorer_by_t.png)")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

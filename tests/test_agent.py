@@ -1,0 +1,147 @@
+"""The closed loop with a toy scorer whose goal is known, and the failure rules."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tsjax import agent, lowlevel
+from tsjax.render import camera
+from tsjax.world import objects
+from tsjax.world.scene import PlacedObject, Scene
+
+
+def left_half_score(rgb, mask):
+  """Toy Ψ: the share of object pixels in the image's left half (table y > 0)."""
+  del rgb
+  w = mask.shape[-1]
+  m = mask.astype(jnp.float32)
+  return (m * (jnp.arange(w) < w // 2)).sum((-1, -2)) / jnp.maximum(m.sum((-1, -2)), 1.0)
+
+
+CFG = agent.AgentConfig(batch=2, simulations=32, candidates=8, max_objects=3, max_steps=8)
+
+
+def _two_object_scene(y0=-0.2, y1=-0.2):
+  """A mug and a book on the right half (table y < 0), both well inside the table."""
+  mug = objects.instances("mug")[0]
+  book = objects.instances("book")[0]
+  scene = Scene("coffee", (PlacedObject(mug, 0.15, y0, 30.0),
+                           PlacedObject(book, -0.1, y1, 70.0)))
+  assert agent.failures(scene) == ([], [], [])
+  return scene
+
+
+def test_toy_goal_reached_with_teleport():
+  eps = [agent.Episode("a", "coffee", _two_object_scene()),
+         agent.Episode("b", "coffee", _two_object_scene(-0.1, -0.25))]
+  planner = agent.make_planner("uniform_prior", left_half_score, None, CFG)
+  compiled = agent.compile_planner(planner, CFG, judge_fn=left_half_score)
+  agent.run_episodes(eps, compiled, CFG, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
+  for e in eps:
+    assert e.success and e.failure == "" and 1 <= e.steps <= CFG.max_steps
+    assert e.final_score >= CFG.xi and e.judge_success(CFG.xi)
+    assert all(o.y > 0.0 for o in e.scene.objects)  # everything moved to the left half
+    assert len(e.frames) == e.steps + 1 and e.frames[-1].action is None
+    assert e.frames[0].observed_score < 0.5  # the start is on the right
+    for f in e.frames[:-1]:  # Fig. 8: a prediction for every move, with its score
+      assert f.predicted.shape == CFG.size + (3,) and f.predicted.dtype == np.uint8
+      assert 0.0 <= f.predicted_score <= 1.0
+    rec = e.record("uniform_prior", CFG.xi)
+    assert rec["success"] and rec["steps"] == e.steps
+    assert [o["category"] for o in rec["final_objects"]] == ["mug", "book"]
+
+
+def test_failure_rules_flag_off_table_and_overlap():
+  scene = _two_object_scene()
+  mug, book = scene.objects
+  off = Scene("coffee", (PlacedObject(mug.instance, 0.29, -0.2, 0.0), book))
+  assert agent.failures(off).off == [0]
+  assert agent.failures(off, off_tolerance=0.05).off == []
+  inside = Scene("coffee", (PlacedObject(mug.instance, book.x, book.y, 0.0), book))
+  assert agent.failures(inside).overlapping == [(0, 1)] and agent.failures(inside).overlap
+  on_top = Scene("coffee", (PlacedObject(mug.instance, book.x, book.y, 0.0,
+                                         z=book.instance.height), book))
+  assert agent.failures(on_top).stacked == [0] and agent.failures(on_top).overlap
+
+
+def _step_once(action_fn):
+  """One executed move of a fresh episode: action_fn(PatchScene) -> (obj, row, col, bin)."""
+  e = agent.Episode("x", "coffee", _two_object_scene())
+  obs, ps = agent.observe(e.scene, CFG)
+  e.frames.append(agent.Frame(obs.rgb, 0.0, 0.0, None, None, float("nan")))
+  action = np.asarray(action_fn(ps), np.int32)
+  agent._execute(e, obs, action, np.zeros(CFG.size + (3,), np.float32), 0.0, CFG,
+                 lowlevel.TeleportExecutor())
+  return e
+
+
+def test_move_off_the_table_fails():
+  # Cell (0, 0) is the far left corner: its centre (0.32, 0.44) m is beyond the table.
+  assert camera.cell_to_table(0, 0, CFG.size, CFG.grid)[0] > 0.3
+  e = _step_once(lambda ps: (0, 0, 0, 0))
+  assert e.done and e.failure == "off_workspace" and e.steps == 1
+  assert not e.success and not e.judge_success(CFG.xi)
+
+
+def test_move_onto_another_object_fails():
+  e = _step_once(lambda ps: (0, *np.asarray(ps.poses[1])))  # the mug onto the book's cell
+  assert e.done and e.failure == "overlap" and e.collisions == 1
+  assert not e.success
+
+
+def test_no_valid_action_ends_the_episode():
+  e = _step_once(lambda ps: (-1, -1, -1, -1))
+  assert e.done and e.failure == "no_valid_action" and e.steps == 0
+
+
+def test_greedy_and_random_choose_valid_actions():
+  _, ps = agent.observe(_two_object_scene(), CFG)
+  scenes = agent.stack([ps, ps])
+  target = (1, 5, 4, 1)
+
+  def prior(scenes, poses):  # a policy that loves one action
+    logits = jnp.zeros((poses.shape[0], 3) + CFG.grid + (2,))
+    return logits.at[:, target[0], target[1], target[2], target[3]].set(10.0)
+
+  greedy = jax.jit(lambda s, p: agent.greedy_actions(p, s, s.poses, CFG.grid), static_argnums=1)
+  assert np.asarray(greedy(scenes, prior)).tolist() == [list(target)] * 2
+  no_policy = agent.make_planner("greedy_policy", left_half_score, None, CFG).prior_fn
+  first_valid = np.asarray(greedy(scenes, no_policy))  # unmasked zeros: masking is greedy's
+  rand = jax.jit(lambda k, s: agent.random_actions(k, s, s.poses, CFG.grid))
+  rand = np.asarray(rand(jax.random.PRNGKey(1), scenes))
+  valid = jax.jit(jax.vmap(lambda s, p: agent.dynamics.valid_actions(s, p, None, CFG.grid)))
+  valid = np.asarray(valid(scenes, scenes.poses))
+  for b in range(2):
+    assert valid[b][tuple(rand[b])] and valid[b][tuple(first_valid[b])]
+  flat = valid[0].reshape(-1)  # a uniform "policy": greedy takes the first valid action
+  assert np.ravel_multi_index(tuple(first_valid[0]), valid[0].shape) == np.argmax(flat)
+  with pytest.raises(agent.AgentError, match="unknown method"):
+    agent.make_planner("mcts", left_half_score, None, CFG)
+  assert "uniform prior" in agent.make_planner("tsmcts", left_half_score, None, CFG).notes
+
+
+def test_grouped_search_keeps_each_groups_parameters():
+  """A c × λ sweep's batch (settings=S) equals each group searched alone with its own
+  (c, λ) and its own key: the parameters stay with their rows."""
+  from tsjax import mcts
+  cfg = agent.AgentConfig(batch=2, simulations=8, candidates=4, max_objects=3)
+  _, ps = agent.observe(_two_object_scene(), cfg)
+  _, ps2 = agent.observe(_two_object_scene(-0.1, -0.25), cfg)
+  scenes = agent.stack([ps, ps2])
+  params = mcts.SearchParams(c=jnp.asarray([0.1, 5.0]), lam=jnp.asarray([0.0, 1.0]))
+  grouped = agent.make_planner("uniform_prior", left_half_score, None, cfg, params)
+  key = jax.random.PRNGKey(3)
+  actions, tree = agent.make_plan_fn(grouped, cfg, settings=2)(scenes, key)
+  assert tree.visits.shape[0] == 2
+  one = dataclasses.replace(cfg, batch=1)
+  s = 1  # the second group: its row, its parameters and its key
+  alone = agent.make_planner("uniform_prior", left_half_score, None, one,
+                             mcts.SearchParams(c=params.c[s], lam=params.lam[s]))
+  a, t = agent.make_plan_fn(alone, one)(agent.stack([ps2]), jax.random.split(key, 2)[s])
+  assert np.asarray(a)[0].tolist() == np.asarray(actions)[s].tolist()
+  np.testing.assert_allclose(np.asarray(t.child_value_sum[0]),
+                             np.asarray(tree.child_value_sum[s]), rtol=1e-5, atol=1e-6)
+  np.testing.assert_array_equal(np.asarray(t.child_visits[0]), np.asarray(tree.child_visits[s]))

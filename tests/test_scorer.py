@@ -1,0 +1,234 @@
+import dataclasses
+import math
+import os
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
+
+from tsjax import config as config_lib  # noqa: E402
+from tsjax import scorer  # noqa: E402
+from tsjax.nn import checkpoint  # noqa: E402
+
+# Every training test uses the tiny preset's shapes, so the train step compiles once.
+CFG = config_lib.tiny().scorer
+H, W = CFG.size
+
+
+def _frames(n=16, seed=0):
+  """Synthetic frames whose label is readable from the image: frame f has ψ = (f % 5) / 4
+  and one bright object square whose side grows with ψ, on a grey table."""
+  rng = np.random.default_rng(seed)
+  psi = (np.arange(n) % 5 / 4.0).astype(np.float32)
+  rgb = np.full((n, H, W, 3), 90, np.uint8)
+  seg = np.zeros((n, H, W), np.int8)
+  for f in range(n):
+    side = 6 + int(20 * psi[f])
+    r, c = rng.integers(0, H - side), rng.integers(0, W - side)
+    seg[f, r:r + side, c:c + side] = 1
+    rgb[f, r:r + side, c:c + side] = (220, 60, 40)
+  seg[:, 0, :] = -1  # a row that hits nothing
+  return rgb, seg, psi
+
+
+# ---------------------------------------------------------------------------- metrics
+
+
+def test_precision_recall_by_hand():
+  scores = np.array([0.90, 0.80, 0.95, 0.30, 0.86, 0.85])
+  positive = np.array([1, 1, 0, 0, 1, 0], bool)
+  # called tidy (>= 0.85): frames 0, 2, 4, 5; true positives 0 and 4.
+  p, r = scorer.precision_recall(scores, positive, 0.85)
+  assert p == pytest.approx(2 / 4) and r == pytest.approx(2 / 3)
+  p, r = scorer.precision_recall(scores, positive, 0.99)  # nothing called tidy
+  assert (p, r) == (1.0, 0.0)
+  p, r = scorer.precision_recall(scores, positive, 0.0)  # everything called tidy
+  assert p == pytest.approx(3 / 6) and r == 1.0
+
+
+def test_pr_curve_is_monotone_in_recall():
+  rng = np.random.default_rng(0)
+  positive = rng.random(200) < 0.2
+  scores = np.clip(positive * 0.5 + rng.random(200) * 0.6, 0, 1)
+  curve = scorer.pr_curve(scores, positive)
+  assert curve["xi"][0] == 0.0 and curve["xi"][-1] == 1.0 and len(curve["xi"]) == 101
+  assert np.all(np.diff(curve["recall"]) <= 0)
+  assert curve["recall"][0] == 1.0 and curve["precision"][0] == pytest.approx(positive.mean())
+
+
+def test_rankdata_averages_ties():
+  np.testing.assert_array_equal(scorer.rankdata([10, 20, 20, 30]), [1, 2.5, 2.5, 4])
+  np.testing.assert_array_equal(scorer.rankdata([3, 1, 3, 3]), [3, 1, 3, 3])
+
+
+def test_spearman_with_ties_by_hand():
+  # ranks x = 1..5, ranks y = [1.5, 1.5, 3.5, 3.5, 5]; centred: dx = [-2,-1,0,1,2],
+  # dy = [-1.5,-1.5,.5,.5,2]; sum dx*dy = 9, sum dx² = 10, sum dy² = 9 -> 9 / sqrt(90).
+  x, y = [1, 2, 3, 4, 5], [1, 1, 2, 2, 3]
+  assert scorer.spearman(x, y) == pytest.approx(9 / math.sqrt(90))
+  assert scorer.spearman(x, y[::-1]) == pytest.approx(-9 / math.sqrt(90))
+  assert scorer.spearman([1, 5, 2], [10, 50, 20]) == pytest.approx(1.0)  # monotone
+  assert math.isnan(scorer.spearman(x, [2] * 5))
+
+
+def test_evaluate_of_a_perfect_scorer():
+  psi = np.tile(np.arange(5) / 4.0, 10)
+  res = scorer.evaluate(psi, psi)
+  assert res["val_mse"] == 0.0
+  assert res["precision@0.85"] == 1.0 and res["recall@0.85"] == 1.0
+  assert res["spearman_t"] == pytest.approx(1.0)
+  assert res["mean_score_by_t"] == pytest.approx([0, 0.25, 0.5, 0.75, 1.0])
+  # The binary ablation's MSE is against its own labels (1 only at t = T).
+  binary = scorer.evaluate(psi, psi, binary=True)
+  assert binary["val_mse"] == pytest.approx(np.mean([0, .25**2, .5**2, .75**2, 0]))
+
+
+def test_targets_and_frame_index():
+  psi = np.array([0, 0.25, 0.5, 0.75, 1.0], np.float32)
+  np.testing.assert_array_equal(scorer.targets(psi, binary=True), [0, 0, 0, 0, 1])
+  np.testing.assert_array_equal(scorer.targets(psi, binary=False), psi)
+  np.testing.assert_array_equal(scorer.frame_index(psi, 5), [1, 2, 3, 4, 5])
+  assert scorer.mean_by_t([0.1, 0.3, 0.9], [1, 1, 3], 3) == pytest.approx([0.2, None, 0.9])
+
+
+# ------------------------------------------------------------------------------ input
+
+
+def test_object_mask_drops_table_and_nothing():
+  seg = np.array([[-1, 0, 1], [2, 0, 9]], np.int8)
+  np.testing.assert_array_equal(scorer.object_mask(seg), [[0, 0, 1], [1, 0, 1]])
+
+
+def test_prepare_removes_the_background():
+  rng = np.random.default_rng(0)
+  rgb = rng.integers(0, 256, (2, 6, 8, 3), dtype=np.uint8)
+  mask = rng.random((2, 6, 8)) < 0.5
+  x = np.asarray(scorer.prepare(rgb, mask))
+  mean, std = np.array(scorer.IMAGENET_MEAN), np.array(scorer.IMAGENET_STD)
+  np.testing.assert_allclose(x[~mask], np.broadcast_to(-mean / std, x[~mask].shape),
+                             rtol=1e-6)
+  np.testing.assert_allclose(x[mask], (rgb[mask] / 255.0 - mean) / std, rtol=1e-5, atol=1e-6)
+  # A float image in [0, 1] (e.g. a composite) gives the same input.
+  np.testing.assert_allclose(scorer.prepare(rgb / 255.0, mask), x, atol=1e-6)
+  with pytest.raises(ValueError, match="prepare"):
+    scorer.prepare(rgb, mask[0])
+
+
+def test_augment_only_shifts_and_scales():
+  rng = np.random.default_rng(1)
+  rgb = rng.random((3, 10, 12, 3)).astype(np.float32)
+  mask = rng.random((3, 10, 12)) < 0.5
+  key = jax.random.PRNGKey(3)
+  same, same_mask = scorer.augment(key, rgb, mask, scorer.Augment(0, 0.0, 0.0))
+  np.testing.assert_allclose(same, rgb)
+  np.testing.assert_array_equal(same_mask, mask)
+  moved, moved_mask = (np.asarray(a) for a in
+                       scorer.augment(key, rgb, mask, scorer.Augment(2, 0.0, 0.0)))
+  # The result is the input shifted by one (dr, dc) in [-2, 2]² (no flip), zeros coming in.
+  matches = []
+  for dr in range(-2, 3):
+    for dc in range(-2, 3):
+      pad = np.pad(rgb, ((0, 0), (2, 2), (2, 2), (0, 0)))
+      want = pad[:, 2 + dr:2 + dr + 10, 2 + dc:2 + dc + 12]
+      want_mask = np.pad(mask, ((0, 0), (2, 2), (2, 2)))[:, 2 + dr:2 + dr + 10,
+                                                        2 + dc:2 + dc + 12]
+      if np.array_equal(moved, want) and np.array_equal(moved_mask, want_mask):
+        matches.append((dr, dc))
+  assert len(matches) == 1
+  bright, _ = scorer.augment(key, rgb, mask, scorer.Augment(0, 0.1, 0.05))
+  ratio = np.asarray(bright) / np.maximum(rgb, 1e-6)
+  unclipped = np.asarray(bright) < 1.0
+  assert np.all((ratio[unclipped] > 0.85) & (ratio[unclipped] < 1.16))
+
+
+# --------------------------------------------------------------------------- training
+
+
+def test_loss_decreases_and_score_is_in_unit_interval(tmp_path):
+  rgb, seg, psi = _frames()
+  cfg = dataclasses.replace(CFG, epochs=8)
+  params, state, history = scorer.fit(cfg, rgb, seg, psi, str(tmp_path / "s.ckpt"),
+                                      progress=False)
+  assert len(history) == 8
+  assert history[-1] < 0.6 * history[0], history
+  s = scorer.predict(params, state, rgb, seg, batch=CFG.eval_batch)
+  assert s.shape == (16,) and np.all((s >= 0) & (s <= 1))
+  fn = scorer.make_score_fn(params, state)
+  np.testing.assert_allclose(fn(rgb[:4], seg[:4] > 0), s[:4], atol=1e-5)
+  p2, s2, cfg2 = scorer.load(str(tmp_path / "s.ckpt"))
+  assert cfg2 == cfg
+  np.testing.assert_array_equal(p2["head"]["w"], params["head"]["w"])
+
+
+class _Interrupt(Exception):
+  pass
+
+
+def _interrupt_after_first_epoch(epochs_done, _):
+  if epochs_done == 1:
+    raise _Interrupt
+
+
+def test_resume_after_an_interruption_gives_the_same_weights(tmp_path):
+  rgb, seg, psi = _frames()
+  cfg = dataclasses.replace(CFG, epochs=2)
+  full, _, hist_full = scorer.fit(cfg, rgb, seg, psi, str(tmp_path / "a.ckpt"), progress=False)
+  path = str(tmp_path / "b.ckpt")
+  with pytest.raises(_Interrupt):
+    scorer.fit(cfg, rgb, seg, psi, path, progress=False, on_epoch=_interrupt_after_first_epoch)
+  assert checkpoint.load(path)[1]["epochs_done"] == 1
+  assert not scorer.is_finished(path, cfg)
+  resumed, _, hist = scorer.fit(cfg, rgb, seg, psi, path, progress=False)
+  assert scorer.is_finished(path, cfg)
+  assert hist == hist_full
+  for a, b in zip(jax.tree_util.tree_leaves(full), jax.tree_util.tree_leaves(resumed)):
+    np.testing.assert_array_equal(a, b)
+  # A checkpoint of another recipe is refused, not silently mixed.
+  with pytest.raises(checkpoint.CheckpointError, match="another"):
+    scorer.fit(dataclasses.replace(cfg, lr=0.5), rgb, seg, psi, path,
+               progress=False)
+
+
+def test_nan_loss_stops_at_its_step_and_keeps_the_last_good_checkpoint(tmp_path):
+  rgb, seg, psi = _frames()
+  cfg = dataclasses.replace(CFG, epochs=2)
+  path = str(tmp_path / "n.ckpt")
+  with pytest.raises(_Interrupt):
+    scorer.fit(cfg, rgb, seg, psi, path, progress=False, on_epoch=_interrupt_after_first_epoch)
+  good, _ = checkpoint.load(path)
+  bad = psi.copy()
+  bad[5] = np.nan
+  # Epoch 2 (index 1) visits frames in this order, batch by batch; steps 0-1 were epoch 1.
+  order = np.random.default_rng((cfg.seed, 1)).permutation(len(psi))
+  step = 2 + int(np.flatnonzero(order == 5)[0]) // cfg.batch
+  with pytest.raises(scorer.TrainingDiverged, match=f"step {step} ") as e:
+    scorer.fit(cfg, rgb, seg, bad, path, progress=False)
+  assert e.value.step == step and "kept the checkpoint after epoch 1" in str(e.value)
+  kept, meta = checkpoint.load(path)
+  assert meta["epochs_done"] == 1
+  for a, b in zip(jax.tree_util.tree_leaves(good), jax.tree_util.tree_leaves(kept)):
+    np.testing.assert_array_equal(a, b)
+
+
+def test_fit_refuses_too_few_frames_and_wrong_size(tmp_path):
+  rgb, seg, psi = _frames(n=4)
+  with pytest.raises(ValueError, match="fewer than one batch"):
+    scorer.fit(CFG, rgb, seg, psi, str(tmp_path / "x.ckpt"), progress=False)
+  with pytest.raises(ValueError, match="config wants"):
+    scorer.fit(CFG, rgb[:, :32], seg[:, :32], psi, str(tmp_path / "x.ckpt"), progress=False)
+
+
+def test_plots_are_written(tmp_path):
+  psi = np.tile(np.arange(5) / 4.0, 8)
+  rng = np.random.default_rng(0)
+  results = {"scorer": scorer.evaluate(np.clip(psi + 0.1 * rng.standard_normal(40), 0, 1),
+                                       psi),
+             "judge": scorer.evaluate(psi, psi)}
+  scorer.plot_precision_recall(results, str(tmp_path / "pr.png"))
+  scorer.plot_score_by_t(results, str(tmp_path / "t.png"))
+  for name in ("pr.png", "t.png"):
+    with open(tmp_path / name, "rb") as f:
+      assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+  assert sorted(os.listdir(tmp_path)) == ["pr.png", "t.png"]  # no .tmp left

@@ -1,0 +1,155 @@
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from experiments import train  # sets jax_threefry_partitionable = False
+from tsjax import config as config_lib
+from tsjax import run as run_lib
+from tsjax import scorer
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCORER_STAGES = train.STAGES[:4]  # data, scorer, scorer_binary, judge (no policy here)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+  """The tiny preset's data + three scorers, run once through the stage driver."""
+  base = tmp_path_factory.mktemp("train")
+  data_dir, run_dir = str(base / "data"), str(base / "run")
+  cfg = config_lib.tiny()
+  metrics = run_lib.open_run(run_dir, config_lib.to_dict(cfg))
+  metrics.update(preset=cfg.preset, config=config_lib.to_dict(cfg))
+  ctx = train.Context(cfg, data_dir, run_dir, make_data=True, progress=False)
+  metrics = train.run_stages(ctx, metrics, SCORER_STAGES)
+  return data_dir, run_dir, metrics
+
+
+def _one_line_error(capsys, *needles):
+  err = capsys.readouterr().err.strip()
+  assert len(err.splitlines()) == 1, err
+  for needle in needles:
+    assert needle in err, err
+  return err
+
+
+def test_part_masks_are_disjoint_and_cover_the_training_split():
+  split = np.array([0, 0, 0, 1, 0, 1, 0, 0])
+  index = np.arange(8)
+  main = train.part_mask(split, index, "main", 2)
+  judge = train.part_mask(split, index, "judge", 2)
+  np.testing.assert_array_equal(main, [1, 0, 1, 0, 1, 0, 1, 0])
+  np.testing.assert_array_equal(judge, [0, 1, 0, 0, 0, 0, 0, 1])
+  np.testing.assert_array_equal(train.part_mask(split, index, "val", 2), split == 1)
+  third = train.part_mask(split, index, "judge", 3)
+  np.testing.assert_array_equal(np.flatnonzero(third), [2])  # 5 is val
+
+
+def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
+  data_dir, run_dir, metrics = tiny_run
+  assert metrics["finished"] and metrics["stages_done"] == ["data", "scorer", "scorer_binary",
+                                                            "judge"]
+  on_disk = run_lib.load_metrics(run_dir)
+  assert on_disk["preset"] == "tiny" and on_disk["config"] == config_lib.to_dict(
+      config_lib.tiny())
+  for name in train.SCORERS:
+    res = on_disk[name]
+    for key in ("val_mse", "precision@0.85", "recall@0.85", "spearman_t", "mean_score_by_t"):
+      assert key in res, (name, key)
+    assert len(res["mean_score_by_t"]) == 5 and 0.0 <= res["val_mse"] <= 1.0
+    assert os.path.exists(os.path.join(run_dir, f"{name}.ckpt"))
+    assert name in on_disk["seconds"]
+  assert on_disk["seconds"]["total"] >= sum(on_disk["seconds"][n] for n in train.SCORERS)
+  parts = on_disk["data"]["trajectories_by_part"]
+  assert parts["main"] > 0 and parts["judge"] > 0 and parts["val"] > 0
+  # The judge saw other trajectories than the main scorer, the binary scorer the same ones.
+  assert on_disk["judge"]["train_frames"] == 5 * parts["judge"]
+  assert on_disk["scorer_binary"]["train_frames"] == on_disk["scorer"]["train_frames"]
+  with open(os.path.join(run_dir, "config.json")) as f:
+    assert json.load(f) == config_lib.to_dict(config_lib.tiny())
+  for png in ("scorer_pr.png", "scorer_by_t.png"):
+    assert os.path.getsize(os.path.join(run_dir, png)) > 1000
+  _, _, cfg = scorer.load(os.path.join(run_dir, "scorer_binary.ckpt"))
+  assert cfg.binary and cfg == config_lib.tiny().binary()
+  assert not [f for f in os.listdir(run_dir) if f.endswith(".tmp")]
+
+
+def test_rerun_skips_finished_stages(tiny_run):
+  data_dir, run_dir, metrics = tiny_run
+  before = run_lib.load_metrics(run_dir)
+  ctx = train.Context(config_lib.tiny(), data_dir, run_dir, make_data=True, progress=False)
+  after = train.run_stages(ctx, dict(before), SCORER_STAGES)
+  for name in train.SCORERS:
+    assert after[name] == before[name] and after["seconds"][name] == before["seconds"][name]
+
+
+def test_cli_refuses_a_finished_run_and_another_config(tiny_run, capsys):
+  data_dir, run_dir, _ = tiny_run
+  args = ["--preset", "tiny", "--data", data_dir, "--out", run_dir, "--no-progress"]
+  assert train.main(args) == 1
+  _one_line_error(capsys, "finished run", "--resume")
+  assert train.main(args + ["--seed", "5"]) == 1
+  _one_line_error(capsys, "another config", "scorer.seed")
+
+
+def test_cli_refuses_bad_data_folders(tiny_run, tmp_path, capsys):
+  data_dir, _, _ = tiny_run
+  out = str(tmp_path / "run")
+  missing = str(tmp_path / "nope")
+  assert train.main(["--preset", "tiny", "--data", missing, "--out", out]) == 1
+  _one_line_error(capsys, "nope")
+  os.makedirs(tmp_path / "empty")
+  assert train.main(["--preset", "tiny", "--data", str(tmp_path / "empty"), "--out", out]) == 1
+  _one_line_error(capsys, "manifest.json")
+  with open(os.path.join(data_dir, "manifest.json")) as f:
+    manifest = json.load(f)
+  for name, change, needle in (("old", {"schema_version": 0}, "schema version"),
+                               ("big", {"image_size": [96, 128]}, "images are 96x128")):
+    fake = tmp_path / name
+    os.makedirs(fake)
+    with open(fake / "manifest.json", "w") as f:
+      json.dump({**manifest, **change}, f)
+    assert train.main(["--preset", "tiny", "--data", str(fake), "--out", out]) == 1
+    _one_line_error(capsys, needle)
+  assert not os.path.exists(out)  # nothing written for bad input
+
+
+def test_cli_exit_status_and_message_in_a_subprocess(tmp_path):
+  proc = subprocess.run([sys.executable, "-m", "experiments.train", "--preset", "tiny",
+                         "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "r")],
+                        cwd=ROOT, capture_output=True, text=True, timeout=120)
+  assert proc.returncode == 1
+  lines = proc.stderr.strip().splitlines()
+  assert len(lines) == 1 and "missing" in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_open_run_refuses_a_folder_that_is_not_a_run(tmp_path):
+  (tmp_path / "stuff.txt").write_text("x")
+  with pytest.raises(run_lib.RunError, match="not a run folder"):
+    run_lib.open_run(str(tmp_path), {"a": 1})
+
+
+def test_write_json_is_atomic_and_valid(tmp_path):
+  path = str(tmp_path / "m.json")
+  run_lib.write_json(path, {"x": float("nan"), "y": np.float32(0.5), "z": [1, float("inf")]})
+  assert run_lib.read_json(path) == {"x": None, "y": 0.5, "z": [1, None]}
+  assert os.listdir(tmp_path) == ["m.json"]
+
+
+@pytest.mark.slow
+def test_cli_tiny_end_to_end_with_every_stage(tmp_path):
+  """The whole CLI (including the policy stage when tsjax.iql exists) on the tiny preset."""
+  shutil.rmtree(tmp_path, ignore_errors=True)
+  os.makedirs(tmp_path)
+  proc = subprocess.run([sys.executable, "-m", "experiments.train", "--preset", "tiny",
+                         "--out", str(tmp_path / "run"), "--no-progress"],
+                        cwd=tmp_path, capture_output=True, text=True, timeout=900,
+                        env={**os.environ, "PYTHONPATH": ROOT})
+  assert proc.returncode == 0, proc.stderr[-2000:]
+  metrics = run_lib.load_metrics(str(tmp_path / "run"))
+  assert metrics["finished"] and "judge" in metrics
+  assert "scorer" in proc.stdout and "judge" in proc.stdout

@@ -1,0 +1,269 @@
+"""Typed, frozen experiment configs and the presets of ``python -m experiments.train``.
+
+A preset is a function that returns a new ``TrainConfig``; run-level knobs (seed, output
+folder) come from the command line and are applied with ``with_seed``. Configs go to and
+from JSON with ``to_dict`` / ``from_dict``; ``from_dict`` refuses unknown keys and wrong
+types with a one-line ``ConfigError`` that names the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import types
+import typing
+from typing import Any, Mapping
+
+SCHEDULES = ("constant", "warmup_cosine")
+RENDERERS = ("pybullet", "mujoco")
+PRESETS = ("quick", "paper", "tiny")
+
+
+class ConfigError(ValueError):
+  """A config value or a config file is not valid; the message names the key."""
+
+
+def _check(ok: bool, message: str) -> None:
+  if not ok:
+    raise ConfigError(message)
+
+
+def _check_size(size, where: str) -> None:
+  _check(isinstance(size, tuple) and len(size) == 2
+         and all(isinstance(v, int) and v >= 32 for v in size),
+         f"{where}: expected (H, W), two integers >= 32, got {size!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ScorerConfig:
+  """The tidiness discriminator Ψθ and how it is trained (paper §V-A, §VI-A).
+
+  The published recipe is a ResNet-18 (width 64), Adam at lr 1e-4, batch 16, 10 epochs on
+  360×480 images. ``binary`` selects the TSMCTS-binary ablation (label 1 only on the tidy
+  frame t = T, 0 otherwise) instead of ψ_t = (t - 1) / (T - 1).
+  """
+
+  width: int = 64  # ResNet-18 base width; stage widths are width * [1, 2, 4, 8]
+  size: tuple[int, int] = (360, 480)  # (H, W) input pixels, must equal the data's size
+  lr: float = 1e-4  # Adam learning rate (peak of the schedule)
+  schedule: str = "constant"  # "constant" or "warmup_cosine" (decays to 0 at the end)
+  warmup: float = 0.05  # warmup_cosine: fraction of all steps spent warming up
+  batch: int = 16
+  epochs: int = 10
+  binary: bool = False  # TSMCTS-binary labels instead of the regression target ψ_t
+  seed: int = 0  # initialisation, data order and augmentation
+  augment: bool = True  # layout-preserving jitter only: no flips (left/right matter)
+  translate_px: int = 2  # random shift of at most this many pixels, each axis
+  brightness: float = 0.1  # image multiplied by U(1 - b, 1 + b)
+  color: float = 0.05  # each channel multiplied by U(1 - c, 1 + c)
+  eval_batch: int = 64
+
+  def __post_init__(self):
+    _check(isinstance(self.width, int) and self.width > 0,
+           f"scorer.width: expected a positive integer, got {self.width!r}")
+    _check_size(self.size, "scorer.size")
+    _check(self.lr > 0, f"scorer.lr: expected > 0, got {self.lr!r}")
+    _check(self.schedule in SCHEDULES,
+           f"scorer.schedule: expected one of {SCHEDULES}, got {self.schedule!r}")
+    _check(0.0 <= self.warmup < 1.0, f"scorer.warmup: expected in [0, 1), got {self.warmup!r}")
+    _check(self.batch > 0, f"scorer.batch: expected > 0, got {self.batch!r}")
+    _check(self.epochs >= 0, f"scorer.epochs: expected >= 0, got {self.epochs!r}")
+    _check(self.translate_px >= 0,
+           f"scorer.translate_px: expected >= 0, got {self.translate_px!r}")
+    _check(0.0 <= self.brightness < 1.0 and 0.0 <= self.color < 1.0,
+           "scorer.brightness / scorer.color: expected in [0, 1)")
+    _check(self.eval_batch > 0, f"scorer.eval_batch: expected > 0, got {self.eval_batch!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+  """How ``tsjax.data.ttu.generate`` makes the dataset when the run has none."""
+
+  trajectories_per_env: int = 11250  # 4 environments -> 45k trajectories (the paper's scale)
+  env: str = "all"
+  renderer: str = "pybullet"
+  size: tuple[int, int] = (360, 480)
+  seed: int = 0
+  workers: int = 1
+
+  def __post_init__(self):
+    _check(self.trajectories_per_env > 0,
+           f"data.trajectories_per_env: expected > 0, got {self.trajectories_per_env!r}")
+    _check(self.renderer in RENDERERS,
+           f"data.renderer: expected one of {RENDERERS}, got {self.renderer!r}")
+    _check_size(self.size, "data.size")
+    _check(self.workers > 0, f"data.workers: expected > 0, got {self.workers!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  """Everything ``python -m experiments.train`` does, stage by stage.
+
+  Scorers: the main scorer and the binary ablation train on the same trajectories; the
+  independent judge trains on a disjoint part of the training split with another seed
+  (``scorer.seed + 1``): a training trajectory goes to the judge when
+  ``index % judge_every == judge_every - 1`` (``judge_every = 2``: halves by parity).
+  ``policy`` and ``evaluation`` are slots for ``tsjax.iql.IQLConfig`` and the closed-loop
+  evaluation's config (None: the stage's defaults).
+  """
+
+  preset: str = "paper"
+  data: DataConfig = DataConfig()
+  scorer: ScorerConfig = ScorerConfig()
+  judge_every: int = 2
+  policy: Any = None
+  evaluation: Any = None
+
+  def __post_init__(self):
+    _check(self.judge_every >= 2, f"judge_every: expected >= 2, got {self.judge_every!r}")
+    _check(self.data.size == self.scorer.size,
+           f"scorer.size {self.scorer.size} differs from data.size {self.data.size}")
+
+  def binary(self) -> ScorerConfig:
+    """The TSMCTS-binary ablation: the main scorer's recipe with binary labels."""
+    return dataclasses.replace(self.scorer, binary=True)
+
+  def judge(self) -> ScorerConfig:
+    """The independent judge: the main recipe with another seed (on disjoint data)."""
+    return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1)
+
+
+def with_seed(config: TrainConfig, seed: int) -> TrainConfig:
+  """The same config with the training seed replaced (the dataset's seed is kept)."""
+  return dataclasses.replace(config, scorer=dataclasses.replace(config.scorer, seed=seed))
+
+
+def quick() -> TrainConfig:
+  """This 2-core CPU: data + scorer + binary scorer + judge in <= 15 minutes.
+
+  Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap
+  (~10-15 trajectories/s with 2 workers) next to training (~35-55 images/s at width 16),
+  so the budget buys fresh data seen once rather than more epochs. Width 16 for one epoch
+  matched or beat width 8 for two at equal wall time (main scorer val MSE 0.046 vs 0.048,
+  binary 0.059 vs 0.067 on 9k frames, both at peak lr 2e-3). Warmup-cosine Adam beats the
+  paper's constant lr 1e-4 by far at this few steps (peak 1e-3: val MSE 0.055 vs 0.078
+  after the same 2 epochs on 3.7k frames).
+  """
+  size = (96, 128)
+  return TrainConfig(
+      preset="quick",
+      data=DataConfig(trajectories_per_env=700, size=size, seed=0, workers=2),
+      scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
+                          warmup=0.05, batch=32, epochs=1),
+      judge_every=3,
+  )
+
+
+def paper() -> TrainConfig:
+  """The published scale: 360×480, ResNet-18 (width 64), Adam 1e-4, batch 16, 10 epochs,
+  ~45k trajectories."""
+  size = (360, 480)
+  return TrainConfig(
+      preset="paper",
+      data=DataConfig(trajectories_per_env=11250, size=size, seed=0),
+      scorer=ScorerConfig(width=64, size=size, lr=1e-4, schedule="constant", batch=16,
+                          epochs=10),
+      judge_every=2,
+  )
+
+
+def tiny() -> TrainConfig:
+  """Tests and CI: a few trajectories, one epoch, width 8; well under a minute."""
+  size = (48, 64)
+  return TrainConfig(
+      preset="tiny",
+      data=DataConfig(trajectories_per_env=3, size=size, seed=0),
+      scorer=ScorerConfig(width=8, size=size, lr=1e-3, batch=8, epochs=1, eval_batch=16),
+      judge_every=2,
+  )
+
+
+def preset(name: str) -> TrainConfig:
+  """The preset config called ``name`` (one of ``PRESETS``)."""
+  makers = {"quick": quick, "paper": paper, "tiny": tiny}
+  if name not in makers:
+    raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+  return makers[name]()
+
+
+# --- JSON ------------------------------------------------------------------------------
+
+
+def to_dict(config) -> dict:
+  """A JSON-able dict of a config dataclass (tuples become lists)."""
+
+  def plain(v):
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+      return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, (tuple, list)):
+      return [plain(x) for x in v]
+    if isinstance(v, Mapping):
+      return {str(k): plain(x) for k, x in v.items()}
+    return v
+
+  return plain(config)
+
+
+def from_dict(d: Mapping, cls: type = TrainConfig):
+  """Rebuild a config of type ``cls`` from ``to_dict``'s output.
+
+  Raises:
+    ConfigError: on an unknown key or a value of the wrong type (the message names it).
+  """
+  return _build(cls, d, cls.__name__)
+
+
+def _policy_config_type():
+  """``tsjax.iql.IQLConfig`` once the policy module exists, else None."""
+  try:
+    return getattr(importlib.import_module("tsjax.iql"), "IQLConfig", None)
+  except ModuleNotFoundError:
+    return None
+
+
+def _build(cls, d, where: str):
+  if not isinstance(d, Mapping):
+    raise ConfigError(f"{where}: expected an object, got {type(d).__name__}")
+  names = [f.name for f in dataclasses.fields(cls)]
+  unknown = [k for k in d if k not in names]
+  if unknown:
+    raise ConfigError(f"{where}: unknown key {unknown[0]!r}")
+  hints = typing.get_type_hints(cls)
+  kwargs = {name: _coerce(hints[name], d[name], f"{where}.{name}") for name in names
+            if name in d}
+  if cls is TrainConfig and isinstance(kwargs.get("policy"), Mapping):
+    policy_cls = _policy_config_type()
+    if policy_cls is not None and dataclasses.is_dataclass(policy_cls):
+      kwargs["policy"] = _build(policy_cls, kwargs["policy"], f"{where}.policy")
+  return cls(**kwargs)
+
+
+def _coerce(hint, value, where: str):
+  if hint is Any:
+    return value
+  if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+    return _build(hint, value, where)
+  origin = typing.get_origin(hint)
+  if origin in (typing.Union, types.UnionType):
+    if value is None and type(None) in typing.get_args(hint):
+      return None
+    hint = next(a for a in typing.get_args(hint) if a is not type(None))
+    return _coerce(hint, value, where)
+  if origin is tuple:
+    if not isinstance(value, (list, tuple)):
+      raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
+    args = typing.get_args(hint)
+    if len(args) == 2 and args[1] is Ellipsis:
+      args = (args[0],) * len(value)
+    if len(args) != len(value):
+      raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+    return tuple(_coerce(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+  if hint is float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+      raise ConfigError(f"{where}: expected a number, got {value!r}")
+    return float(value)
+  if hint in (int, bool, str):
+    if type(value) is not hint:
+      raise ConfigError(f"{where}: expected {hint.__name__}, got {value!r}")
+    return value
+  return value

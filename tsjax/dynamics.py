@@ -1,0 +1,400 @@
+"""Patch-shift dynamics: planning states are object poses, images are pasted patches.
+
+Paper §V-C: instead of simulating, the next state's image is made by moving each object's
+image patch. A state is ``poses [N, 3]`` = (grid row, grid col, rotation bin) per object; its
+image is ``composite(scene, poses)``: every valid object's pre-rotated RGBA patch pasted,
+centred at its cell centre, over the object-free background with integer
+``lax.dynamic_update_slice`` pastes (no interpolation).
+
+An action ``[4] int32`` = (object, grid row, grid col, rotation bin) moves one object.
+It is valid when the object's footprint (patch alpha > 0.5) at the target lies inside the
+workspace (``camera.TABLE_X/TABLE_Y`` in pixels) and overlaps no other object's footprint.
+Because patches never change during a search, the pairwise footprint overlaps at every
+relative cell offset are computed once per scene (``footprints``); ``valid_actions`` for a
+state is then a table lookup of O(N² R Hg Wg), not an O(N R Hg Wg P²) correlation.
+
+Every function here takes ONE example; vmap at the edge. The two exceptions,
+``paint_batch`` and ``footprints_batch``, ARE that edge for batches on CPU, where a vmapped
+``dynamic_update_slice`` or strided convolution runs 2-10× slower than a loop over the
+examples (measured in ``experiments/benchmarks/search.py``). Grid shapes are static
+arguments (``grid=(Hg, Wg)``), image and patch sizes come from the array shapes.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tsjax.render import camera
+from tsjax.types import Array, PatchScene
+
+ALPHA_ON = 0.5  # a patch pixel belongs to the object's footprint above this alpha
+
+
+class Footprints(NamedTuple):
+  """What ``valid_actions`` needs of a scene, computed once per scene by ``footprints``."""
+
+  inside: Array  # [N, Hg, Wg, R] bool, footprint of (n, r) at cell (i, j) in the workspace
+  overlap: Array  # [N, R, N, R, Ur + 1, Uc + 1] bool, footprints of (n, r) and (m, s) overlap
+  #                 when n's patch sits at the (row, col) offset of index (u, v) from m's
+  #                 (see ``offset_index``); the last row and column (no overlap) are False.
+
+
+# --- static geometry (numpy, from shapes) -------------------------------------------------
+
+
+def cell_corners(size: tuple[int, int], grid: tuple[int, int], patch: int):
+  """Top-left pixel of a P×P patch centred at each cell centre.
+
+  Returns:
+    (tops [Hg] int32, lefts [Wg] int32): ``floor(centre - P/2 + 1/2)``, so the patch's centre
+    (continuous ``P/2``) lands within half a pixel of the cell centre.
+  """
+  hg, wg = grid
+  rows, _ = camera.cell_center_pixel(np.arange(hg), 0, size, grid)
+  _, cols = camera.cell_center_pixel(0, np.arange(wg), size, grid)
+  tops = np.floor(np.asarray(rows) - patch / 2.0 + 0.5).astype(np.int32)
+  lefts = np.floor(np.asarray(cols) - patch / 2.0 + 0.5).astype(np.int32)
+  return tops, lefts
+
+
+def _unique_offsets(corners: np.ndarray, patch: int):
+  """Relative patch offsets between any two cells of one axis that can overlap (|d| < P).
+
+  Returns:
+    (offsets [U] int32, index [G, G] int32) with ``index[i, k]`` the position of
+    ``corners[i] - corners[k]`` in ``offsets``, or U where |d| >= P (never overlap).
+  """
+  d = corners[:, None] - corners[None, :]
+  offsets = np.unique(d[np.abs(d) < patch]).astype(np.int32)
+  index = np.full(d.shape, offsets.size, np.int32)
+  near = np.abs(d) < patch
+  index[near] = np.searchsorted(offsets, d[near])
+  return offsets, index
+
+
+def offset_index(size, grid, patch):
+  """(row_offsets [Ur], row_index [Hg, Hg], col_offsets [Uc], col_index [Wg, Wg]); see
+  ``Footprints.overlap``."""
+  tops, lefts = cell_corners(size, grid, patch)
+  ro, ri = _unique_offsets(tops, patch)
+  co, ci = _unique_offsets(lefts, patch)
+  return ro, ri, co, ci
+
+
+def workspace_pixels(size: tuple[int, int], table_x=camera.TABLE_X, table_y=camera.TABLE_Y):
+  """Inclusive pixel bounds (row_lo, row_hi, col_lo, col_hi) whose centres lie on the table."""
+  r0, c0 = camera.table_to_pixel(table_x[1], table_y[1], size)  # far-left corner
+  r1, c1 = camera.table_to_pixel(table_x[0], table_y[0], size)  # near-right corner
+  row_lo, row_hi = int(np.ceil(r0 - 0.5)), int(np.floor(r1 - 0.5))
+  col_lo, col_hi = int(np.ceil(c0 - 0.5)), int(np.floor(c1 - 0.5))
+  return row_lo, row_hi, col_lo, col_hi
+
+
+def _shapes(scene: PatchScene):
+  if scene.background.ndim != 3 or scene.patches.ndim != 5:
+    raise ValueError(
+        "dynamics: expected ONE scene (background [H, W, 3], patches [N, R, P, P, 4]); got "
+        f"background {scene.background.shape}, patches {scene.patches.shape} — vmap for a batch")
+  h, w = scene.background.shape[:2]
+  n, r, p = scene.patches.shape[:3]
+  return (h, w), n, r, p
+
+
+# --- state transitions --------------------------------------------------------------------
+
+
+def apply(scene: PatchScene, poses: Array, action: Array) -> Array:
+  """The patch-shift transition (paper §V-C): object ``action[0]`` moves to cell
+  (``action[1]``, ``action[2]``) with rotation bin ``action[3]``.
+
+  Args:
+    scene: the PatchScene (unused: a move never changes the patches).
+    poses: [N, 3] int32.
+    action: [4] int32 (object, row, col, bin).
+
+  Returns:
+    [N, 3] int32 poses after the move.
+  """
+  del scene
+  action = jnp.asarray(action, jnp.int32)
+  return poses.at[action[0]].set(action[1:])
+
+
+class Layers(NamedTuple):
+  """A scene's patches in the form ``paint`` pastes them; made once per scene by ``layers``.
+
+  Pasting layer (n, r) over a canvas pixel x (RGB + coverage) is
+  ``x * (1 - weight) + value``: alpha compositing for RGB, a running max for coverage.
+  """
+
+  background: Array  # [H, W_, 4] float32, RGB of the object-free table and coverage 0
+  weight: Array  # [N, R, P, P, 4] float32 (a, a, a, 1[a > ALPHA_ON]), zero for invalid n
+  value: Array  # [N, R, P, P, 4] float32 weight * (rgb, 1), premultiplied
+
+
+def layers(scene: PatchScene) -> Layers:
+  """The scene's ``Layers`` (invalid objects get zero weight, so they are never drawn)."""
+  _shapes(scene)
+  a = scene.patches[..., 3:]
+  on = scene.valid.astype(a.dtype)[:, None, None, None, None]
+  weight = jnp.concatenate([a, a, a, (a > ALPHA_ON).astype(a.dtype)], -1) * on
+  value = weight * jnp.concatenate([scene.patches[..., :3], jnp.ones_like(a)], -1)
+  background = jnp.concatenate([scene.background, jnp.zeros_like(scene.background[..., :1])], -1)
+  return Layers(background, weight, value)
+
+
+def _pads(size, grid, patch):
+  """Canvas padding (top, bottom, left, right) that every cell's patch fits in."""
+  tops, lefts = cell_corners(size, grid, patch)
+  h, w = size
+  return (max(0, -int(tops.min())), max(0, int(tops.max()) + patch - h),
+          max(0, -int(lefts.min())), max(0, int(lefts.max()) + patch - w))
+
+
+def _paint(background: Array, weight: Array, value: Array, poses: Array, show: Array | None,
+           grid: tuple[int, int], b=None) -> tuple[Array, Array]:
+  """Paste every object's layer in object order; ``b`` indexes a batch of layers (the
+  CPU path of ``paint_batch``), ``None`` means unbatched arrays."""
+  if b is not None:
+    background = jax.lax.dynamic_index_in_dim(background, b, keepdims=False)
+  h, w = background.shape[:2]
+  n, _, p = weight.shape[-5:-2]
+  tops, lefts = cell_corners((h, w), grid, p)
+  pt, pb, pl, pr = _pads((h, w), grid, p)
+  canvas = jnp.pad(background, ((pt, pb), (pl, pr), (0, 0)))
+  t = jnp.asarray(tops)[poses[:, 0]] + pt
+  l = jnp.asarray(lefts)[poses[:, 1]] + pl
+  for k in range(n):
+    if b is None:
+      wk = jax.lax.dynamic_index_in_dim(weight[k], poses[k, 2], keepdims=False)
+      vk = jax.lax.dynamic_index_in_dim(value[k], poses[k, 2], keepdims=False)
+    else:
+      start = (b, k, poses[k, 2], 0, 0, 0)
+      wk = jax.lax.dynamic_slice(weight, start, (1, 1, 1, p, p, 4))[0, 0, 0]
+      vk = jax.lax.dynamic_slice(value, start, (1, 1, 1, p, p, 4))[0, 0, 0]
+    if show is not None:
+      wk, vk = wk * show[k], vk * show[k]
+    region = jax.lax.dynamic_slice(canvas, (t[k], l[k], 0), (p, p, 4))
+    canvas = jax.lax.dynamic_update_slice(canvas, region * (1.0 - wk) + vk, (t[k], l[k], 0))
+  out = canvas[pt:pt + h, pl:pl + w]
+  return out[..., :3], out[..., 3] > 0.5
+
+
+def paint(lay: Layers, poses: Array, visible: Array | None = None,
+          grid: tuple[int, int] = camera.DEFAULT_GRID) -> tuple[Array, Array]:
+  """``composite`` from precomputed ``Layers`` (one state); see ``composite``."""
+  show = None if visible is None else visible.astype(lay.weight.dtype)
+  return _paint(lay.background, lay.weight, lay.value, poses, show, grid)
+
+
+def paint_batch(lay: Layers, poses: Array, grid: tuple[int, int] = camera.DEFAULT_GRID,
+                use_map: bool | None = None, visible: Array | None = None
+                ) -> tuple[Array, Array]:
+  """Images of S states of each of B scenes: lay [B, ...], poses [B, S, N, 3] (and
+  optionally visible [B, S, N] bool) -> (rgb [B, S, H, W_, 3], mask [B, S, H, W_]).
+
+  On CPU the states are painted one after another (a ``fori_loop`` writing into the
+  preallocated outputs), so every paste is an in-place ``dynamic_update_slice``; a vmap
+  turns the pastes into scatters, 3-10× slower there. Elsewhere (``use_map=False``) it is a
+  plain double vmap.
+  """
+  if use_map is None:
+    use_map = jax.default_backend() == "cpu"
+  bsz, s = poses.shape[:2]
+  if not use_map:
+    if visible is None:
+      visible = jnp.ones(poses.shape[:3], bool)
+    one = lambda l, q, v: paint(l, q, v, grid=grid)
+    return jax.vmap(jax.vmap(one, (None, 0, 0)))(lay, poses, visible)
+  flat = poses.reshape((bsz * s,) + poses.shape[2:])
+  show = None if visible is None else visible.reshape(bsz * s, -1).astype(lay.weight.dtype)
+  h, w = lay.background.shape[1:3]
+  rgb0 = jnp.zeros((bsz * s, h, w, 3), lay.background.dtype)
+  mask0 = jnp.zeros((bsz * s, h, w), bool)
+
+  def body(i, out):
+    rgb, mask = _paint(lay.background, lay.weight, lay.value, flat[i],
+                       None if show is None else show[i], grid, b=i // s)
+    return out[0].at[i].set(rgb), out[1].at[i].set(mask)
+
+  rgb, mask = jax.lax.fori_loop(0, bsz * s, body, (rgb0, mask0))
+  return rgb.reshape((bsz, s) + rgb.shape[1:]), mask.reshape((bsz, s) + mask.shape[1:])
+
+
+def composite(scene: PatchScene, poses: Array, visible: Array | None = None,
+              grid: tuple[int, int] = camera.DEFAULT_GRID) -> tuple[Array, Array]:
+  """The image of a planning state (paper §V-C, Fig. 4): patches pasted at cell centres.
+
+  Each valid (and visible) object's RGBA patch for its rotation bin is alpha-composited,
+  in object order, over the background with its top-left at ``cell_corners``; integer
+  ``dynamic_update_slice`` pastes on a padded canvas, no interpolation.
+
+  Args:
+    scene: one PatchScene.
+    poses: [N, 3] int32 (row, col, bin).
+    visible: optional [N] bool; hidden objects are left out (as are invalid ones).
+    grid: (Hg, Wg), static.
+
+  Returns:
+    (rgb [H, W_, 3] float32 in [0, 1], mask [H, W_] bool union of the pasted footprints).
+  """
+  return paint(layers(scene), poses, visible, grid)
+
+
+def occupancy(scene: PatchScene, poses: Array, visible: Array | None = None,
+              grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+  """[H, W_] bool: pixels covered by a valid (visible) object's footprint."""
+  (h, w), n, _, p = _shapes(scene)
+  tops, lefts = cell_corners((h, w), grid, p)
+  show = scene.valid if visible is None else scene.valid & visible
+  occ = jnp.zeros((h + 2 * p, w + 2 * p), bool)
+  feet = scene.patches[jnp.arange(n), poses[:, 2], ..., 3] > ALPHA_ON  # [N, P, P]
+  t = jnp.asarray(tops)[poses[:, 0]] + p
+  l = jnp.asarray(lefts)[poses[:, 1]] + p
+  for k in range(n):
+    region = jax.lax.dynamic_slice(occ, (t[k], l[k]), (p, p))
+    occ = jax.lax.dynamic_update_slice(occ, region | (feet[k] & show[k]), (t[k], l[k]))
+  return occ[p:p + h, p:p + w]
+
+
+# --- validity -----------------------------------------------------------------------------
+
+
+def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
+               table_x=camera.TABLE_X, table_y=camera.TABLE_Y) -> Footprints:
+  """Per-scene tables for ``valid_actions``: workspace containment and pairwise overlaps.
+
+  ``overlap[n, r, m, s, u, v]`` is whether footprint (n, r) placed at the (row, col) offset
+  ``(row_offsets[u], col_offsets[v])`` pixels from footprint (m, s) shares a pixel with it:
+  ``sum_ab F_nr[a, b] F_ms[a + du, b + dv] > 0``: with integer cell sizes one strided
+  correlation of the footprints with each other, else one [NR, P²] × [P², NR] product per
+  offset.
+
+  Args:
+    scene: one PatchScene.
+    grid: (Hg, Wg), static.
+    table_x, table_y: the workspace, metres (static).
+
+  Returns:
+    Footprints.
+  """
+  (h, w), n, r, p = _shapes(scene)
+  tops, lefts = cell_corners((h, w), grid, p)
+  row_lo, row_hi, col_lo, col_hi = workspace_pixels((h, w), table_x, table_y)
+  feet = scene.patches[..., 3] > ALPHA_ON  # [N, R, P, P]
+
+  # Containment: the footprint's bounding box at each cell lies within the table's pixels.
+  rows_on = feet.any(-1)  # [N, R, P]
+  cols_on = feet.any(-2)
+  idx = jnp.arange(p)
+  big = p + 1
+  rmin = jnp.min(jnp.where(rows_on, idx, big), -1)
+  rmax = jnp.max(jnp.where(rows_on, idx, -big), -1)
+  cmin = jnp.min(jnp.where(cols_on, idx, big), -1)
+  cmax = jnp.max(jnp.where(cols_on, idx, -big), -1)
+  t = jnp.asarray(tops)[:, None, None]  # [Hg, 1, 1]
+  row_ok = (t + rmin[None] >= row_lo) & (t + rmax[None] <= row_hi)  # [Hg, N, R]
+  l = jnp.asarray(lefts)[:, None, None]
+  col_ok = (l + cmin[None] >= col_lo) & (l + cmax[None] <= col_hi)  # [Wg, N, R]
+  inside = row_ok.transpose(1, 0, 2)[:, :, None, :] & col_ok.transpose(1, 0, 2)[:, None, :, :]
+
+  # Pairwise overlaps at every relative offset two cells can have.
+  ro, _, co, _ = offset_index((h, w), grid, p)
+  f = feet.reshape(n * r, p, p).astype(jnp.float32)
+  if _is_progression(ro) and _is_progression(co):
+    pairs = _overlaps_strided(f, ro, co)
+  else:
+    pairs = _overlaps_listed(f, ro, co)
+  pairs = pairs.reshape(n, r, n, r, ro.size, co.size)
+  overlap = jnp.pad(pairs, ((0, 0),) * 4 + ((0, 1), (0, 1)))
+  return Footprints(inside=inside, overlap=overlap)
+
+
+def _is_progression(offsets: np.ndarray) -> bool:
+  return offsets.size < 3 or bool(np.all(np.diff(offsets) == offsets[1] - offsets[0]))
+
+
+def _overlaps_strided(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
+  """[NR, NR, Ur, Uc] overlaps when the offsets are arithmetic progressions (integer cell
+  sizes): a strided correlation, out[x, y, u, v] = sum_ab f_x[a, b] f_y[a + du, b + dv],
+  which XLA runs as one well-shaped matrix product (im2col). Offsets are symmetric, and
+  overlap(x, y, d) = overlap(y, x, -d), so only the rows du >= 0 are computed."""
+  step_r = int(ro[1] - ro[0]) if ro.size > 1 else 1
+  step_c = int(co[1] - co[0]) if co.size > 1 else 1
+  mid = ro.size // 2  # ro[mid] == 0
+  lhs = jnp.pad(f, ((0, 0), (0, int(ro[-1])), (-int(co[0]), int(co[-1]))))[..., None]
+  rhs = f.transpose(1, 2, 0)[:, :, None, :]  # [P, P, 1, NR (x)]
+  out = jax.lax.conv_general_dilated(lhs, rhs, (step_r, step_c), "VALID",
+                                     dimension_numbers=("NHWC", "HWIO", "NHWC"))
+  upper = out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur - mid, Uc]: du >= 0
+  lower = jnp.flip(upper[:, :, 1:], (2, 3)).transpose(1, 0, 2, 3)  # du < 0, from (y, x, -d)
+  return jnp.concatenate([lower, upper], 2)
+
+
+def _overlaps_listed(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
+  """[NR, NR, Ur, Uc] overlaps for arbitrary offset lists: one [NR, P²] × [P², NR] product
+  per offset."""
+  nr, p = f.shape[:2]
+  fpad = jnp.pad(f, ((0, 0), (p, p), (p, p)))
+  du = jnp.asarray(np.repeat(ro, co.size))
+  dv = jnp.asarray(np.tile(co, ro.size))
+  flat = f.reshape(nr, p * p)
+
+  def one_offset(d):
+    shifted = jax.lax.dynamic_slice(fpad, (0, p + d[0], p + d[1]), (nr, p, p))
+    return flat @ shifted.reshape(nr, p * p).T > 0.5  # [NR (x), NR (y)]
+
+  pairs = jax.lax.map(one_offset, jnp.stack([du, dv], -1))  # [Ur·Uc, NR, NR]
+  return pairs.reshape(ro.size, co.size, nr, nr).transpose(2, 3, 0, 1)
+
+
+def footprints_batch(scenes: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
+                     use_map: bool | None = None) -> Footprints:
+  """``footprints`` of a batch of scenes [B, ...]. On CPU one scene after another
+  (``lax.map``): a vmapped strided correlation becomes a grouped convolution, much slower
+  there."""
+  if use_map is None:
+    use_map = jax.default_backend() == "cpu"
+  one = lambda s: footprints(s, grid)
+  return jax.lax.map(one, scenes) if use_map else jax.vmap(one)(scenes)
+
+
+def collisions(scene: PatchScene, poses: Array, fp: Footprints,
+               grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+  """[N, Hg, Wg, R] bool: moving object n to (i, j, r) overlaps another valid object's
+  footprint where it stands in ``poses``."""
+  (h, w), n, _, p = _shapes(scene)
+  _, ri, _, ci = offset_index((h, w), grid, p)
+  m = jnp.arange(n)
+  per_m = fp.overlap[:, :, m, poses[:, 2]]  # [N, R, N(m), Ur + 1, Uc + 1]
+  u = jnp.asarray(ri)[:, poses[:, 0]]  # [Hg, N(m)]
+  v = jnp.asarray(ci)[:, poses[:, 1]]  # [Wg, N(m)]
+  hit = per_m[:, :, m[None, None, :], u[:, None, :], v[None, :, :]]  # [N, R, Hg, Wg, N(m)]
+  others = scene.valid[None, :] & (m[:, None] != m[None, :])  # [N, N(m)]
+  hit = jnp.any(hit & others[:, None, None, None, :], -1)  # [N, R, Hg, Wg]
+  return hit.transpose(0, 2, 3, 1)
+
+
+def in_workspace(scene: PatchScene, fp: Footprints) -> Array:
+  """[N, Hg, Wg, R] bool: a valid object whose footprint at the target is on the table."""
+  return fp.inside & scene.valid[:, None, None, None]
+
+
+def valid_actions(scene: PatchScene, poses: Array, fp: Footprints | None = None,
+                  grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+  """[N, Hg, Wg, R] bool: actions whose footprint is inside the workspace and overlaps no
+  other object (DESIGN "State, actions and the tree"). A state with none is terminal.
+
+  Args:
+    scene: one PatchScene.
+    poses: [N, 3] int32 state.
+    fp: ``footprints(scene, grid)`` if already computed (the search computes it once).
+    grid: (Hg, Wg), static.
+  """
+  if fp is None:
+    fp = footprints(scene, grid)
+  return in_workspace(scene, fp) & ~collisions(scene, poses, fp, grid)

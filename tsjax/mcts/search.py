@@ -1,0 +1,383 @@
+"""Batched TSMCTS (paper §V-C): B trees searched at once, W leaves per tree per step.
+
+One simulation step, for all B trees together:
+  1. Selection (``selection.select``, vmapped over trees, W times in turn): each descent
+     counts a visit on its path at once (a virtual loss: the value arrives later), so the
+     W descents of a tree spread out; a descent that ends on an unexpanded edge makes node
+     ``1 + step · W + w`` with the patch-shift dynamics.
+  2. Evaluation of the B·W leaves in single network calls: Ψθ of the leaf image, and z = 1
+     iff a ``rollout_steps`` rollout of ``rollout_fn`` ends with Ψθ >= ξ; the leaf value is
+     (1 - λ)·Ψθ + λ·z (Eq. 7). New nodes draw C candidate actions without replacement from
+     the prior's softmax over their valid actions (Gumbel top-k).
+  3. Backup: the value is added to Q(s, a) of every edge on each path.
+K simulations are K / W such steps in a ``lax.fori_loop``. The move played is the root's
+most visited candidate (or, as an option, the one of best mean value).
+
+``c`` and ``λ`` are traced (``SearchParams``), so a sweep over them is one vmapped call;
+every shape is fixed by the static ``SearchConfig``. Nothing here is jitted: jit ``search``
+with the config and the three functions bound (e.g. ``functools.partial``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from tsjax import dynamics
+from tsjax.mcts import selection, tree as tree_lib
+from tsjax.mcts.tree import NO_ACTION, Tree
+from tsjax.render import camera
+from tsjax.types import ROOT, Array, PatchScene
+
+ScoreFn = Callable[[Array, Array], Array]  # (rgb [B,H,W_,3] in [0,1], mask [B,H,W_]) -> [B]
+PolicyFn = Callable[[PatchScene, Array], Array]  # (scenes [B], poses [B,N,3]) -> [B,N,Hg,Wg,R]
+
+FINAL_MOVES = ("visits", "value")
+LEAF_VALUES = ("mixed", "score", "binary")
+
+
+class SearchConfigError(ValueError):
+  """A SearchConfig that cannot run (names the offending field)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+  """Static search settings (they fix shapes or control flow).
+
+  Attributes:
+    num_simulations: K simulations per tree; the tree has M = K + 1 nodes.
+    num_candidates: C candidate actions drawn per node.
+    leaves_per_step: W leaves per tree per step (K must be a multiple of W).
+    rollout_steps: T_rollout moves of ``rollout_fn`` before z is read (0: z from the leaf).
+    max_depth: nodes at this depth are not expanded further.
+    xi: the tidiness threshold ξ of z (and of ``leaf_value="binary"``).
+    final_move: "visits" (the paper: most visited root candidate) or "value" (best mean
+      value, the published code's choice).
+    leaf_value: "mixed" ((1 - λ)Ψ + λz, Eq. 7), "score" (Ψ alone, the published code's
+      no-rollout reward) or "binary" (1 iff Ψ >= ξ).
+    terminal_on_collision: the published code's rule: overlapping moves stay candidates and
+      lead to a terminal node of value 0 (otherwise they are masked out like moves off the
+      table).
+    deterministic: no sampling: candidates are the top-C logits (lowest index first among
+      equals) and rollouts take the first best action. For tests against ``reference``.
+    grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
+  """
+
+  num_simulations: int = 64
+  num_candidates: int = 16
+  leaves_per_step: int = 1
+  rollout_steps: int = 2
+  max_depth: int = 7
+  xi: float = 0.85
+  final_move: str = "visits"
+  leaf_value: str = "mixed"
+  terminal_on_collision: bool = False
+  deterministic: bool = False
+  grid: tuple[int, int] = camera.DEFAULT_GRID
+
+
+class SearchParams(NamedTuple):
+  """Traced search parameters (vmap over them for a sweep)."""
+
+  c: Array | float = 1.0  # UCT exploration constant (Eq. 6)
+  lam: Array | float = 0.3  # λ, weight of the rollout outcome z in the leaf value (Eq. 7)
+
+
+class SearchOutput(NamedTuple):
+  action: Array  # [B, 4] int32 move to play (object, row, col, bin); NO_ACTION if terminal
+  visits: Array  # [B, C] int32 visits of the root's candidates
+  tree: Tree  # the searched trees
+
+
+class _Candidates(NamedTuple):
+  action: Array  # [C, 4] int32
+  valid: Array  # [C] bool
+  collision: Array  # [C] bool
+  terminal: Array  # [] bool
+
+
+def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
+  """Raise SearchConfigError naming the first unusable field."""
+  c = config
+  if c.num_simulations < 1:
+    raise SearchConfigError(f"num_simulations must be >= 1, got {c.num_simulations}")
+  if c.leaves_per_step < 1 or c.num_simulations % c.leaves_per_step:
+    raise SearchConfigError(f"leaves_per_step={c.leaves_per_step} must divide "
+                            f"num_simulations={c.num_simulations}")
+  if c.num_candidates < 1 or (num_actions is not None and c.num_candidates > num_actions):
+    raise SearchConfigError(f"num_candidates={c.num_candidates} must be in [1, {num_actions}] "
+                            "(objects × grid cells × rotation bins)")
+  if c.max_depth < 1:
+    raise SearchConfigError(f"max_depth must be >= 1, got {c.max_depth}")
+  if c.rollout_steps < 0:
+    raise SearchConfigError(f"rollout_steps must be >= 0, got {c.rollout_steps}")
+  if c.final_move not in FINAL_MOVES:
+    raise SearchConfigError(f"final_move={c.final_move!r} is not one of {FINAL_MOVES}")
+  if c.leaf_value not in LEAF_VALUES:
+    raise SearchConfigError(f"leaf_value={c.leaf_value!r} is not one of {LEAF_VALUES}")
+
+
+# --- single-example pieces -----------------------------------------------------------------
+
+
+def decode_action(index: Array, shape: tuple[int, int, int, int]) -> Array:
+  """Flat index into logits [N, Hg, Wg, R] -> action [..., 4] (object, row, col, bin)."""
+  return jnp.stack(jnp.unravel_index(index, shape), -1).astype(jnp.int32)
+
+
+def action_masks(scene: PatchScene, fp: dynamics.Footprints, poses: Array,
+                 grid: tuple[int, int]) -> tuple[Array, Array]:
+  """(valid, in_workspace), both [N, Hg, Wg, R] bool, of one state."""
+  ws = dynamics.in_workspace(scene, fp)
+  return ws & ~dynamics.collisions(scene, poses, fp, grid), ws
+
+
+def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
+                    config: SearchConfig) -> _Candidates:
+  """C actions without replacement from softmax(logits) over the allowed actions, in
+  order of their Gumbel-perturbed logits (Gumbel top-k); one node.
+
+  Args:
+    key: consumed.
+    logits: [N, Hg, Wg, R] prior logits.
+    valid: [N, Hg, Wg, R] collision-free actions inside the workspace.
+    workspace: [N, Hg, Wg, R] actions inside the workspace (used as the allowed set with
+      ``terminal_on_collision``).
+  """
+  allowed = workspace if config.terminal_on_collision else valid
+  masked = jnp.where(allowed, logits, -jnp.inf).reshape(-1)
+  if not config.deterministic:
+    masked = masked + jax.random.gumbel(key, masked.shape)
+  top, index = jax.lax.top_k(masked, config.num_candidates)
+  ok = top > -jnp.inf
+  action = jnp.where(ok[:, None], decode_action(index, logits.shape), NO_ACTION)
+  collision = ok & ~valid.reshape(-1)[index]
+  return _Candidates(action, ok, collision, ~jnp.any(allowed))
+
+
+def sample_action(key: Array, logits: Array, valid: Array,
+                  deterministic: bool) -> tuple[Array, Array]:
+  """One action from softmax(logits) over ``valid`` [N, Hg, Wg, R] (its argmax if
+  deterministic); returns (action [4], any valid [])."""
+  masked = jnp.where(valid, logits, -jnp.inf).reshape(-1)
+  if not deterministic:
+    masked = masked + jax.random.gumbel(key, masked.shape)
+  return decode_action(jnp.argmax(masked), logits.shape), jnp.any(valid)
+
+
+def leaf_value(psi: Array, z: Array, lam: Array, config: SearchConfig) -> Array:
+  """The value backed up for a leaf (Eq. 7 and the published variants)."""
+  if config.leaf_value == "score":
+    return psi
+  if config.leaf_value == "binary":
+    return (psi >= config.xi).astype(jnp.float32)
+  return (1.0 - lam) * psi + lam * z
+
+
+def _select_leaves(tree: Tree, step: Array, c: Array, config: SearchConfig):
+  """W descents of one tree, each counted at once (virtual loss); makes the new nodes.
+
+  Returns:
+    (tree, Selection with [W] fields, leaf [W] int32 the node whose value is wanted).
+  """
+  w_total = config.leaves_per_step
+
+  def one(tree, w):
+    sel = selection.select(tree, c, config.max_depth)
+    new = (1 + step * w_total + w).astype(jnp.int32)
+    action = tree.child_action[sel.node, sel.candidate]
+    poses = dynamics.apply(None, tree.poses[sel.node], action)
+    tree = tree_lib.add_node(tree, new, sel.node, sel.candidate, poses, sel.fresh)
+    leaf = jnp.where(sel.fresh, new, sel.node)
+    tree = tree_lib.add_visits(tree, sel.path_nodes, sel.path_candidates, leaf)
+    return tree, (sel, leaf)
+
+  tree, (sel, leaf) = jax.lax.scan(one, tree, jnp.arange(w_total))
+  return tree, sel, leaf
+
+
+def _finish(tree: Tree, sel: selection.Selection, leaf: Array, cands: _Candidates,
+            fresh_value: Array, config: SearchConfig) -> Tree:
+  """Store the W new nodes of one tree and back their values up.
+
+  A descent that ended on an evaluated node (terminal or at max depth) backs up that
+  node's stored value; one that ended on a node made earlier in this step backs up its
+  own evaluation of the same state.
+  """
+  collided = sel.fresh & tree.child_collision[sel.node, sel.candidate]
+  value = jnp.where(sel.fresh | ~tree.expanded[leaf], fresh_value, tree.value[leaf])
+  value = jnp.where(collided, 0.0, value)
+  deep = tree.depth[leaf] >= config.max_depth
+  valid = cands.valid & ~deep[:, None]
+  tree = tree_lib.set_candidates(tree, leaf, cands.action, valid, cands.collision,
+                                 cands.terminal | collided, value, sel.fresh)
+  return tree_lib.add_value(tree, sel.path_nodes, sel.path_candidates, value[:, None])
+
+
+# --- the batched search --------------------------------------------------------------------
+
+
+def _repeat(scenes: PatchScene, w: int) -> PatchScene:
+  return scenes if w == 1 else jax.tree.map(lambda x: jnp.repeat(x, w, axis=0), scenes)
+
+
+def _flat(x: Array) -> Array:
+  return x.reshape((-1,) + x.shape[2:])
+
+
+def _score(score_fn: ScoreFn, lay: dynamics.Layers, poses: Array, grid) -> Array:
+  """Ψθ of poses [B, W, N, 3] -> [B, W] in one network call of B·W images."""
+  b, w = poses.shape[:2]
+  rgb, mask = dynamics.paint_batch(lay, poses, grid)
+  psi = score_fn(_flat(rgb), _flat(mask))
+  if psi.shape != (b * w,):
+    raise SearchConfigError(f"score_fn returned shape {psi.shape}, expected ({b * w},)")
+  return psi.astype(jnp.float32).reshape(b, w)
+
+
+def _policy(fn: PolicyFn, scenes: PatchScene, poses: Array, shape) -> Array:
+  """Logits of poses [B, W, N, 3] -> [B, W, N, Hg, Wg, R] in one call of B·W states."""
+  b, w = poses.shape[:2]
+  logits = fn(_repeat(scenes, w), _flat(poses))
+  if logits.shape != (b * w,) + tuple(shape):
+    raise SearchConfigError(f"policy returned logits of shape {logits.shape}, expected "
+                            f"{(b * w,) + tuple(shape)} (check SearchConfig.grid)")
+  return logits.astype(jnp.float32).reshape((b, w) + tuple(shape))
+
+
+def _rollout(keys, scenes, fp, poses, valid, rollout_fn, config):
+  """The end states [B, W, N, 3] of ``rollout_steps`` moves of ``rollout_fn`` from
+  ``poses`` [B, W, N, 3]; a state without a valid action stays where it is."""
+  grid = config.grid
+  shape = valid.shape[2:]
+  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid)[0], (None, None, 0)))
+  sample = jax.vmap(jax.vmap(lambda k, l, v: sample_action(k, l, v, config.deterministic)))
+
+  def move(t, poses, valid):
+    step_keys = jax.vmap(jax.vmap(lambda k: jax.random.fold_in(k, t)))(keys)
+    logits = _policy(rollout_fn, scenes, poses, shape)
+    action, any_valid = sample(step_keys, logits, valid)
+    moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, a)))(poses, action)
+    return jnp.where(any_valid[..., None, None], moved, poses)
+
+  def move_and_mask(t, carry):
+    poses = move(t, *carry)
+    return poses, masks(scenes, fp, poses)
+
+  last = config.rollout_steps - 1
+  poses, valid = jax.lax.fori_loop(0, last, move_and_mask, (poses, valid))
+  return move(last, poses, valid)
+
+
+def _evaluate(keys, scenes, lay, fp, poses, valid, lam, score_fn, rollout_fn, config):
+  """(Ψθ of the leaves, rollout outcome z), both [B, W], for leaves poses [B, W, N, 3].
+
+  With a rollout, the leaf images and the rollout-end images go through ONE network call
+  site (a two-step scan, B·W images each); λ = 0 skips the rollout and its evaluation.
+  """
+  grid = config.grid
+  if config.leaf_value != "mixed":
+    psi = _score(score_fn, lay, poses, grid)
+    return psi, jnp.zeros_like(psi)
+  if config.rollout_steps == 0:
+    psi = _score(score_fn, lay, poses, grid)
+    return psi, (psi >= config.xi).astype(jnp.float32)  # a rollout of no moves ends here
+  run = lam != 0
+  end = jax.lax.cond(run, lambda: _rollout(keys, scenes, fp, poses, valid, rollout_fn, config),
+                     lambda: poses)
+
+  def body(_, x):
+    i, q = x
+    b, w = q.shape[:2]
+    psi = jax.lax.cond((i == 0) | run, lambda: _score(score_fn, lay, q, grid),
+                       lambda: jnp.zeros((b, w), jnp.float32))
+    return None, psi
+
+  _, psi = jax.lax.scan(body, None, (jnp.arange(2), jnp.stack([poses, end])))
+  return psi[0], (psi[1] >= config.xi).astype(jnp.float32)
+
+
+def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchConfig,
+           score_fn: ScoreFn, prior_fn: PolicyFn, rollout_fn: PolicyFn | None = None
+           ) -> SearchOutput:
+  """Batched TSMCTS from the observed poses of each scene (paper §V-C).
+
+  Args:
+    scenes: a batch of PatchScenes [B, ...]; the root state of tree b is ``scenes.poses[b]``.
+    key: a PRNG key (consumed); tree b uses ``jax.random.split(key, B)[b]``.
+    params: SearchParams (c, λ), traced.
+    config: SearchConfig, static.
+    score_fn: Ψθ, ``(rgb [B', H, W_, 3] float32 in [0, 1], mask [B', H, W_] bool) -> [B']``;
+      called with B' = B·W images (twice per step with a rollout).
+    prior_fn: tree policy, ``(scenes [B'], poses [B', N, 3]) -> logits [B', N, Hg, Wg, R]``.
+    rollout_fn: rollout policy, same signature (defaults to ``prior_fn``).
+
+  Returns:
+    SearchOutput(action [B, 4], visits [B, C] of the root's candidates, tree).
+  """
+  rollout_fn = prior_fn if rollout_fn is None else rollout_fn
+  b, n, r = scenes.patches.shape[:3]
+  hg, wg = config.grid
+  shape = (n, hg, wg, r)
+  check_config(config, n * hg * wg * r)
+  k, w, grid = config.num_simulations, config.leaves_per_step, config.grid
+  c, lam = jnp.asarray(params.c, jnp.float32), jnp.asarray(params.lam, jnp.float32)
+
+  lay = jax.vmap(dynamics.layers)(scenes)
+  fp = dynamics.footprints_batch(scenes, grid)
+  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid), (None, None, 0)))
+  draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))
+  tree_keys = jax.random.split(key, b)
+
+  # The root: its candidates, and no value of its own (only edges carry values).
+  root_poses = scenes.poses[:, None]
+  valid, ws = masks(scenes, fp, root_poses)
+  logits = _policy(prior_fn, scenes, root_poses, shape)
+  root_keys = jax.vmap(lambda kk: jax.random.fold_in(kk, k + 1))(tree_keys)[:, None]
+  cands = jax.tree.map(lambda x: x[:, 0], draw(root_keys, logits, valid, ws))
+  trees = jax.vmap(lambda q: tree_lib.init(q, k + 1, config.num_candidates))(scenes.poses)
+  trees = jax.vmap(lambda t, cd: tree_lib.set_candidates(
+      t, ROOT, cd.action, cd.valid, cd.collision, cd.terminal, 0.0, True))(trees, cands)
+
+  def step(t, trees):
+    trees, sel, leaf = jax.vmap(lambda tr: _select_leaves(tr, t, c, config))(trees)
+    poses = jax.vmap(lambda tr, i: tr.poses[i])(trees, leaf)  # [B, W, N, 3]
+    keys = jax.vmap(lambda kk: jax.random.split(jax.random.fold_in(kk, t), 2 * w))(tree_keys)
+    cand_keys, roll_keys = keys[:, :w], keys[:, w:]
+
+    valid, ws = masks(scenes, fp, poses)
+    cands = draw(cand_keys, _policy(prior_fn, scenes, poses, shape), valid, ws)
+    psi, z = _evaluate(roll_keys, scenes, lay, fp, poses, valid, lam, score_fn, rollout_fn,
+                       config)
+    value = leaf_value(psi, z, lam, config)
+    return jax.vmap(lambda *a: _finish(*a, config))(trees, sel, leaf, cands, value)
+
+  trees = jax.lax.fori_loop(0, k // w, step, trees)
+
+  return SearchOutput(action=root_move(trees, config.final_move),
+                      visits=trees.child_visits[:, ROOT], tree=trees)
+
+
+def root_move(trees: Tree, final_move: str = "visits") -> Array:
+  """The move to play from searched trees [B, ...]: the root's most visited valid
+  candidate ("visits", the paper) or the one of best mean value among those visited
+  ("value", the published code); the earliest candidate among equals; NO_ACTION where the
+  root has no valid candidate.
+
+  Returns:
+    [B, 4] int32.
+  """
+  visits = trees.child_visits[:, ROOT]
+  ok = trees.child_valid[:, ROOT]
+  if final_move == "visits":
+    pick = jnp.argmax(jnp.where(ok, visits, -1), -1)
+  elif final_move == "value":
+    mean = trees.child_value_sum[:, ROOT] / jnp.maximum(visits, 1)
+    pick = jnp.argmax(jnp.where(ok & (visits > 0), mean, -jnp.inf), -1)
+  else:
+    raise SearchConfigError(f"final_move={final_move!r} is not one of {FINAL_MOVES}")
+  action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]
+  return jnp.where(jnp.any(ok, -1)[:, None], action, NO_ACTION)

@@ -8,8 +8,9 @@ unfinished run where it stopped; a finished run is refused unless ``--resume`` o
 
   data -> scorer -> scorer_binary -> judge -> policy -> evaluation
 
-``policy`` runs when ``tsjax.iql.train_policy`` exists; ``evaluation`` when a closed-loop
-evaluation is wired into ``STAGES``. Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
+``policy`` runs when ``tsjax.iql.train_policy`` exists; ``evaluation`` (a short closed-loop
+run of every method, ``tsjax.evaluate.short_evaluation``) unless the config's ``evaluation``
+is 0 (the tiny preset). Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
 ``RUN/scorer_binary.ckpt``, ``RUN/judge.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the
 plots ``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
 
@@ -221,6 +222,21 @@ def policy_stage(ctx: Context) -> dict:
   return {**res, "config": config_lib.to_dict(cfg)}
 
 
+def _evaluation_scenarios(config: config_lib.TrainConfig) -> int:
+  """Scenarios per environment of the closing evaluation: ``config.evaluation`` (an int;
+  None means 1, 0 skips the stage)."""
+  return 1 if config.evaluation is None else int(config.evaluation)
+
+
+def evaluation_stage(ctx: Context) -> dict:
+  """A short closed-loop evaluation (``tsjax.evaluate.short_evaluation``): every method on
+  every environment, graded by the run's scorers and its independent judge."""
+  evaluate = importlib.import_module("tsjax.evaluate")
+  ctx.release()
+  return evaluate.short_evaluation(ctx.run_dir, seed=ctx.config.scorer.seed,
+                                   scenarios=_evaluation_scenarios(ctx.config))
+
+
 STAGES: tuple[Stage, ...] = (
     Stage("data", data_stage),
     scorer_stage("scorer", "main", lambda c: c.scorer),
@@ -228,7 +244,9 @@ STAGES: tuple[Stage, ...] = (
     scorer_stage("judge", "judge", lambda c: c.judge()),
     Stage("policy", policy_stage,
           lambda ctx: _optional("tsjax.iql", "train_policy") is not None),
-    # The closed-loop evaluation goes here: Stage("evaluation", fn, available).
+    Stage("evaluation", evaluation_stage,
+          lambda ctx: (_optional("tsjax.evaluate", "short_evaluation") is not None
+                       and _evaluation_scenarios(ctx.config) > 0)),
 )
 
 
@@ -282,6 +300,12 @@ def summary(metrics: dict) -> str:
     lines.append("policy         " + "  ".join(f"{k} {p[k]:.3f}" for k in
                                                ("top1", "top5", "chance_top5", "object_top1")
                                                if isinstance(p.get(k), (int, float))))
+  for method, by_env in (metrics.get("evaluation") or {}).items():
+    rates = [v["success_rate"] for v in by_env.values() if isinstance(v, dict)]
+    judged = [v["judge_success_rate"] for v in by_env.values() if isinstance(v, dict)]
+    if rates:
+      lines.append(f"eval {method:<15} success {np.mean(rates):.2f}  "
+                   f"judge {np.mean(judged):.2f}  ({len(rates)} environments)")
   s = metrics["seconds"]
   lines.append("seconds: " + ", ".join(f"{k} {v}" for k, v in s.items()))
   return "\n".join(lines)

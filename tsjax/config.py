@@ -103,8 +103,9 @@ class TrainConfig:
   independent judge trains on a disjoint part of the training split with another seed
   (``scorer.seed + 1``): a training trajectory goes to the judge when
   ``index % judge_every == judge_every - 1`` (``judge_every = 2``: halves by parity).
-  ``policy`` and ``evaluation`` are slots for ``tsjax.iql.IQLConfig`` and the closed-loop
-  evaluation's config (None: the stage's defaults).
+  ``policy`` is a slot for ``tsjax.iql.IQLConfig`` (None: the preset's default) and
+  ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
+  0: no evaluation stage).
   """
 
   preset: str = "paper"
@@ -175,6 +176,7 @@ def tiny() -> TrainConfig:
       data=DataConfig(trajectories_per_env=3, size=size, seed=0),
       scorer=ScorerConfig(width=8, size=size, lr=1e-3, batch=8, epochs=1, eval_batch=16),
       judge_every=2,
+      evaluation=0,  # no closed-loop stage: tests run the evaluation themselves
   )
 
 

@@ -21,7 +21,9 @@ The network is a freshly initialised 1-output ResNet-18 (``tsjax.nn.resnet``, wi
 ``quick``, 64 otherwise) at 96×128 with the scorer's preprocessing (``tsjax.scorer``); the
 prior and rollout policies are uniform. Scenes are synthetic observations (coloured boxes
 and ellipses on a table) turned into PatchScenes by ``tsjax.perception.observe``. Every
-timing excludes compilation and is the minimum over repeats (the CPU is shared).
+timing excludes compilation; 3 rounds run every measurement once in turn, and each ratio
+is the median over rounds of the ratio within a round (the CPU is shared: load falls on
+both sides of a ratio alike). Rates are medians, composite costs minima.
 ``python -m experiments.benchmarks.search [--quick]`` prints the dict as JSON.
 """
 
@@ -138,7 +140,8 @@ def composite_figures(scenes, repeats: int) -> dict:
   fgather = jax.jit(jax.vmap(jax.vmap(_composite_gather, (None, 0))))
   t = _interleaved({"map": lambda: fmap(lay, poses), "vmap": lambda: fvmap(lay, poses),
                     "gather": lambda: fgather(scenes, poses)}, repeats)
-  out = {f"dynamics.ms_per_state_{name}": 1e3 * v / (B * W) for name, v in t.items()}
+  out = {f"dynamics.ms_per_state_{name}": 1e3 * float(v.min()) / (B * W)
+         for name, v in t.items()}
   out["dynamics.states_per_s"] = 1e3 / out["dynamics.ms_per_state_map"]
   return out
 
@@ -185,17 +188,22 @@ def network_alone(score_fn, calls: int):
 
 
 def _interleaved(fns: dict, rounds: int) -> dict:
-  """Minimum wall time of each zero-argument ``fn`` over ``rounds`` rounds that run every
-  fn once in turn, so that load from other processes hits all of them alike."""
+  """Wall times [rounds] of each zero-argument ``fn``, over rounds that run every fn once in
+  turn, so that load from other processes falls on all of them alike."""
   for fn in fns.values():
     jax.block_until_ready(fn())  # compile and warm up
-  best = {name: float("inf") for name in fns}
+  times = {name: [] for name in fns}
   for _ in range(rounds):
     for name, fn in fns.items():
       start = time.perf_counter()
       jax.block_until_ready(fn())
-      best[name] = min(best[name], time.perf_counter() - start)
-  return best
+      times[name].append(time.perf_counter() - start)
+  return {name: np.asarray(v) for name, v in times.items()}
+
+
+def _ratio(a: np.ndarray, b: np.ndarray) -> float:
+  """Median over rounds of a / b, each ratio taken within one round (same load)."""
+  return float(np.median(a / b))
 
 
 def run(quick: bool = False) -> dict:
@@ -239,14 +247,14 @@ def run(quick: bool = False) -> dict:
       "reference": reference,
   }, rounds)
   # img/s at batch B·W over img/s at batch 1, each over as many calls as its search makes.
-  out["search.batching_limit"] = (calls * B * W / t["network"]) / (calls1 / t["network1"])
-  out["search.sims_per_s"] = B * config.num_simulations / t["search"]
-  out["search.overhead"] = t["search"] / t["network"]
-  out["search.dynamics_share"] = t["dynamics"] / t["search"]
-  out["search.reference_sims_per_s"] = config.num_simulations / t["reference"]
-  out["search.reference_overhead"] = t["reference"] / t["network1"]
-  out["search.batched_vs_sequential"] = out["search.sims_per_s"] / out[
-      "search.reference_sims_per_s"]
+  out["search.batching_limit"] = _ratio(t["network1"] / calls1, t["network"] / (calls * B * W))
+  out["search.sims_per_s"] = B * config.num_simulations / float(np.median(t["search"]))
+  out["search.overhead"] = _ratio(t["search"], t["network"])
+  out["search.dynamics_share"] = _ratio(t["dynamics"], t["search"])
+  out["search.reference_sims_per_s"] = config.num_simulations / float(np.median(t["reference"]))
+  out["search.reference_overhead"] = _ratio(t["reference"], t["network1"])
+  out["search.batched_vs_sequential"] = _ratio(t["reference"] / config.num_simulations,
+                                               t["search"] / (B * config.num_simulations))
   out["search.vs_limit"] = out["search.batched_vs_sequential"] / out["search.batching_limit"]
 
   out.update(composite_figures(scenes, 3 * rounds))

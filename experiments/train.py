@@ -43,8 +43,17 @@ from tsjax.data import ttu  # noqa: E402
 from tsjax.nn import checkpoint  # noqa: E402
 
 SCORERS = ("scorer", "scorer_binary", "judge")
+
+
+def _optional_error(module: str, name: str):
+  """An exception class of an optional stage's module, or None if it is not installed."""
+  try:
+    return getattr(importlib.import_module(module), name, None)
+  except ModuleNotFoundError:
+    return None
 _ERRORS = tuple(e for e in (ttu.DatasetError, run_lib.RunError, config_lib.ConfigError,
-                            checkpoint.CheckpointError, scorer.TrainingDiverged)
+                            checkpoint.CheckpointError, scorer.TrainingDiverged,
+                            _optional_error("tsjax.iql", "PolicyError"))
                 if e is not None)
 
 

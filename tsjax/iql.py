@@ -372,9 +372,10 @@ def removed_images(scenes: PatchScene, poses: Array,
     scenes: PatchScenes with a leading batch axis B.
     poses: [B, N, 3] int32.
     grid: (Hg, Wg), static.
-    use_map: paint the B·N images one after another in a ``fori_loop`` (in-place pastes,
-      the fast way on CPU; see ``dynamics.paint_batch``) rather than a vmap (scatters);
-      None picks it on CPU.
+    use_map: paint the B·N images one after another (``lax.map`` over states, a
+      ``fori_loop`` over objects: in-place pastes, the fast way on CPU, see
+      ``dynamics.paint_batch``) rather than as a vmap (scatters, ~2× slower there); None
+      picks it on CPU.
   """
   b, n = poses.shape[:2]
   lay = jax.vmap(dynamics.layers)(scenes)
@@ -586,7 +587,7 @@ def update_v(state: IQLState, batch: Batch, q_target: Array, config: IQLConfig):
   """One step on L_V = E[L_2^tau(Q_hat(s, a) - V(s))] (eq. 5).
 
   Args:
-    q_target: [B] Q_hat(s, a) of the target critic (``target_q``).
+    q_target: [B] Q_hat(s, a) of the target critic (``critic_q`` on ``state.target``).
 
   Returns:
     (new_state, metrics).
@@ -669,8 +670,8 @@ def _train_step(state: IQLState, data: OfflineData, idx: Array, config: IQLConfi
   y = losses.td_target(batch.reward, jax.lax.stop_gradient(v_next), config.gamma, batch.done)
   state, m_q = update_q(state, batch, y, config)
   online = Network(state.critic.params, state.critic.bn)
-  target = losses.polyak(state.target, online, config.target_rate)
-  state = state._replace(target=Network(*target), step=state.step + 1)
+  state = state._replace(target=losses.polyak(state.target, online, config.target_rate),
+                         step=state.step + 1)
   return state, {**m_v, **m_pi, **m_q}
 
 

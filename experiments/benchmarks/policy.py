@@ -11,7 +11,8 @@
                                 search can compute them once per root)
   policy.masked.states_per_s    at batch 64 with ``mask=True`` (footprint tables and validity
                                 recomputed on every call)
-  policy.composite_share        time of the I_{-o_i} composites alone / policy.states_per_s time
+  policy.composite_share        time of the I_{-o_i} composites (of the pooled PatchScene)
+                                alone / the time of policy.states_per_s
   policy.composite_vmap_vs_loop  composite time as a vmap (scatters) over the CPU
                                 ``fori_loop`` of in-place pastes that ``removed_images`` uses
   policy.full_res.states_per_s  the unpooled stride-8 trunk at 96×128 (trunk_stride 8,
@@ -32,7 +33,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 
 from experiments.benchmarks.search import B, NUM_OBJECTS, W, synthetic_scenes
 from tsjax import iql
@@ -76,10 +76,11 @@ def run(quick: bool = False) -> dict:
   cached = jax.jit(lambda s, q, f: iql.batch_logits(params, bn, s, q, f, config))
   out["policy.cached.states_per_s"] = BATCH / _min_time(cached, (scenes, poses, feats),
                                                         repeats)
+  pooled = iql.pool_scene(scenes, config.downsample)  # what the policy composites
   composites = jax.jit(lambda s, q: iql.removed_images(s, q, config.grid))
-  out["policy.composite_share"] = _min_time(composites, (scenes, poses), repeats) / t_full
+  out["policy.composite_share"] = _min_time(composites, (pooled, poses), repeats) / t_full
   vmapped = jax.jit(lambda s, q: iql.removed_images(s, q, config.grid, use_map=False))
-  out["policy.composite_vmap_vs_loop"] = (_min_time(vmapped, (scenes, poses), repeats)
+  out["policy.composite_vmap_vs_loop"] = (_min_time(vmapped, (pooled, poses), repeats)
                                           / (out["policy.composite_share"] * t_full))
   if not quick:
     masked = jax.jit(iql.make_prior_fn(params, bn, config, mask=True))

@@ -59,6 +59,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-  import jax
-  jax.config.update("jax_threefry_partitionable", False)  # fast CPU compiles, as train does
   sys.exit(main())

@@ -31,10 +31,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-# The partitionable threefry PRNG (the default) takes XLA's CPU compiler ~20 s per random
-# op here; the classic one compiles in < 1 s. Set before any key is made.
-import jax  # noqa: E402  pylint: disable=wrong-import-position
-jax.config.update("jax_threefry_partitionable", False)
+import jax
 
 from tsjax import config as config_lib  # noqa: E402
 from tsjax import run as run_lib  # noqa: E402

@@ -10,7 +10,6 @@ from tsjax import dynamics, iql, losses, perception
 from tsjax.nn import checkpoint
 from tsjax.types import PatchScene
 
-jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
 
 SIZE = (48, 64)
 GRID = (6, 8)

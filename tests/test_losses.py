@@ -6,7 +6,6 @@ import pytest
 from tsjax import losses
 from tsjax.nn import optim
 
-jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
 
 U = np.array([-2.0, -0.5, 0.0, 0.5, 2.0], np.float32)
 # |tau - 1(u < 0)| * u^2 with u^2 = [4, .25, 0, .25, 4]: negative u weigh 1 - tau, the rest tau.

@@ -6,7 +6,6 @@ import jax
 import numpy as np
 import pytest
 
-jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
 
 from tsjax import config as config_lib  # noqa: E402
 from tsjax import scorer  # noqa: E402

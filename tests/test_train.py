@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from experiments import train  # sets jax_threefry_partitionable = False
+from experiments import train
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scorer

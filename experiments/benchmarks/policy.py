@@ -55,7 +55,6 @@ def _take(scenes, n: int):
 
 
 def run(quick: bool = False) -> dict:
-  jax.config.update("jax_threefry_partitionable", False)  # see experiments/train.py
   repeats = 2 if quick else 5
   config = iql.quick()
   state = iql.init(jax.random.PRNGKey(0), config)

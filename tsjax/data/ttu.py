@@ -474,6 +474,15 @@ def shard_paths(data_dir: str, m: dict | None = None) -> list[str]:
           if os.path.exists(os.path.join(data_dir, s))]
 
 
+def _manifest_and_shards(data_dir: str, what: str) -> tuple[dict, list[str]]:
+  """The manifest and the whole shards of a folder; DatasetError if there are none."""
+  m = read_manifest(data_dir)
+  paths = shard_paths(data_dir, m)
+  if not paths:
+    raise DatasetError(f"{data_dir}: no shards {what}")
+  return m, paths
+
+
 def load(data_dir: str, split: str = "all") -> Trajectories:
   """All trajectories of a dataset folder (or of one split: "train" or "val"/"unseen").
 
@@ -482,10 +491,7 @@ def load(data_dir: str, split: str = "all") -> Trajectories:
   """
   if split not in ("all", "train", "val", "unseen"):
     raise DatasetError(f"unknown split {split!r}; expected all, train or val")
-  m = read_manifest(data_dir)
-  paths = shard_paths(data_dir, m)
-  if not paths:
-    raise DatasetError(f"{data_dir}: no shards (run experiments.generate first)")
+  m, paths = _manifest_and_shards(data_dir, "(run experiments.generate first)")
   parts = []
   for p in paths:
     a = load_shard(p, m)
@@ -503,10 +509,7 @@ LABELS = tuple(name for name in ARRAYS if name not in ("rgb", "depth", "seg"))
 def load_labels(data_dir: str) -> dict[str, np.ndarray]:
   """The small arrays of every whole shard (all of ``ARRAYS`` but rgb, depth and seg),
   concatenated, without decompressing any image."""
-  m = read_manifest(data_dir)
-  paths = shard_paths(data_dir, m)
-  if not paths:
-    raise DatasetError(f"{data_dir}: no shards (run experiments.generate first)")
+  _, paths = _manifest_and_shards(data_dir, "(run experiments.generate first)")
   parts = []
   for p in paths:
     try:
@@ -556,10 +559,7 @@ def preview(data_dir: str, out_png: str, k: int = 4) -> str:
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
 
-  m = read_manifest(data_dir)
-  paths = shard_paths(data_dir, m)
-  if not paths:
-    raise DatasetError(f"{data_dir}: no shards to preview")
+  m, paths = _manifest_and_shards(data_dir, "to preview")
   rows = []
   for p in paths:
     a = load_shard(p, m)

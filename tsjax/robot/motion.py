@@ -22,7 +22,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from tsjax.lowlevel import GRIPPER_MAX_OPENING, PlacePlan, wrap_deg
+from tsjax.lowlevel import GRIPPER_MAX_OPENING, PlacePlan, wrap_deg, yaw_from_quat
 
 GRIPPER_OPEN = GRIPPER_MAX_OPENING
 # The Panda of pybullet_data/franka_panda/panda.urdf: arm joint limits, and the home pose
@@ -288,3 +288,14 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     return Outcome(True, blocked=True)
   release()
   return Outcome(True, blocked=not go(6, open_w))  # retreat
+
+
+def read_scene(scene, object_pose):
+  """``scene`` with every object's pose replaced by ``object_pose(i) -> (pos [3] in the
+  table frame, quat (x, y, z, w))``, as read back from a simulator; yaw follows the quat."""
+  objs = []
+  for i, o in enumerate(scene.objects):
+    pos, quat = object_pose(i)
+    objs.append(dataclasses.replace(o, x=float(pos[0]), y=float(pos[1]), z=float(pos[2]),
+                                    yaw=yaw_from_quat(quat), quat=quat))
+  return dataclasses.replace(scene, objects=tuple(objs))

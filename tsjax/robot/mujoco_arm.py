@@ -11,7 +11,6 @@ damped least squares on ``mj_jacSite`` (``motion.dls_ik``) in a kinematic copy o
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import os
 import tempfile
@@ -21,7 +20,7 @@ import mujoco
 import numpy as np
 import pybullet_data
 
-from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report, yaw_from_quat
+from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
 from tsjax.robot.pybullet_arm import hand_quat
@@ -138,12 +137,7 @@ class _Sim:
     return pos, (float(x), float(y), float(z), float(w))
 
   def read_scene(self, scene: Scene) -> Scene:
-    objs = []
-    for i, o in enumerate(scene.objects):
-      pos, quat = self.object_pose(i)
-      objs.append(dataclasses.replace(o, x=float(pos[0]), y=float(pos[1]), z=float(pos[2]),
-                                      yaw=yaw_from_quat(quat), quat=quat))
-    return dataclasses.replace(scene, objects=tuple(objs))
+    return motion.read_scene(scene, self.object_pose)
 
   # ---------------------------------------------------------------- ArmSim
   def _fk_jac(self, q):

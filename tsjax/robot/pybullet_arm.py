@@ -14,7 +14,6 @@ fingers).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -22,8 +21,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from tsjax.lowlevel import (ExecutionReport, PlacePlan, PlanError, make_report,
-                            yaw_from_quat)
+from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
 from tsjax.world.scene import PlacedObject, Scene
@@ -180,12 +178,7 @@ class _Sim:
     return np.array([pos[0], pos[1], pos[2] - self.cfg.table_z]), tuple(orn)
 
   def read_scene(self, scene: Scene) -> Scene:
-    objs = []
-    for i, o in enumerate(scene.objects):
-      pos, quat = self.object_pose(i)
-      objs.append(dataclasses.replace(o, x=float(pos[0]), y=float(pos[1]), z=float(pos[2]),
-                                      yaw=yaw_from_quat(quat), quat=quat))
-    return dataclasses.replace(scene, objects=tuple(objs))
+    return motion.read_scene(scene, self.object_pose)
 
   # ---------------------------------------------------------------- ArmSim
   def _fk(self, q):

@@ -5,35 +5,48 @@ import pytest
 
 from tsjax import dynamics
 from tsjax.render import camera
-from tsjax.types import PatchScene
+from tsjax.types import AS_OBSERVED, PatchScene
 
 SIZE = (32, 48)
 GRID = (6, 8)  # cells of 5.33 × 6 pixels: non-integer strides on purpose
 P = 12
 
 
-def random_scene(seed, n=4, r=2, valid=None, size=SIZE, patch=P):
-  """Random blobs as patches (soft edges), a random background, random poses."""
+def _blob(rng, patch):
+  """[P, P, 4] a random soft-edged ellipse of one colour."""
+  yy, xx = np.mgrid[:patch, :patch] + 0.5 - patch / 2
+  a, b = rng.uniform(1.5, patch / 2 - 0.5, 2)
+  t = rng.uniform(0, np.pi)
+  u = (xx * np.cos(t) + yy * np.sin(t)) / a
+  v = (-xx * np.sin(t) + yy * np.cos(t)) / b
+  out = np.zeros((patch, patch, 4), np.float32)
+  out[..., :3] = rng.uniform(0, 1, 3)
+  out[..., 3] = np.clip(1.5 - (u ** 2 + v ** 2), 0, 1)
+  return out
+
+
+def random_scene(seed, n=4, r=2, valid=None, size=SIZE, patch=P, observed=False):
+  """Random blobs as patches (soft edges), a random background, random poses. With
+  ``observed``, also observed patches at random origins (some off the image's edge), and
+  about half the objects start AS_OBSERVED."""
   rng = np.random.default_rng(seed)
   h, w = size
   bg = rng.uniform(0.2, 0.8, (h, w, 3)).astype(np.float32)
-  yy, xx = np.mgrid[:patch, :patch] + 0.5 - patch / 2
-  patches = np.zeros((n, r, patch, patch, 4), np.float32)
-  for i in range(n):
-    for k in range(r):
-      a, b = rng.uniform(1.5, patch / 2 - 0.5, 2)
-      t = rng.uniform(0, np.pi)
-      u = (xx * np.cos(t) + yy * np.sin(t)) / a
-      v = (-xx * np.sin(t) + yy * np.cos(t)) / b
-      alpha = np.clip(1.5 - (u ** 2 + v ** 2), 0, 1)
-      patches[i, k, ..., :3] = rng.uniform(0, 1, 3)
-      patches[i, k, ..., 3] = alpha
+  patches = np.stack([np.stack([_blob(rng, patch) for _ in range(r)]) for _ in range(n)])
   if valid is None:
     valid = np.ones(n, bool)
   poses = np.stack([rng.integers(0, GRID[0], n), rng.integers(0, GRID[1], n),
                     rng.integers(0, r, n)], -1).astype(np.int32)
-  return PatchScene(jnp.asarray(bg), jnp.asarray(patches), jnp.asarray(valid),
-                    jnp.asarray(poses))
+  scene = PatchScene(jnp.asarray(bg), jnp.asarray(patches), jnp.asarray(valid),
+                     jnp.asarray(poses))
+  if not observed:
+    return scene
+  seen = np.stack([_blob(rng, patch) for _ in range(n)])
+  origin = np.stack([rng.integers(-patch // 2, h - patch // 2, n),
+                     rng.integers(-patch // 2, w - patch // 2, n)], -1).astype(np.int32)
+  poses[rng.uniform(size=n) < 0.5, 2] = AS_OBSERVED
+  return scene._replace(poses=jnp.asarray(poses), observed=jnp.asarray(seen),
+                        origin=jnp.asarray(origin))
 
 
 def corners_np(size, grid, patch):
@@ -44,34 +57,41 @@ def corners_np(size, grid, patch):
   return tops, lefts
 
 
+def placed_np(scene, n, i, j, r, grid=GRID):
+  """(patch [P, P, 4], top, left) of object n at pose (i, j, r): its cell's corner and
+  bin, or its observed patch at its origin when r is AS_OBSERVED."""
+  if r == AS_OBSERVED:
+    top, left = np.asarray(scene.origin)[n]
+    return np.asarray(scene.observed, np.float64)[n], int(top), int(left)
+  tops, lefts = corners_np(scene.background.shape[:2], grid, scene.patches.shape[2])
+  return np.asarray(scene.patches, np.float64)[n, r], tops[i], lefts[j]
+
+
 def composite_np(scene, poses, visible=None):
   """Reference: blend each object's patch pixel by pixel, in object order."""
   bg = np.asarray(scene.background, np.float64).copy()
-  patches = np.asarray(scene.patches, np.float64)
   h, w = bg.shape[:2]
-  p = patches.shape[2]
   mask = np.zeros((h, w), bool)
-  tops, lefts = corners_np((h, w), GRID, p)
   show = np.asarray(scene.valid) & (True if visible is None else np.asarray(visible))
   for n, (i, j, r) in enumerate(np.asarray(poses)):
     if not show[n]:
       continue
+    patch, top, left = placed_np(scene, n, i, j, r)
+    p = patch.shape[0]
     for a in range(p):
       for b in range(p):
-        y, x = tops[i] + a, lefts[j] + b
+        y, x = top + a, left + b
         if 0 <= y < h and 0 <= x < w:
-          al = patches[n, r, a, b, 3]
-          bg[y, x] = al * patches[n, r, a, b, :3] + (1 - al) * bg[y, x]
+          al = patch[a, b, 3]
+          bg[y, x] = al * patch[a, b, :3] + (1 - al) * bg[y, x]
           mask[y, x] |= al > 0.5
   return bg, mask
 
 
 def footprint_pixels(scene, n, i, j, r, grid=GRID):
-  patches = np.asarray(scene.patches)
-  p = patches.shape[2]
-  tops, lefts = corners_np(SIZE, grid, p)
-  a, b = np.nonzero(patches[n, r, ..., 3] > 0.5)
-  return a + tops[i], b + lefts[j]
+  patch, top, left = placed_np(scene, n, i, j, r, grid)
+  a, b = np.nonzero(patch[..., 3] > 0.5)
+  return a + top, b + left
 
 
 def valid_np(scene, poses, grid=GRID):
@@ -101,9 +121,10 @@ def valid_np(scene, poses, grid=GRID):
   return out
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_composite_matches_numpy_reference(seed):
-  scene = random_scene(seed, valid=np.array([True, True, False, True]))
+@pytest.mark.parametrize("seed,observed", [(0, False), (1, False), (2, False), (3, True),
+                                           (4, True)])
+def test_composite_matches_numpy_reference(seed, observed):
+  scene = random_scene(seed, valid=np.array([True, True, False, True]), observed=observed)
   poses = scene.poses
   visible = np.array([True, False, True, True]) if seed == 2 else None
   rgb, mask = jax.jit(lambda s, q, v: dynamics.composite(s, q, v, grid=GRID))(
@@ -138,19 +159,27 @@ def test_apply_moves_one_object():
   np.testing.assert_array_equal(np.asarray(out), expect)
 
 
-@pytest.mark.parametrize("seed,grid", [(0, GRID), (4, GRID), (5, (4, 6)), (7, (4, 6))])
-def test_valid_actions_match_brute_force(seed, grid):
-  """6×8 cells of 5.33×6 px (listed offsets) and 4×6 cells of 8×8 px (strided correlation)."""
-  scene = random_scene(seed, n=4, valid=np.array([True, True, True, seed != 4]))
-  scene = scene._replace(poses=scene.poses % jnp.array(grid + (2,)))
+@pytest.mark.parametrize("seed,grid,observed", [
+    (0, GRID, False), (4, GRID, False), (5, (4, 6), False), (7, (4, 6), False),
+    (8, GRID, True), (9, (4, 6), True), (10, (4, 6), True)])
+def test_valid_actions_match_brute_force(seed, grid, observed):
+  """6×8 cells of 5.33×6 px (listed offsets) and 4×6 cells of 8×8 px (strided correlation),
+  with objects at cells and (``observed``) objects as observed."""
+  scene = random_scene(seed, n=4, valid=np.array([True, True, True, seed != 4]),
+                       observed=observed)
+  q = np.array(scene.poses)
+  q[:, :2] %= np.array(grid)
+  scene = scene._replace(poses=jnp.asarray(q))
+  assert not observed or (q[:, 2] == AS_OBSERVED).any()
   got = jax.jit(lambda s: dynamics.valid_actions(s, s.poses, grid=grid))(scene)
   expect = valid_np(scene, scene.poses, grid)
   assert expect.any() and not expect.all()  # the case is not trivial
   np.testing.assert_array_equal(np.asarray(got), expect)
 
 
-def test_valid_actions_after_moves_reuse_footprints():
-  scene = random_scene(6, n=3)
+@pytest.mark.parametrize("observed", [False, True])
+def test_valid_actions_after_moves_reuse_footprints(observed):
+  scene = random_scene(6, n=3, observed=observed)
   fp = dynamics.footprints(scene, GRID)
   poses = scene.poses
   for action in ([0, 1, 1, 0], [1, 4, 6, 1], [2, 2, 3, 1]):
@@ -159,12 +188,15 @@ def test_valid_actions_after_moves_reuse_footprints():
     np.testing.assert_array_equal(np.asarray(got), valid_np(scene, poses))
 
 
-def test_footprints_batch_paths_agree():
-  scenes = jax.tree.map(lambda *x: jnp.stack(x), random_scene(1), random_scene(2))
+@pytest.mark.parametrize("observed", [False, True])
+def test_footprints_batch_paths_agree(observed):
+  scenes = jax.tree.map(lambda *x: jnp.stack(x), random_scene(1, observed=observed),
+                        random_scene(2, observed=observed))
   for grid in (GRID, (4, 6)):
     a, b = jax.jit(lambda s: (dynamics.footprints_batch(s, grid, use_map=True),
                               dynamics.footprints_batch(s, grid, use_map=False)))(scenes)
-    for x, y in zip(a, b):
+    assert (a.observed is not None) == observed
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
       np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
@@ -182,13 +214,15 @@ def test_default_geometry_cells_are_integer_pixels():
   assert dynamics.workspace_pixels(camera.DEFAULT_SIZE) == (7, 88, 9, 118)
 
 
-@pytest.mark.parametrize("use_map", [True, False])
-def test_paint_batch_matches_reference(use_map):
-  scenes = [random_scene(s, valid=np.array([True, s != 1, True, True])) for s in range(2)]
+@pytest.mark.parametrize("use_map,observed", [(True, False), (False, False), (True, True),
+                                              (False, True)])
+def test_paint_batch_matches_reference(use_map, observed):
+  scenes = [random_scene(s, valid=np.array([True, s != 1, True, True]), observed=observed)
+            for s in range(2)]
   batch = jax.tree.map(lambda *x: jnp.stack(x), *scenes)
   rng = np.random.default_rng(1)
   poses = np.stack([rng.integers(0, GRID[0], (2, 3, 4)), rng.integers(0, GRID[1], (2, 3, 4)),
-                    rng.integers(0, 2, (2, 3, 4))], -1).astype(np.int32)
+                    rng.integers(-1 if observed else 0, 2, (2, 3, 4))], -1).astype(np.int32)
   visible = rng.uniform(size=(2, 3, 4)) < 0.7
   lay = jax.vmap(dynamics.layers)(batch)
   rgb, mask = jax.jit(lambda l, q, v: dynamics.paint_batch(l, q, GRID, use_map, v))(

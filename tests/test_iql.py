@@ -176,7 +176,8 @@ def fake_trajectories(n: int = 2, t: int = 3, n_max: int = 3, seed: int = 0):
         rgb[i, k, cy - 2:cy + 2, cx - 5:cx + 5] = colour
         seg[i, k, cy - 2:cy + 2, cx - 5:cx + 5] = o + 1
     for k in range(t - 1):
-      nxt = perception.observe(rgb[i, k + 1], seg[i, k + 1], n_max, 2, grid=GRID)
+      nxt = perception.observe(rgb[i, k + 1], seg[i, k + 1], n_max, 2, grid=GRID,
+                               as_observed=False)
       actions[i, k] = (k % 2, *np.asarray(nxt.poses[k % 2]).tolist())
   scores = np.tile(np.linspace(0, 1, t, dtype=np.float32), (n, 1))
   return FakeTrajectories(rgb, seg, scores, np.zeros((n, t, n_max, 7), np.float32), actions,

@@ -71,7 +71,8 @@ def test_observe_poses_patches_and_background():
   # object 1 at yaw 60 (nearest bin of R = 2: 90 -> bin 1), centre in cell (9, 12).
   objects = [((35.5, 51.5), 30, 8, 0.0, (200, 30, 30)), ((76.3, 99.6), 24, 8, 60.0, (30, 200, 30))]
   rgb, seg = _observation(objects)
-  scene = perception.observe(rgb, seg, num_objects_max=4, num_bins=2, patch=48)
+  scene = perception.observe(rgb, seg, num_objects_max=4, num_bins=2, patch=48,
+                             as_observed=False)
   assert scene.patches.shape == (4, 2, 48, 48, 4)
   np.testing.assert_array_equal(np.asarray(scene.valid), [True, True, False, False])
   np.testing.assert_array_equal(np.asarray(scene.poses[:2]), [[4, 6, 0], [9, 12, 1]])
@@ -100,6 +101,34 @@ def test_observe_poses_patches_and_background():
   e1 = perception.fit_ellipse(only1)
   assert abs((e1.major_yaw_deg - 90 + 90) % 180 - 90) < 3.0
   assert mask.sum() == (only0 | only1).sum()
+
+
+@pytest.mark.parametrize("patch", [48, 64])
+def test_as_observed_root_reproduces_the_observation(patch):
+  """Objects start AS_OBSERVED: the root's composite is the observed image on every object
+  pixel (any angle, an object cut by the image's edge too), its occupancy is the union of
+  the masks, and only the moved object changes when one moves."""
+  import jax
+
+  from tsjax import dynamics
+  from tsjax.types import AS_OBSERVED
+
+  objects = [((35.5, 51.5), 30, 8, 17.0, (200, 30, 30)), ((76.3, 99.6), 24, 8, 60.0, (30, 200, 30)),
+             ((3.0, 120.0), 20, 12, 130.0, (20, 20, 220))]
+  rgb, seg = _observation(objects)
+  scene = perception.observe(rgb, seg, num_objects_max=4, num_bins=2, patch=patch)
+  np.testing.assert_array_equal(np.asarray(scene.poses[:3, 2]), [AS_OBSERVED] * 3)
+  assert scene.observed.shape == (4, patch, patch, 4) and scene.origin.shape == (4, 2)
+  draw = jax.jit(lambda s, q: (dynamics.composite(s, q)[0], dynamics.occupancy(s, q)))
+  img, occ = draw(scene, scene.poses)
+  on = seg > 0
+  np.testing.assert_allclose(np.asarray(img)[on], rgb[on] / 255.0, atol=1e-6)
+  np.testing.assert_array_equal(np.asarray(occ), on)
+  moved = dynamics.apply(scene, scene.poses, np.array([0, 2, 3, 0]))
+  img2, occ2 = draw(scene, moved)
+  keep = (seg == 2) | (seg == 3)
+  np.testing.assert_allclose(np.asarray(img2)[keep], rgb[keep] / 255.0, atol=1e-6)
+  assert not np.asarray(occ2)[seg == 1].all()  # object 0 left its observed place
 
 
 def test_observe_masks_equals_observe():

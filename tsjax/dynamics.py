@@ -4,13 +4,16 @@ Paper §V-C: instead of simulating, the next state's image is made by moving eac
 image patch. A state is ``poses [N, 3]`` = (grid row, grid col, rotation bin) per object; its
 image is ``composite(scene, poses)``: every valid object's pre-rotated RGBA patch pasted,
 centred at its cell centre, over the object-free background with integer
-``lax.dynamic_update_slice`` pastes (no interpolation).
+``lax.dynamic_update_slice`` pastes (no interpolation). An object whose bin is
+``AS_OBSERVED`` has not moved since the observation: its unrotated patch goes back to the
+pixel it came from (``PatchScene.origin``), so the root state's image is the observation.
 
 An action ``[4] int32`` = (object, grid row, grid col, rotation bin) moves one object.
 It is valid when the object's footprint (patch alpha > 0.5) at the target lies inside the
 workspace (``camera.TABLE_X/TABLE_Y`` in pixels) and overlaps no other object's footprint.
 Because patches never change during a search, the pairwise footprint overlaps at every
-relative cell offset are computed once per scene (``footprints``); ``valid_actions`` for a
+relative cell offset, and the overlaps of every placement with each object as observed,
+are computed once per scene (``footprints``); ``valid_actions`` for a
 state is then a table lookup of O(N² R Hg Wg), not an O(N R Hg Wg P²) correlation.
 
 Every function here takes ONE example; vmap at the edge. The two exceptions,
@@ -29,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax.render import camera
-from tsjax.types import Array, PatchScene
+from tsjax.types import AS_OBSERVED, Array, PatchScene
 
 ALPHA_ON = 0.5  # a patch pixel belongs to the object's footprint above this alpha
 
@@ -41,6 +44,8 @@ class Footprints(NamedTuple):
   overlap: Array  # [N, R, N, R, Ur + 1, Uc + 1] bool, footprints of (n, r) and (m, s) overlap
   #                 when n's patch sits at the (row, col) offset of index (u, v) from m's
   #                 (see ``offset_index``); the last row and column (no overlap) are False.
+  observed: Array | None = None  # [N, R, N, Hg, Wg] bool, (n, r) at cell (i, j) overlaps
+  #                 object m as observed (None for scenes without an observed layer)
 
 
 # --- static geometry (numpy, from shapes) -------------------------------------------------
@@ -107,9 +112,15 @@ def _shapes(scene: PatchScene):
 # --- state transitions --------------------------------------------------------------------
 
 
+def is_observed(poses: Array) -> Array:
+  """[N] bool: objects of a state that are still where they were observed."""
+  return poses[..., 2] == AS_OBSERVED
+
+
 def apply(scene: PatchScene, poses: Array, action: Array) -> Array:
   """The patch-shift transition (paper §V-C): object ``action[0]`` moves to cell
-  (``action[1]``, ``action[2]``) with rotation bin ``action[3]``.
+  (``action[1]``, ``action[2]``) with rotation bin ``action[3]`` (it leaves its observed
+  pose for good).
 
   Args:
     scene: the PatchScene (unused: a move never changes the patches).
@@ -134,48 +145,84 @@ class Layers(NamedTuple):
   background: Array  # [H, W_, 4] float32, RGB of the object-free table and coverage 0
   weight: Array  # [N, R, P, P, 4] float32 (a, a, a, 1[a > ALPHA_ON]), zero for invalid n
   value: Array  # [N, R, P, P, 4] float32 weight * (rgb, 1), premultiplied
+  observed_weight: Array | None = None  # [N, P, P, 4] the same of the observed patches
+  observed_value: Array | None = None  # [N, P, P, 4]
+  origin: Array | None = None  # [N, 2] int32 top-left pixel of each observed patch
+
+
+def _layer(rgba: Array, valid: Array) -> tuple[Array, Array]:
+  """(weight, value) of RGBA patches [N, ..., P, P, 4]; zero weight for invalid n."""
+  a = rgba[..., 3:]
+  on = valid.astype(a.dtype).reshape(valid.shape + (1,) * (a.ndim - 1))
+  weight = jnp.concatenate([a, a, a, (a > ALPHA_ON).astype(a.dtype)], -1) * on
+  return weight, weight * jnp.concatenate([rgba[..., :3], jnp.ones_like(a)], -1)
 
 
 def layers(scene: PatchScene) -> Layers:
   """The scene's ``Layers`` (invalid objects get zero weight, so they are never drawn)."""
   _shapes(scene)
-  a = scene.patches[..., 3:]
-  on = scene.valid.astype(a.dtype)[:, None, None, None, None]
-  weight = jnp.concatenate([a, a, a, (a > ALPHA_ON).astype(a.dtype)], -1) * on
-  value = weight * jnp.concatenate([scene.patches[..., :3], jnp.ones_like(a)], -1)
+  weight, value = _layer(scene.patches, scene.valid)
   background = jnp.concatenate([scene.background, jnp.zeros_like(scene.background[..., :1])], -1)
-  return Layers(background, weight, value)
+  if scene.observed is None:
+    return Layers(background, weight, value)
+  ow, ov = _layer(scene.observed, scene.valid)
+  return Layers(background, weight, value, ow, ov, jnp.asarray(scene.origin, jnp.int32))
 
 
 def _pads(size, grid, patch):
-  """Canvas padding (top, bottom, left, right) that every cell's patch fits in."""
+  """Canvas padding (top, bottom, left, right) that every cell's patch fits in, and every
+  patch centred on a pixel of the image (an object as observed)."""
   tops, lefts = cell_corners(size, grid, patch)
   h, w = size
-  return (max(0, -int(tops.min())), max(0, int(tops.max()) + patch - h),
-          max(0, -int(lefts.min())), max(0, int(lefts.max()) + patch - w))
+  m = patch // 2 + 1
+  return (max(m, -int(tops.min())), max(m, int(tops.max()) + patch - h),
+          max(m, -int(lefts.min())), max(m, int(lefts.max()) + patch - w))
 
 
-def _paint(background: Array, weight: Array, value: Array, poses: Array, show: Array | None,
-           grid: tuple[int, int], b=None) -> tuple[Array, Array]:
+def _corners(poses: Array, origin: Array | None, size, grid, patch) -> tuple[Array, Array]:
+  """[N] top and [N] left pixel of each object's patch in state ``poses``: its cell's
+  corner, or its ``origin`` while it is ``AS_OBSERVED``."""
+  tops, lefts = cell_corners(size, grid, patch)
+  t = jnp.asarray(tops)[poses[:, 0]]
+  l = jnp.asarray(lefts)[poses[:, 1]]
+  if origin is None:
+    return t, l
+  home = is_observed(poses)
+  return jnp.where(home, origin[:, 0], t), jnp.where(home, origin[:, 1], l)
+
+
+def _paint(lay: Layers, poses: Array, show: Array | None, grid: tuple[int, int], b=None
+           ) -> tuple[Array, Array]:
   """Paste every object's layer in object order; ``b`` indexes a batch of layers (the
   CPU path of ``paint_batch``), ``None`` means unbatched arrays."""
-  if b is not None:
-    background = jax.lax.dynamic_index_in_dim(background, b, keepdims=False)
+  pick = (lambda x: x) if b is None else (
+      lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False))
+  background = pick(lay.background)
+  weight, value = lay.weight, lay.value
   h, w = background.shape[:2]
   n, _, p = weight.shape[-5:-2]
-  tops, lefts = cell_corners((h, w), grid, p)
   pt, pb, pl, pr = _pads((h, w), grid, p)
   canvas = jnp.pad(background, ((pt, pb), (pl, pr), (0, 0)))
-  t = jnp.asarray(tops)[poses[:, 0]] + pt
-  l = jnp.asarray(lefts)[poses[:, 1]] + pl
+  observed = lay.observed_weight is not None
+  t, l = _corners(poses, pick(lay.origin) if observed else None, (h, w), grid, p)
+  t, l = t + pt, l + pl
+  rot = jnp.maximum(poses[:, 2], 0)
+  home = is_observed(poses)
   for k in range(n):
     if b is None:
-      wk = jax.lax.dynamic_index_in_dim(weight[k], poses[k, 2], keepdims=False)
-      vk = jax.lax.dynamic_index_in_dim(value[k], poses[k, 2], keepdims=False)
+      wk = jax.lax.dynamic_index_in_dim(weight[k], rot[k], keepdims=False)
+      vk = jax.lax.dynamic_index_in_dim(value[k], rot[k], keepdims=False)
     else:
-      start = (b, k, poses[k, 2], 0, 0, 0)
+      start = (b, k, rot[k], 0, 0, 0)
       wk = jax.lax.dynamic_slice(weight, start, (1, 1, 1, p, p, 4))[0, 0, 0]
       vk = jax.lax.dynamic_slice(value, start, (1, 1, 1, p, p, 4))[0, 0, 0]
+    if observed:
+      if b is None:
+        owk, ovk = lay.observed_weight[k], lay.observed_value[k]
+      else:
+        owk = jax.lax.dynamic_slice(lay.observed_weight, (b, k, 0, 0, 0), (1, 1, p, p, 4))[0, 0]
+        ovk = jax.lax.dynamic_slice(lay.observed_value, (b, k, 0, 0, 0), (1, 1, p, p, 4))[0, 0]
+      wk, vk = jnp.where(home[k], owk, wk), jnp.where(home[k], ovk, vk)
     if show is not None:
       wk, vk = wk * show[k], vk * show[k]
     region = jax.lax.dynamic_slice(canvas, (t[k], l[k], 0), (p, p, 4))
@@ -188,7 +235,7 @@ def paint(lay: Layers, poses: Array, visible: Array | None = None,
           grid: tuple[int, int] = camera.DEFAULT_GRID) -> tuple[Array, Array]:
   """``composite`` from precomputed ``Layers`` (one state); see ``composite``."""
   show = None if visible is None else visible.astype(lay.weight.dtype)
-  return _paint(lay.background, lay.weight, lay.value, poses, show, grid)
+  return _paint(lay, poses, show, grid)
 
 
 def paint_batch(lay: Layers, poses: Array, grid: tuple[int, int] = camera.DEFAULT_GRID,
@@ -217,8 +264,7 @@ def paint_batch(lay: Layers, poses: Array, grid: tuple[int, int] = camera.DEFAUL
   mask0 = jnp.zeros((bsz * s, h, w), bool)
 
   def body(i, out):
-    rgb, mask = _paint(lay.background, lay.weight, lay.value, flat[i],
-                       None if show is None else show[i], grid, b=i // s)
+    rgb, mask = _paint(lay, flat[i], None if show is None else show[i], grid, b=i // s)
     return out[0].at[i].set(rgb), out[1].at[i].set(mask)
 
   rgb, mask = jax.lax.fori_loop(0, bsz * s, body, (rgb0, mask0))
@@ -230,12 +276,13 @@ def composite(scene: PatchScene, poses: Array, visible: Array | None = None,
   """The image of a planning state (paper §V-C, Fig. 4): patches pasted at cell centres.
 
   Each valid (and visible) object's RGBA patch for its rotation bin is alpha-composited,
-  in object order, over the background with its top-left at ``cell_corners``; integer
-  ``dynamic_update_slice`` pastes on a padded canvas, no interpolation.
+  in object order, over the background with its top-left at ``cell_corners`` (an object
+  ``AS_OBSERVED``: its observed patch at its ``origin``); integer ``dynamic_update_slice``
+  pastes on a padded canvas, no interpolation.
 
   Args:
     scene: one PatchScene.
-    poses: [N, 3] int32 (row, col, bin).
+    poses: [N, 3] int32 (row, col, bin or AS_OBSERVED).
     visible: optional [N] bool; hidden objects are left out (as are invalid ones).
     grid: (Hg, Wg), static.
 
@@ -249,12 +296,13 @@ def occupancy(scene: PatchScene, poses: Array, visible: Array | None = None,
               grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
   """[H, W_] bool: pixels covered by a valid (visible) object's footprint."""
   (h, w), n, _, p = _shapes(scene)
-  tops, lefts = cell_corners((h, w), grid, p)
   show = scene.valid if visible is None else scene.valid & visible
   occ = jnp.zeros((h + 2 * p, w + 2 * p), bool)
-  feet = scene.patches[jnp.arange(n), poses[:, 2], ..., 3] > ALPHA_ON  # [N, P, P]
-  t = jnp.asarray(tops)[poses[:, 0]] + p
-  l = jnp.asarray(lefts)[poses[:, 1]] + p
+  feet = scene.patches[jnp.arange(n), jnp.maximum(poses[:, 2], 0), ..., 3] > ALPHA_ON
+  if scene.observed is not None:
+    feet = jnp.where(is_observed(poses)[:, None, None], scene.observed[..., 3] > ALPHA_ON, feet)
+  t, l = _corners(poses, scene.origin, (h, w), grid, p)
+  t, l = t + p, l + p
   for k in range(n):
     region = jax.lax.dynamic_slice(occ, (t[k], l[k]), (p, p))
     occ = jax.lax.dynamic_update_slice(occ, region | (feet[k] & show[k]), (t[k], l[k]))
@@ -311,7 +359,43 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
     pairs = _overlaps_listed(f, ro, co)
   pairs = pairs.reshape(n, r, n, r, ro.size, co.size)
   overlap = jnp.pad(pairs, ((0, 0),) * 4 + ((0, 1), (0, 1)))
-  return Footprints(inside=inside, overlap=overlap)
+  observed = None if scene.observed is None else _observed_overlaps(scene, feet, grid)
+  return Footprints(inside=inside, overlap=overlap, observed=observed)
+
+
+def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) -> Array:
+  """[N, R, N(m), Hg, Wg] bool: footprint (n, r) at cell (i, j) shares a pixel with object
+  m's observed footprint at its origin. One correlation of the N observed footprint
+  canvases with the N·R footprints, read at the cell corners (strided when they are an
+  arithmetic progression, else one window per cell)."""
+  (h, w), n, r, p = _shapes(scene)
+  hg, wg = grid
+  pt, pb, pl, pr = _pads((h, w), grid, p)
+  obs = (scene.observed[..., 3] > ALPHA_ON).astype(jnp.float32)  # [N, P, P]
+  origin = jnp.asarray(scene.origin, jnp.int32)
+  blank = jnp.zeros((h + pt + pb, w + pl + pr), jnp.float32)
+  canvas = jax.vmap(lambda f, o: jax.lax.dynamic_update_slice(blank, f, (o[0] + pt, o[1] + pl)))(
+      obs, origin)  # [N(m), H + pads, W_ + pads]
+  tops, lefts = cell_corners((h, w), grid, p)
+  kernel = feet.reshape(n * r, p, p).astype(jnp.float32)
+  if _is_progression(tops) and _is_progression(lefts):
+    sr = int(tops[1] - tops[0]) if hg > 1 else 1
+    sc = int(lefts[1] - lefts[0]) if wg > 1 else 1
+    lhs = canvas[:, pt + int(tops[0]):pt + int(tops[-1]) + p,
+                 pl + int(lefts[0]):pl + int(lefts[-1]) + p, None]
+    out = jax.lax.conv_general_dilated(lhs, kernel.transpose(1, 2, 0)[:, :, None, :], (sr, sc),
+                                       "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+  else:
+    corners = jnp.asarray(np.stack(np.meshgrid(tops + pt, lefts + pl, indexing="ij"), -1))
+
+    def one_cell(c):
+      win = jax.lax.dynamic_slice(canvas, (0, c[0], c[1]), (n, p, p))
+      return win.reshape(n, p * p) @ kernel.reshape(n * r, p * p).T  # [N(m), NR]
+
+    out = jax.lax.map(one_cell, corners.reshape(-1, 2)).reshape(hg, wg, n, n * r)
+    out = out.transpose(2, 0, 1, 3)
+  hit = out > 0.5  # [N(m), Hg, Wg, NR]
+  return hit.reshape(n, hg, wg, n, r).transpose(3, 4, 0, 1, 2)
 
 
 def _is_progression(offsets: np.ndarray) -> bool:
@@ -366,14 +450,17 @@ def footprints_batch(scenes: PatchScene, grid: tuple[int, int] = camera.DEFAULT_
 def collisions(scene: PatchScene, poses: Array, fp: Footprints,
                grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
   """[N, Hg, Wg, R] bool: moving object n to (i, j, r) overlaps another valid object's
-  footprint where it stands in ``poses``."""
+  footprint where it stands in ``poses`` (at its cell, or as observed)."""
   (h, w), n, _, p = _shapes(scene)
   _, ri, _, ci = offset_index((h, w), grid, p)
   m = jnp.arange(n)
-  per_m = fp.overlap[:, :, m, poses[:, 2]]  # [N, R, N(m), Ur + 1, Uc + 1]
+  per_m = fp.overlap[:, :, m, jnp.maximum(poses[:, 2], 0)]  # [N, R, N(m), Ur + 1, Uc + 1]
   u = jnp.asarray(ri)[:, poses[:, 0]]  # [Hg, N(m)]
   v = jnp.asarray(ci)[:, poses[:, 1]]  # [Wg, N(m)]
   hit = per_m[:, :, m[None, None, :], u[:, None, :], v[None, :, :]]  # [N, R, Hg, Wg, N(m)]
+  if fp.observed is not None:
+    seen = fp.observed.transpose(0, 1, 3, 4, 2)  # [N, R, Hg, Wg, N(m)]
+    hit = jnp.where(is_observed(poses), seen, hit)
   others = scene.valid[None, :] & (m[:, None] != m[None, :])  # [N, N(m)]
   hit = jnp.any(hit & others[:, None, None, None, :], -1)  # [N, R, Hg, Wg]
   return hit.transpose(0, 2, 3, 1)

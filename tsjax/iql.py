@@ -198,13 +198,18 @@ def pool_scene(scene: PatchScene, factor: int) -> PatchScene:
   """The PatchScene at 1/factor resolution: background and patches ``pool``-ed.
 
   Its composites are the policy's input images: pasting the pooled patches at the cell
-  centres of the pooled image costs 1/factor² of pasting at full size and then pooling,
-  and differs from that by at most half a pooled pixel of placement. Any batch shape.
+  centres of the pooled image (and the observed ones at their origins / factor) costs
+  1/factor² of pasting at full size and then pooling, and differs from that by at most
+  half a pooled pixel of placement. Any batch shape.
   """
   if factor == 1:
     return scene
-  return scene._replace(background=pool(scene.background, factor),
-                        patches=pool(scene.patches, factor))
+  small = scene._replace(background=pool(scene.background, factor),
+                         patches=pool(scene.patches, factor))
+  if scene.observed is None:
+    return small
+  return small._replace(observed=pool(scene.observed, factor),
+                        origin=jnp.floor_divide(scene.origin, factor))
 
 
 def patch_input(patches: Array, size: int) -> Array:

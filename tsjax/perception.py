@@ -139,10 +139,44 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int)
   return out, e
 
 
+def observed_patch(rgb: np.ndarray, mask: np.ndarray, patch: int):
+  """One object's RGBA crop as the camera saw it, and where it goes back in the image.
+
+  The crop is the unrotated counterpart of ``object_patches``: the same whole-pixel shift
+  puts the mask centroid within half a pixel of the patch centre, so pasting the patch
+  with its top-left at ``origin`` reproduces the object's pixels exactly.
+
+  Returns:
+    (patch [P, P, 4] float32 RGBA in [0, 1], origin (row, col) int top-left pixel).
+  """
+  rows, cols = np.nonzero(mask)
+  if rows.size == 0:
+    raise ValueError("observed_patch: the mask is empty")
+  mid = patch / 2.0 - 0.5
+  top = int(-np.round(mid - rows.mean()))
+  left = int(-np.round(mid - cols.mean()))
+  h, w = mask.shape
+  out = np.zeros((patch, patch, 4), np.float32)
+  r0, r1 = max(top, 0), min(top + patch, h)
+  c0, c1 = max(left, 0), min(left + patch, w)
+  if r1 > r0 and c1 > c0:
+    a = mask[r0:r1, c0:c1].astype(np.float32)
+    out[r0 - top:r1 - top, c0 - left:c1 - left, :3] = (
+        rgb[r0:r1, c0:c1].astype(np.float32) / 255.0 * a[..., None])
+    out[r0 - top:r1 - top, c0 - left:c1 - left, 3] = a
+  return out, (top, left)
+
+
 def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int = 2,
                   patch: int | None = None, grid: tuple[int, int] = camera.DEFAULT_GRID,
-                  table=None, fill: str = "inpaint"):
+                  table=None, fill: str = "inpaint", as_observed: bool = True):
   """Observation (image + one boolean mask per object) -> PatchScene (paper §V-C).
+
+  Objects start ``AS_OBSERVED``: the root state's composite is the observation itself,
+  so a plan that moves one object leaves the others exactly as they are on the table.
+  With ``as_observed=False`` every object starts snapped to its centroid's cell and the
+  nearest rotation bin (the published code's state), which draws the untouched objects
+  tidier than they are.
 
   Args:
     rgb: [H, W_, 3] uint8 top-down image.
@@ -153,17 +187,19 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
     grid: (Hg, Wg) placement grid.
     table: optional [H, W_] bool table pixels (for ``fill="median"``).
     fill: how the background is filled where objects were ("inpaint" | "median").
+    as_observed: start every object ``AS_OBSERVED`` (else at ``rotation_bin``).
 
   Returns:
-    PatchScene with background [H, W_, 3], patches [N, R, P, P, 4], valid [N] and poses
-    [N, 3] int32 = (grid cell of the centroid, ``rotation_bin`` of the major axis).
+    PatchScene with background [H, W_, 3], patches [N, R, P, P, 4], valid [N], poses
+    [N, 3] int32 = (grid cell of the centroid, ``AS_OBSERVED`` or the ``rotation_bin`` of
+    the major axis), observed [N, P, P, 4] and origin [N, 2] int32.
 
   Raises:
     ObservationError: on bad shapes or dtypes, or more objects than ``num_objects_max``.
   """
   import jax.numpy as jnp  # local: perception's ellipse helpers stay importable without jax
 
-  from tsjax.types import PatchScene
+  from tsjax.types import AS_OBSERVED, PatchScene
 
   rgb = np.asarray(rgb)
   masks = np.asarray(masks)
@@ -191,23 +227,29 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
 
   background = fill_background(rgb, masks.any(0), table, fill)
   patches = np.zeros((n, num_bins, p, p, 4), np.float32)
+  observed = np.zeros((n, p, p, 4), np.float32)
+  origin = np.zeros((n, 2), np.int32)
   valid = np.zeros((n,), bool)
   poses = np.zeros((n, 3), np.int32)
   for i in range(n_obs):
     if not masks[i].any():
       continue
     patches[i], e = object_patches(rgb, masks[i], num_bins, p)
+    observed[i], origin[i] = observed_patch(rgb, masks[i], p)
     x, y = camera.pixel_to_table(e.center[0], e.center[1], (h, w))
     row, col = camera.table_to_cell(x, y, (h, w), grid)
-    poses[i] = (int(row), int(col), rotation_bin(e.major_yaw_deg, num_bins))
+    rot = AS_OBSERVED if as_observed else rotation_bin(e.major_yaw_deg, num_bins)
+    poses[i] = (int(row), int(col), rot)
     valid[i] = True
   return PatchScene(background=jnp.asarray(background, jnp.float32) / 255.0,
                     patches=jnp.asarray(patches), valid=jnp.asarray(valid),
-                    poses=jnp.asarray(poses))
+                    poses=jnp.asarray(poses), observed=jnp.asarray(observed),
+                    origin=jnp.asarray(origin))
 
 
 def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None = None,
-            grid: tuple[int, int] = camera.DEFAULT_GRID, fill: str = "inpaint"):
+            grid: tuple[int, int] = camera.DEFAULT_GRID, fill: str = "inpaint",
+            as_observed: bool = True):
   """Observation (image + segmentation) -> PatchScene; see ``observe_masks``.
 
   Args:
@@ -231,4 +273,4 @@ def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None
         f"num_objects_max={num_objects_max}")
   masks = seg[None] == (np.arange(num_objects_max) + 1)[:, None, None]
   return observe_masks(rgb, masks, num_objects_max, num_bins, patch, grid,
-                       table=seg == TABLE_ID, fill=fill)
+                       table=seg == TABLE_ID, fill=fill, as_observed=as_observed)

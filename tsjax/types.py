@@ -27,18 +27,25 @@ ROOT = 0  # index of the root node in a preallocated tree
 UNEXPANDED = -1  # child_index of a candidate action that has no node yet
 TABLE_ID = 0  # segmentation id of the table; object i (0-based) has id i + 1
 BACKGROUND_ID = -1  # segmentation id of pixels that hit no body
+AS_OBSERVED = -1  # rotation bin of an object still where it was observed (not moved yet)
 
 
 class PatchScene(NamedTuple):
   """What planning needs of one observation; built once per real step.
 
   A planning state is only ``poses``; an image is ``dynamics.composite(scene, poses)``.
+  An object whose bin is ``AS_OBSERVED`` has not been moved: it is drawn from ``observed``
+  at ``origin``, exactly where and how the camera saw it (its row and column still name
+  the cell of its centroid). Scenes made without an observation (``observed`` None) have
+  only cell poses.
   """
 
   background: Array  # [H, W_, 3] float32 in [0, 1], the table with every object removed
   patches: Array  # [N, R, P, P, 4] float32 RGBA, patch of object n pre-rotated to bin r
   valid: Array  # [N] bool, real objects (the rest is padding)
-  poses: Array  # [N, 3] int32 (grid row, grid col, rotation bin) of the observation
+  poses: Array  # [N, 3] int32 (grid row, grid col, rotation bin or AS_OBSERVED)
+  observed: Array | None = None  # [N, P, P, 4] float32 RGBA, object n as observed (unrotated)
+  origin: Array | None = None  # [N, 2] int32 top-left pixel (row, col) of ``observed``
 
 
 class Action(NamedTuple):

@@ -35,6 +35,9 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
   p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS,
                  help="teleport (exact placement) or panda (PyBullet arm with physics)")
+  p.add_argument("--stop-xi", type=float, default=None,
+                 help="stop an episode once its scorer gives this (default: xi = 0.85, "
+                      "the paper); success is still score >= xi")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -46,7 +49,8 @@ def main(argv=None) -> int:
     res = evaluate.evaluate_run(
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, simulations=args.K, batch=args.batch,
-        max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True)
+        max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
+        stop_xi=args.stop_xi)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

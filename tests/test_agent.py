@@ -145,3 +145,26 @@ def test_grouped_search_keeps_each_groups_parameters():
   np.testing.assert_allclose(np.asarray(t.child_value_sum[0]),
                              np.asarray(tree.child_value_sum[s]), rtol=1e-5, atol=1e-6)
   np.testing.assert_array_equal(np.asarray(t.child_visits[0]), np.asarray(tree.child_visits[s]))
+
+
+@pytest.mark.parametrize("stop_xi,score,step,expect", [
+    (None, 0.9, 0, ("done", True, "")),  # the paper: stop at ξ
+    (0.95, 0.9, 0, ("acting", False, "")),  # tidy by ξ, but not yet as tidy as asked
+    (0.95, 0.96, 0, ("done", True, "")),
+    (0.95, 0.9, CFG.max_steps, ("done", True, "")),  # out of steps: tidy by ξ is success
+    (0.95, 0.8, CFG.max_steps, ("done", False, "step_limit")),
+])
+def test_stop_threshold(stop_xi, score, step, expect):
+  cfg = dataclasses.replace(CFG, stop_xi=stop_xi, batch=1)
+  fixed = lambda rgb, mask: np.full((rgb.shape[0],), score, np.float32)
+  compiled = agent.Compiled(plan=None, score=fixed, judge=None, predict=None)
+  e = agent.Episode("x", "coffee", _two_object_scene())
+  acting = agent._observe_all([e], cfg, compiled, step)
+  state = "acting" if 0 in acting else "done"
+  assert (state, e.tidy, e.failure) == expect
+  assert e.success == (expect[1] and not expect[2])
+
+
+def test_stop_threshold_below_xi_is_refused():
+  with pytest.raises(agent.AgentError, match="stop_xi"):
+    agent.AgentConfig(stop_xi=0.5)

@@ -93,6 +93,29 @@ def test_removed_images_hide_one_object_each():
   np.testing.assert_allclose(loop[0, 2], composite(scenes[0], jnp.ones(3, bool)), atol=1e-6)
 
 
+def test_removed_images_locate_the_hidden_object():
+  """With ``locate``, channel 3 of I_{-o_i} is o_i's own footprint where it stands, and the
+  RGB channels are unchanged; a policy with the 4-channel trunk runs on it."""
+  scenes = [blob_scene(5), blob_scene(6)]
+  batched = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *scenes)
+  removed = jax.jit(iql.removed_images, static_argnames=("grid", "use_map", "locate"))
+  plain = removed(batched, batched.poses, GRID)
+  for use_map in (True, False):
+    four = removed(batched, batched.poses, GRID, use_map=use_map, locate=True)
+    assert four.shape == (2, 3, *SIZE, 4)
+    np.testing.assert_allclose(four[..., :3], plain, atol=1e-6)
+    for b, s in enumerate(scenes):
+      for i in range(3):
+        own = dynamics.occupancy(s, s.poses, jnp.arange(3) == i, GRID)
+        np.testing.assert_array_equal(np.asarray(four[b, i, ..., 3]) > 0.5, np.asarray(own))
+  assert float(four[0, 0, ..., 3].sum()) > 0  # object 0 is real and visible
+  cfg = dataclasses.replace(CFG, locate=True)
+  state = iql.init(jax.random.PRNGKey(1), cfg)
+  logits = jax.jit(iql.make_prior_fn(state.actor.params, state.actor.bn, cfg))(
+      batched, batched.poses)
+  assert logits.shape == (2, 3, *GRID, 2) and bool(jnp.all(jnp.isfinite(logits[:, :2])))
+
+
 def test_pool_is_the_block_mean():
   x = jnp.arange(2 * 4 * 6 * 3, dtype=jnp.float32).reshape(2, 4, 6, 3)
   ref = np.asarray(x).reshape(2, 2, 2, 3, 2, 3).mean((2, 4))

@@ -6,7 +6,7 @@ action for all of them (finished rows are masked), and each action is turned int
 pick-and-place by the low-level planner (``tsjax.lowlevel.plan_action``: the cell centre
 and the bin's major-axis yaw through ``tsjax.render.camera``) and executed (teleport or
 the PyBullet Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
-nothing failed), when a failure rule fires (an object off the workspace, objects
+nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure rule fires (an object off the workspace, objects
 overlapping), or after ``max_steps`` moves.
 
 Planner kinds (the evaluation's methods):
@@ -63,7 +63,9 @@ class AgentConfig:
   """
 
   max_steps: int = 10  # paper §VI-B
-  xi: float = 0.85  # tidiness threshold ξ (paper §VI-A)
+  xi: float = 0.85  # tidiness threshold ξ (paper §VI-A): success, and z of the rollouts
+  stop_xi: float | None = None  # stop once Ψθ >= this (None: ξ, the paper); a higher bar
+  #                               keeps tidying a table that is only just tidy
   size: tuple[int, int] = camera.DEFAULT_SIZE  # (H, W) rendered images
   grid: tuple[int, int] = camera.DEFAULT_GRID  # (Hg, Wg)
   num_bins: int = 2  # R
@@ -80,6 +82,13 @@ class AgentConfig:
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
       raise AgentError("max_steps, batch and simulations must be >= 1")
+    if self.stop_xi is not None and not self.xi <= self.stop_xi <= 1.0:
+      raise AgentError(f"stop_xi must lie in [xi={self.xi}, 1], got {self.stop_xi}")
+
+  @property
+  def stop(self) -> float:
+    """The score at which an episode stops: ``stop_xi``, or ξ."""
+    return self.xi if self.stop_xi is None else self.stop_xi
 
 
 class Planner(NamedTuple):
@@ -444,10 +453,11 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled, 
                           None, None, float("nan")))
     if e.done:  # ended by a failure rule: this was the final observation
       continue
-    if s >= config.xi:
+    if s >= config.stop:
       e.done, e.tidy = True, True
     elif step >= config.max_steps:
-      e.done, e.failure = True, "step_limit"
+      e.done, e.tidy = True, bool(s >= config.xi)  # tidy, if not as tidy as ``stop``
+      e.failure = "" if e.tidy else "step_limit"
     else:
       acting[k] = seen[k]
   return acting

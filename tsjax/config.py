@@ -135,7 +135,14 @@ def with_seed(config: TrainConfig, seed: int) -> TrainConfig:
 
 
 def quick() -> TrainConfig:
-  """This 2-core CPU: data + scorer + binary scorer + judge in <= 15 minutes.
+  """This 2-core CPU: data + scorer + binary scorer + judge in <= 15 minutes (idle).
+
+  Session 2 doubled the scorers' budget for the closed loop: 1,000 trajectories per
+  environment, two epochs, and the judge on one half of the training split (the scorers
+  on the other) instead of one third, so that the judge is as well trained as the scorer
+  it grades. With one epoch on a third, the judge scored the val split's tidy frames at
+  0.80 on average and passed only 39 % of them at ξ = 0.85.
+
 
   Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap
   (~10-15 trajectories/s with 2 workers) next to training (~35-55 images/s at width 16),
@@ -148,10 +155,10 @@ def quick() -> TrainConfig:
   size = (96, 128)
   return TrainConfig(
       preset="quick",
-      data=DataConfig(trajectories_per_env=700, size=size, seed=0, workers=2),
+      data=DataConfig(trajectories_per_env=1000, size=size, seed=0, workers=2),
       scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
-                          warmup=0.05, batch=32, epochs=1),
-      judge_every=3,
+                          warmup=0.05, batch=32, epochs=2),
+      judge_every=2,
   )
 
 

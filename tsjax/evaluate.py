@@ -336,7 +336,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  simulations: int = DEFAULT_SIMULATIONS, batch: int = DEFAULT_BATCH,
                  max_steps: int = MAX_STEPS, executor: str = "teleport", seed: int = 0,
                  progress: bool = True, keep_frames: bool = False,
-                 networks: Networks | None = None) -> dict:
+                 networks: Networks | None = None, stop_xi: float | None = None) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -353,6 +353,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     progress: tqdm bars.
     keep_frames: keep per-step images in memory (not written to the JSON).
     networks: preloaded ``Networks`` of ``run_dir``.
+    stop_xi: episodes stop once the planner's Ψθ reaches this (None: ξ, the paper);
+      success is still Ψθ >= ξ at the end.
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -368,6 +370,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
+    raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")
@@ -383,7 +387,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
                           simulations=simulations, candidates=min(8, simulations // 2),
-                          max_objects=n_obj, keep_frames=keep_frames)
+                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi)
   notes = list(nets.notes)
   records = []
   runner = lowlevel.make_executor(_EXECUTOR_KIND[executor])
@@ -399,7 +403,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
-            "executor": executor, "seed": seed, "xi": cfg.xi, "size": list(cfg.size),
+            "executor": executor, "seed": seed, "xi": cfg.xi, "stop_xi": cfg.stop,
+            "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}
   return results(records, notes=notes, config=config)
 

@@ -87,6 +87,8 @@ class IQLConfig:
   patch_size: int = 32  # side the bin-0 object patch is resized to for its encoder
   feature_dim: int = 32  # object feature and reduced trunk channels (paper: 32)
   hidden: int = 64  # channels of the hidden 1×1 conv of the head
+  locate: bool = False  # a 4th trunk channel: o_i's own footprint where it stands now (not
+  #                       in the paper, whose I_{-o_i} hides where the object is)
   grid: tuple[int, int] = camera.DEFAULT_GRID  # (Hg, Wg)
   num_bins: int = 2  # R rotation bins
   seed: int = 0
@@ -128,9 +130,10 @@ def quick() -> IQLConfig:
   (measured: top5 0.117 vs 0.094 after 200 steps; the stride-32 map upsampled: see the
   issue's note). A larger, warm-up-cosine learning rate than the published 1e-4, which is
   too slow for ~1k steps; batch 8 (as good as 16 per step here, at half the cost).
+  1,600 steps: about one pass over the quick dataset's transitions.
   """
-  return IQLConfig(width=16, downsample=2, trunk_stride=4, batch=8, steps=800, lr=1e-3,
-                   schedule="warmup_cosine", warmup=40, checkpoint_every=100)
+  return IQLConfig(width=16, downsample=2, trunk_stride=4, batch=8, steps=1600, lr=1e-3,
+                   schedule="warmup_cosine", warmup=80, checkpoint_every=100)
 
 
 def paper() -> IQLConfig:
@@ -234,7 +237,8 @@ def init_map_network(key: Array, config: IQLConfig) -> Network:
   """Fresh actor / critic weights: trunk (stages cut at ``trunk_stride``), patch encoder,
   head. Consumes ``key``."""
   k_trunk, k_patch, k_red, k_hid, k_out = jax.random.split(key, 5)
-  trunk_p, trunk_s = resnet.init(k_trunk, resnet.ResNetConfig(3, 1, config.width))
+  trunk_p, trunk_s = resnet.init(k_trunk, resnet.ResNetConfig(trunk_channels(config), 1,
+                                                             config.width))
   keep = STAGES[config.trunk_stride]
   # resnet.features runs the stem and whatever stages the tree holds.
   trunk_p = {"stem": trunk_p["stem"], "stages": trunk_p["stages"][:keep]}
@@ -248,6 +252,19 @@ def init_map_network(key: Array, config: IQLConfig) -> Network:
             "hidden": layers.dense_init(k_hid, 2 * d, config.hidden),
             "out": layers.dense_init(k_out, config.hidden, config.num_bins)}
   return Network(params, {"trunk": trunk_s, "patch": patch_s})
+
+
+def trunk_channels(config: IQLConfig) -> int:
+  """Channels of the map trunk's input: RGB of I_{-o_i}, and o_i's footprint if ``locate``."""
+  return 4 if config.locate else 3
+
+
+def trunk_input(images: Array) -> Array:
+  """[..., 3 or 4] uint8 or [0, 1] images -> the trunk's input: RGB ImageNet-normalised,
+  a 4th (footprint) channel kept in [0, 1]."""
+  x = _to_unit(images)
+  rgb = _normalise(x[..., :3])
+  return rgb if x.shape[-1] == 3 else jnp.concatenate([rgb, x[..., 3:]], -1)
 
 
 def init_value_network(key: Array, config: IQLConfig) -> Network:
@@ -276,7 +293,8 @@ def action_map(params: dict, bn: dict, images: Array, features: Array,
 
   Args:
     params, bn: a map network's.
-    images: [B, H, W_, 3] float32 in [0, 1] (or uint8), the table without the object.
+    images: [B, H, W_, 3 or 4] float32 in [0, 1] (or uint8), the table without the object
+      (and the object's own footprint, ``IQLConfig.locate``).
     features: [B, D] the object's feature (``object_features``).
     grid: (Hg, Wg) of the output, static.
     train: batch statistics (True) or running statistics (False).
@@ -284,8 +302,7 @@ def action_map(params: dict, bn: dict, images: Array, features: Array,
   Returns:
     (map [B, Hg, Wg, R], new trunk BN statistics).
   """
-  fmap, new_bn = resnet.features(params["trunk"], bn["trunk"], _normalise(_to_unit(images)),
-                                 train)
+  fmap, new_bn = resnet.features(params["trunk"], bn["trunk"], trunk_input(images), train)
   f = layers.relu(layers.dense(params["reduce"], fmap))  # [B, h, w, D]
   z = jnp.broadcast_to(features[:, None, None, :], f.shape[:3] + features.shape[-1:])
   y = layers.relu(layers.dense(params["hidden"], jnp.concatenate([f, z], -1)))
@@ -300,7 +317,7 @@ def all_object_maps(params: dict, bn: dict, images: Array, patches: Array,
   """Maps of every object of every state, the N objects folded into the batch.
 
   Args:
-    images: [B, N, H, W_, 3] I_{-o_i} per object.
+    images: [B, N, H, W_, 3 or 4] I_{-o_i} per object (``removed_images``).
     patches: [B, N, p, p, 4] encoder inputs (unused when ``features`` is given).
     features: optional [B, N, D] precomputed object features.
 
@@ -369,9 +386,10 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
 
 def removed_images(scenes: PatchScene, poses: Array,
                    grid: tuple[int, int] = camera.DEFAULT_GRID,
-                   use_map: bool | None = None) -> Array:
+                   use_map: bool | None = None, locate: bool = False) -> Array:
   """I_{-o_i} of a batch of states: [B, N, H, W_, 3] float32, the composite of state b with
-  object i hidden, for every i.
+  object i hidden, for every i (with ``locate``, [B, N, H, W_, 4]: a 4th channel, 1 on
+  object i's own footprint where it stands in the state).
 
   Args:
     scenes: PatchScenes with a leading batch axis B.
@@ -381,21 +399,31 @@ def removed_images(scenes: PatchScene, poses: Array,
       ``fori_loop`` over objects: in-place pastes, the fast way on CPU, see
       ``dynamics.paint_batch``) rather than as a vmap (scatters, ~2× slower there); None
       picks it on CPU.
+    locate: add the footprint channel (``IQLConfig.locate``).
   """
   b, n = poses.shape[:2]
   lay = jax.vmap(dynamics.layers)(scenes)
   shown = ~jnp.eye(n, dtype=bool)  # row i: every object but i
+  c = 4 if locate else 3
+
+  def one_image(l, q, i):
+    rgb = dynamics.paint(l, q, shown[i], grid)[0]
+    if not locate:
+      return rgb
+    own = dynamics.paint(l, q, ~shown[i], grid)[1]
+    return jnp.concatenate([rgb, own[..., None].astype(rgb.dtype)], -1)
+
   if use_map is None:
     use_map = jax.default_backend() == "cpu"
   if not use_map:
-    one = lambda l, q: jax.vmap(lambda v: dynamics.paint(l, q, v, grid)[0])(shown)
+    one = lambda l, q: jax.vmap(lambda i: one_image(l, q, i))(jnp.arange(n))
     return jax.vmap(one)(lay, poses)
   h, w = scenes.background.shape[1:3]
 
   def one_state(x):  # the N images of one state, painted one after another in place
     l, q = x
-    body = lambda i, out: out.at[i].set(dynamics.paint(l, q, shown[i], grid)[0])
-    return jax.lax.fori_loop(0, n, body, jnp.zeros((n, h, w, 3), jnp.float32))
+    body = lambda i, out: out.at[i].set(one_image(l, q, i))
+    return jax.lax.fori_loop(0, n, body, jnp.zeros((n, h, w, c), jnp.float32))
 
   return jax.lax.map(one_state, (lay, poses))
 
@@ -403,7 +431,8 @@ def removed_images(scenes: PatchScene, poses: Array,
 def _maps(params: dict, bn: dict, scenes: PatchScene, poses: Array, features: Array | None,
           config: IQLConfig) -> Array:
   """[B, N, Hg, Wg, R] actor maps of B states in one network batch of B·N (eval-mode BN)."""
-  images = removed_images(pool_scene(scenes, config.downsample), poses, config.grid)
+  images = removed_images(pool_scene(scenes, config.downsample), poses, config.grid,
+                          locate=config.locate)
   patches = patch_input(scenes.patches[:, :, 0], config.patch_size)
   return all_object_maps(params, bn, images, patches, config.grid, False, features)[0]
 
@@ -504,7 +533,8 @@ def make_prior_fn(params: dict, bn: dict, config: IQLConfig = IQLConfig(), mask:
 class OfflineData(NamedTuple):
   """The cached transitions of a dataset split; frame f is the state s of transition f."""
 
-  images: Array  # [F, N, H', W', 3] uint8 I_{-o_i} of frame f (``pool_scene``-d composites)
+  images: Array  # [F, N, H', W', 3 or 4] uint8 I_{-o_i} of frame f (``pool_scene``-d
+  #                composites; 4: o_i's footprint as 0 / 255, ``IQLConfig.locate``)
   scene: Array  # [F, H', W', 3] uint8, the composite of every object (V's input)
   patches: Array  # [F, N, p, p, 4] uint8 RGBA bin-0 patches resized to p = patch_size
   objects: Array  # [F, N] bool, real (observed) objects of frame f
@@ -516,7 +546,7 @@ class OfflineData(NamedTuple):
 
 
 class Batch(NamedTuple):
-  images: Array  # [B, N, H', W', 3] uint8 I_{-o_i} of s
+  images: Array  # [B, N, H', W', 3 or 4] uint8 I_{-o_i} of s
   patches: Array  # [B, N, p, p, 4] uint8
   objects: Array  # [B, N] bool
   scene: Array  # [B, H, W_, 3] uint8 image of s
@@ -691,7 +721,7 @@ def _frame_arrays(scenes: PatchScene, config: IQLConfig, validity: bool) -> dict
   """The cached inputs of a batch of observed states (at their observed poses)."""
   to_u8 = lambda x: jnp.round(jnp.clip(x, 0.0, 1.0) * 255.0).astype(jnp.uint8)
   small = pool_scene(scenes, config.downsample)
-  images = removed_images(small, scenes.poses, config.grid)
+  images = removed_images(small, scenes.poses, config.grid, locate=config.locate)
   full = jax.vmap(lambda s: dynamics.composite(s, s.poses, None, config.grid)[0])(small)
   p = scenes.patches[:, :, 0]
   size = config.patch_size

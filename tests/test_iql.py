@@ -116,6 +116,21 @@ def test_removed_images_locate_the_hidden_object():
   assert logits.shape == (2, 3, *GRID, 2) and bool(jnp.all(jnp.isfinite(logits[:, :2])))
 
 
+def test_load_state_reads_a_config_saved_before_a_field_existed(tmp_path):
+  """A checkpoint whose config lacks a field added since (``locate``) loads as its default;
+  any real difference is still refused, by name."""
+  state = iql.init(jax.random.PRNGKey(0), CFG)
+  old = dataclasses.asdict(CFG)
+  del old["locate"]
+  path = str(tmp_path / iql.CHECKPOINT)
+  checkpoint.save(path, jax.device_get(state), old)
+  loaded = iql.load_state(path, CFG)
+  assert int(loaded.step) == int(state.step)
+  assert iql.load_policy(path)[1] == CFG
+  with pytest.raises(checkpoint.CheckpointError, match="'lr'"):
+    iql.load_state(path, dataclasses.replace(CFG, lr=0.5))
+
+
 def test_pool_is_the_block_mean():
   x = jnp.arange(2 * 4 * 6 * 3, dtype=jnp.float32).reshape(2, 4, 6, 3)
   ref = np.asarray(x).reshape(2, 2, 2, 3, 2, 3).mean((2, 4))

@@ -809,13 +809,20 @@ def save_state(path: str, state: IQLState, config: IQLConfig) -> None:
 
 
 def load_state(path: str, config: IQLConfig) -> IQLState:
-  """Resume: the state saved by ``save_state`` with this exact config.
+  """Resume: the state saved by ``save_state`` with this exact config (a field the saved
+  config lacks, one added to ``IQLConfig`` since, counts as its default).
 
   Raises:
     checkpoint.CheckpointError: missing / corrupt file, or saved with another config.
   """
   like = jax.eval_shape(lambda: init(jax.random.PRNGKey(0), config))
-  tree, _ = checkpoint.load(path, like=like, config=dataclasses.asdict(config))
+  tree, saved = checkpoint.load(path, like=like)
+  saved_config = config_from_dict(saved)
+  for field in dataclasses.fields(IQLConfig):
+    old, new = getattr(saved_config, field.name), getattr(config, field.name)
+    if old != new:
+      raise checkpoint.CheckpointError(f"checkpoint {path}: config differs at "
+                                       f"{field.name!r}: saved {old!r}, expected {new!r}")
   return jax.tree_util.tree_map(jnp.asarray, tree)
 
 

@@ -13,7 +13,8 @@ from tsjax import run as run_lib
 from tsjax import scorer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCORER_STAGES = train.STAGES[:4]  # data, scorer, scorer_binary, judge (no policy here)
+SINGLE = ("scorer", "scorer_binary", "judge")
+SCORER_STAGES = [s for s in train.STAGES if s.name in ("data",) + SINGLE]  # no policy here
 
 
 @pytest.fixture(scope="module")
@@ -56,14 +57,14 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
   on_disk = run_lib.load_metrics(run_dir)
   assert on_disk["preset"] == "tiny" and on_disk["config"] == config_lib.to_dict(
       config_lib.tiny())
-  for name in train.SCORERS:
+  for name in SINGLE:
     res = on_disk[name]
     for key in ("val_mse", "precision@0.85", "recall@0.85", "spearman_t", "mean_score_by_t"):
       assert key in res, (name, key)
     assert len(res["mean_score_by_t"]) == 5 and 0.0 <= res["val_mse"] <= 1.0
     assert os.path.exists(os.path.join(run_dir, f"{name}.ckpt"))
     assert name in on_disk["seconds"]
-  assert on_disk["seconds"]["total"] >= sum(on_disk["seconds"][n] for n in train.SCORERS)
+  assert on_disk["seconds"]["total"] >= sum(on_disk["seconds"][n] for n in SINGLE)
   parts = on_disk["data"]["trajectories_by_part"]
   assert parts["main"] > 0 and parts["judge"] > 0 and parts["val"] > 0
   # The judge saw other trajectories than the main scorer, the binary scorer the same ones.
@@ -78,12 +79,48 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
   assert not [f for f in os.listdir(run_dir) if f.endswith(".tmp")]
 
 
+def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, tmp_path):
+  """ensemble = 2: a second main scorer (seed + 2, never the judge's seed + 1), the val
+  metrics of the mean, and a planner's Ψθ that is the mean of the two networks."""
+  import dataclasses
+
+  import jax.numpy as jnp
+
+  from tsjax import evaluate
+
+  data_dir, base_run, base = tiny_run
+  cfg = dataclasses.replace(config_lib.tiny(), ensemble=2)
+  run_dir = str(tmp_path / "run")
+  metrics = run_lib.open_run(run_dir, config_lib.to_dict(cfg))
+  for name in ("scorer.ckpt", "judge.ckpt"):
+    shutil.copy(os.path.join(base_run, name), run_dir)
+  metrics["stages_done"] = ["scorer"]
+  metrics["scorer"] = base["scorer"]
+  ctx = train.Context(cfg, data_dir, run_dir, make_data=False, progress=False)
+  wanted = ("data", "scorer", "scorer_e1", "scorer_e2", "scorer_ensemble")
+  metrics = train.run_stages(ctx, metrics, [s for s in train.STAGES if s.name in wanted])
+  assert metrics["stages_done"] == ["scorer", "data", "scorer_e1", "scorer_ensemble"]
+  assert metrics["scorer_e1"]["train_frames"] == base["scorer"]["train_frames"]
+  _, _, member = scorer.load(os.path.join(run_dir, "scorer_e1.ckpt"))
+  assert member.seed == cfg.scorer.seed + 2 != cfg.judge().seed
+  assert metrics["scorer_ensemble"]["members"] == ["scorer", "scorer_e1"]
+  assert 0.0 <= metrics["scorer_ensemble"]["val_mse"] <= 1.0
+  nets = evaluate.Networks(run_dir)
+  assert nets.ensemble == 2 and any("mean of 2" in n for n in nets.notes)
+  rgb = jnp.asarray(np.random.default_rng(0).uniform(size=(2, *cfg.scorer.size, 3)), jnp.float32)
+  mask = rgb[..., 0] > 0.3
+  one = [scorer.make_score_fn(*scorer.load(os.path.join(run_dir, n))[:2])(rgb, mask)
+         for n in ("scorer.ckpt", "scorer_e1.ckpt")]
+  np.testing.assert_allclose(nets.scorer(rgb, mask), (one[0] + one[1]) / 2, rtol=1e-5)
+  assert not np.allclose(one[0], one[1])  # two different networks
+
+
 def test_rerun_skips_finished_stages(tiny_run):
   data_dir, run_dir, metrics = tiny_run
   before = run_lib.load_metrics(run_dir)
   ctx = train.Context(config_lib.tiny(), data_dir, run_dir, make_data=True, progress=False)
   after = train.run_stages(ctx, dict(before), SCORER_STAGES)
-  for name in train.SCORERS:
+  for name in SINGLE:
     assert after[name] == before[name] and after["seconds"][name] == before["seconds"][name]
 
 

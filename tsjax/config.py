@@ -17,6 +17,7 @@ from typing import Any, Mapping
 SCHEDULES = ("constant", "warmup_cosine")
 RENDERERS = ("pybullet", "mujoco")
 PRESETS = ("quick", "paper", "tiny")
+MAX_ENSEMBLE = 4  # scorers the planner's Ψθ may average
 
 
 class ConfigError(ValueError):
@@ -103,6 +104,8 @@ class TrainConfig:
   independent judge trains on a disjoint part of the training split with another seed
   (``scorer.seed + 1``): a training trajectory goes to the judge when
   ``index % judge_every == judge_every - 1`` (``judge_every = 2``: halves by parity).
+  ``ensemble`` main scorers (the first is ``scorer``, member k >= 1 has seed
+  ``scorer.seed + 1 + k``) all train on the main part; the planner's Ψθ is their mean.
   ``policy`` is a slot for ``tsjax.iql.IQLConfig`` (None: the preset's default) and
   ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
   0: no evaluation stage).
@@ -112,11 +115,14 @@ class TrainConfig:
   data: DataConfig = DataConfig()
   scorer: ScorerConfig = ScorerConfig()
   judge_every: int = 2
+  ensemble: int = 1
   policy: Any = None
   evaluation: Any = None
 
   def __post_init__(self):
     _check(self.judge_every >= 2, f"judge_every: expected >= 2, got {self.judge_every!r}")
+    _check(isinstance(self.ensemble, int) and 1 <= self.ensemble <= MAX_ENSEMBLE,
+           f"ensemble: expected an integer in [1, {MAX_ENSEMBLE}], got {self.ensemble!r}")
     _check(self.data.size == self.scorer.size,
            f"scorer.size {self.scorer.size} differs from data.size {self.data.size}")
 
@@ -127,6 +133,11 @@ class TrainConfig:
   def judge(self) -> ScorerConfig:
     """The independent judge: the main recipe with another seed (on disjoint data)."""
     return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1)
+
+  def member(self, k: int) -> ScorerConfig:
+    """Ensemble member k >= 1: the main recipe with seed ``scorer.seed + 1 + k`` (never
+    the judge's)."""
+    return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1 + k)
 
 
 def with_seed(config: TrainConfig, seed: int) -> TrainConfig:

@@ -232,6 +232,16 @@ EXECUTORS = ("teleport", "panda", "mujoco")
 _EXECUTOR_KIND = {"teleport": "teleport", "panda": "pybullet", "mujoco": "mujoco"}
 CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
                "judge": "judge.ckpt", "policy": "policy.ckpt"}
+ENSEMBLE_CHECKPOINT = "scorer_e{}.ckpt"  # members 1, 2, ... of the planner's scorer ensemble
+
+
+def ensemble_paths(run_dir: str) -> list[str]:
+  """The run's extra scorer members (``scorer_e1.ckpt``, ``scorer_e2.ckpt``, ... up to the
+  first missing one); with ``scorer.ckpt`` they make the planner's Ψθ."""
+  out = []
+  while os.path.exists(p := os.path.join(run_dir, ENSEMBLE_CHECKPOINT.format(len(out) + 1))):
+    out.append(p)
+  return out
 
 
 def input_errors() -> tuple[type[Exception], ...]:
@@ -251,7 +261,9 @@ def input_errors() -> tuple[type[Exception], ...]:
 
 class Networks:
   """The networks of a run folder, loaded once: scorers as ``score_fn``s, the policy as a
-  ``prior_fn``, and what is missing in ``notes``."""
+  ``prior_fn``, and what is missing in ``notes``. The planner's scorer is ``scorer.ckpt``,
+  or the mean of it and the ``ensemble_paths`` members when the run has them; the binary
+  ablation and the judge are single networks."""
 
   def __init__(self, run_dir: str):
     from tsjax import scorer  # pylint: disable=import-outside-toplevel
@@ -266,7 +278,11 @@ class Networks:
     self.notes: list[str] = []
     params, state, cfg = scorer.load(path("scorer"))
     self.size = tuple(cfg.size)
-    self.scorer = scorer.make_score_fn(params, state)
+    members = [(params, state)] + [scorer.load(p)[:2] for p in ensemble_paths(run_dir)]
+    self.scorer = scorer.make_ensemble_score_fn(members)
+    self.ensemble = len(members)
+    if self.ensemble > 1:
+      self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers")
     self.binary = self.judge = None
     if os.path.exists(path("scorer_binary")):
       self.binary = scorer.make_score_fn(*scorer.load(path("scorer_binary"))[:2])

@@ -235,6 +235,27 @@ def make_score_fn(params: dict, state: dict) -> Callable[[Array, Array], Array]:
   return lambda rgb, mask: score(params, state, prepare(rgb, mask))
 
 
+def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]]
+                           ) -> Callable[[Array, Array], Array]:
+  """The mean Ψθ of scorers trained alike with different seeds: ``score_fn`` of
+  ``make_score_fn``'s signature over ``members`` = [(params, state)].
+
+  A search maximises its scorer, and so seeks out the states one network over-rates; the
+  members' errors are partly independent, so their mean is harder to fool (one member is
+  ``make_score_fn`` itself). The input is preprocessed once for all members.
+  """
+  if not members:
+    raise ValueError("make_ensemble_score_fn: no members")
+  if len(members) == 1:
+    return make_score_fn(*members[0])
+
+  def score_fn(rgb, mask):
+    x = prepare(rgb, mask)
+    return sum(score(p, s, x) for p, s in members) / len(members)
+
+  return score_fn
+
+
 # ------------------------------------------------------------------------------- training
 
 

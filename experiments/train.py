@@ -39,7 +39,7 @@ from tsjax import scorer  # noqa: E402
 from tsjax.data import ttu  # noqa: E402
 from tsjax.nn import checkpoint  # noqa: E402
 
-SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge")
+SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
 
 
 def _optional_error(module: str, name: str):
@@ -206,23 +206,37 @@ def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig]
   return Stage(name, run)
 
 
-def member_name(k: int) -> str:
-  """Stage (and checkpoint) name of ensemble member k >= 1 (``tsjax.evaluate`` loads
-  ``scorer_e{k}.ckpt``)."""
-  return f"scorer_e{k}"
+def member_name(family: str, k: int) -> str:
+  """Stage (and checkpoint) name of member k >= 1 of ``family`` ("scorer" or "judge");
+  ``tsjax.evaluate`` loads ``{family}_e{k}.ckpt``."""
+  return f"{family}_e{k}"
 
 
-def ensemble_stage(ctx: Context) -> dict:
-  """The val metrics of the planner's Ψθ: the mean of ``scorer`` and its members."""
-  names = ["scorer"] + [member_name(k) for k in range(1, ctx.config.ensemble)]
-  v_rgb, v_seg, v_psi = ctx.frames("val")
-  cfg = ctx.config.scorer
-  scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
-                                   v_rgb, v_seg, cfg.eval_batch, ctx.progress, desc=f"{n} val")
-                    for n in names], axis=0)
-  res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames)
-  res["members"] = names
-  return res
+def ensemble_stage(family: str) -> Stage:
+  """The val metrics of the mean of ``family`` and its members (the planner's Ψθ, or the
+  judge)."""
+
+  def run(ctx: Context) -> dict:
+    names = [family] + [member_name(family, k) for k in range(1, ctx.config.ensemble)]
+    v_rgb, v_seg, v_psi = ctx.frames("val")
+    batch = ctx.config.scorer.eval_batch
+    scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
+                                     v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val")
+                      for n in names], axis=0)
+    res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames)
+    res["members"] = names
+    return res
+
+  return Stage(f"{family}_ensemble", run, lambda ctx: ctx.config.ensemble > 1)
+
+
+def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
+  """The stages of members 1 .. MAX_ENSEMBLE - 1 of ``family`` (each runs when the
+  config's ensemble is larger than its k)."""
+  return tuple(
+      scorer_stage(member_name(family, k), part, lambda c, k=k: recipe(c, k))._replace(
+          available=lambda ctx, k=k: ctx.config.ensemble > k)
+      for k in range(1, config_lib.MAX_ENSEMBLE))
 
 
 def _optional(module: str, attr: str):
@@ -265,12 +279,12 @@ def evaluation_stage(ctx: Context) -> dict:
 STAGES: tuple[Stage, ...] = (
     Stage("data", data_stage),
     scorer_stage("scorer", "main", lambda c: c.scorer),
-    *(scorer_stage(member_name(k), "main", lambda c, k=k: c.member(k))._replace(
-        available=lambda ctx, k=k: ctx.config.ensemble > k)
-      for k in range(1, config_lib.MAX_ENSEMBLE)),
-    Stage("scorer_ensemble", ensemble_stage, lambda ctx: ctx.config.ensemble > 1),
+    *member_stages("scorer", "main", lambda c, k: c.member(k)),
+    ensemble_stage("scorer"),
     scorer_stage("scorer_binary", "main", lambda c: c.binary()),
     scorer_stage("judge", "judge", lambda c: c.judge()),
+    *member_stages("judge", "judge", lambda c, k: c.judge_member(k)),
+    ensemble_stage("judge"),
     Stage("policy", policy_stage,
           lambda ctx: _optional("tsjax.iql", "train_policy") is not None),
     Stage("evaluation", evaluation_stage,

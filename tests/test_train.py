@@ -80,8 +80,9 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
 
 
 def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, tmp_path):
-  """ensemble = 2: a second main scorer (seed + 2, never the judge's seed + 1), the val
-  metrics of the mean, and a planner's Ψθ that is the mean of the two networks."""
+  """ensemble = 2: a second main scorer (seed + 2) and a second judge (seed + 3, on the
+  judge part), the val metrics of each mean, and a planner's Ψθ that is the mean of the
+  two main networks."""
   import dataclasses
 
   import jax.numpy as jnp
@@ -94,19 +95,26 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
   metrics = run_lib.open_run(run_dir, config_lib.to_dict(cfg))
   for name in ("scorer.ckpt", "judge.ckpt"):
     shutil.copy(os.path.join(base_run, name), run_dir)
-  metrics["stages_done"] = ["scorer"]
-  metrics["scorer"] = base["scorer"]
+  metrics["stages_done"] = ["scorer", "judge"]
+  metrics["scorer"], metrics["judge"] = base["scorer"], base["judge"]
   ctx = train.Context(cfg, data_dir, run_dir, make_data=False, progress=False)
-  wanted = ("data", "scorer", "scorer_e1", "scorer_e2", "scorer_ensemble")
+  wanted = ("data", "scorer", "scorer_e1", "scorer_e2", "scorer_ensemble", "judge",
+            "judge_e1", "judge_ensemble")
   metrics = train.run_stages(ctx, metrics, [s for s in train.STAGES if s.name in wanted])
-  assert metrics["stages_done"] == ["scorer", "data", "scorer_e1", "scorer_ensemble"]
+  assert metrics["stages_done"] == ["scorer", "judge", "data", "scorer_e1", "scorer_ensemble",
+                                    "judge_e1", "judge_ensemble"]
   assert metrics["scorer_e1"]["train_frames"] == base["scorer"]["train_frames"]
-  _, _, member = scorer.load(os.path.join(run_dir, "scorer_e1.ckpt"))
-  assert member.seed == cfg.scorer.seed + 2 != cfg.judge().seed
+  assert metrics["judge_e1"]["train_frames"] == base["judge"]["train_frames"]
+  seeds = {n: scorer.load(os.path.join(run_dir, f"{n}.ckpt"))[2].seed
+           for n in ("scorer", "scorer_e1", "judge", "judge_e1")}
+  s0 = cfg.scorer.seed
+  assert seeds == {"scorer": s0, "scorer_e1": s0 + 2, "judge": s0 + 1, "judge_e1": s0 + 3}
   assert metrics["scorer_ensemble"]["members"] == ["scorer", "scorer_e1"]
+  assert metrics["judge_ensemble"]["members"] == ["judge", "judge_e1"]
   assert 0.0 <= metrics["scorer_ensemble"]["val_mse"] <= 1.0
   nets = evaluate.Networks(run_dir)
-  assert nets.ensemble == 2 and any("mean of 2" in n for n in nets.notes)
+  assert nets.ensemble == 2 and nets.judge_members == 2
+  assert any("planner's scorer is the mean of 2" in n for n in nets.notes)
   rgb = jnp.asarray(np.random.default_rng(0).uniform(size=(2, *cfg.scorer.size, 3)), jnp.float32)
   mask = rgb[..., 0] > 0.3
   one = [scorer.make_score_fn(*scorer.load(os.path.join(run_dir, n))[:2])(rgb, mask)

@@ -104,8 +104,9 @@ class TrainConfig:
   independent judge trains on a disjoint part of the training split with another seed
   (``scorer.seed + 1``): a training trajectory goes to the judge when
   ``index % judge_every == judge_every - 1`` (``judge_every = 2``: halves by parity).
-  ``ensemble`` main scorers (the first is ``scorer``, member k >= 1 has seed
-  ``scorer.seed + 1 + k``) all train on the main part; the planner's Ψθ is their mean.
+  ``ensemble`` networks make the planner's Ψθ and as many the judge, each the mean of its
+  members: ``scorer`` and members k = 1 .. ensemble - 1 (seed ``scorer.seed + 2k``) on the
+  main part, ``judge`` and its members (seed ``scorer.seed + 1 + 2k``) on the judge part.
   ``policy`` is a slot for ``tsjax.iql.IQLConfig`` (None: the preset's default) and
   ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
   0: no evaluation stage).
@@ -135,9 +136,13 @@ class TrainConfig:
     return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1)
 
   def member(self, k: int) -> ScorerConfig:
-    """Ensemble member k >= 1: the main recipe with seed ``scorer.seed + 1 + k`` (never
-    the judge's)."""
-    return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1 + k)
+    """Member k >= 1 of the planner's scorer: the main recipe with seed
+    ``scorer.seed + 2k`` (even offsets; the judge's family has the odd ones)."""
+    return dataclasses.replace(self.scorer, seed=self.scorer.seed + 2 * k)
+
+  def judge_member(self, k: int) -> ScorerConfig:
+    """Member k >= 1 of the judge: the main recipe with seed ``scorer.seed + 1 + 2k``."""
+    return dataclasses.replace(self.scorer, seed=self.scorer.seed + 1 + 2 * k)
 
 
 def with_seed(config: TrainConfig, seed: int) -> TrainConfig:
@@ -153,6 +158,11 @@ def quick() -> TrainConfig:
   on the other) instead of one third, so that the judge is as well trained as the scorer
   it grades. With one epoch on a third, the judge scored the val split's tidy frames at
   0.80 on average and passed only 39 % of them at ξ = 0.85.
+
+  ``ensemble=2``: the planner's Ψθ and the judge are each the mean of two networks (seeds
+  differ). One network's calibration varies by environment from seed to seed (one judge
+  passed 93 % of the val split's tidy bathroom frames and 21 % of the office ones, the
+  main scorer 77 % and 84 %), and a search finds the states one network over-rates.
 
 
   Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap
@@ -170,6 +180,7 @@ def quick() -> TrainConfig:
       scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
                           warmup=0.05, batch=32, epochs=2),
       judge_every=2,
+      ensemble=2,
   )
 
 

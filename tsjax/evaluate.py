@@ -232,14 +232,16 @@ EXECUTORS = ("teleport", "panda", "mujoco")
 _EXECUTOR_KIND = {"teleport": "teleport", "panda": "pybullet", "mujoco": "mujoco"}
 CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
                "judge": "judge.ckpt", "policy": "policy.ckpt"}
-ENSEMBLE_CHECKPOINT = "scorer_e{}.ckpt"  # members 1, 2, ... of the planner's scorer ensemble
+ENSEMBLE_CHECKPOINT = "{}_e{}.ckpt"  # member k >= 1 of the scorer or the judge ensemble
 
 
-def ensemble_paths(run_dir: str) -> list[str]:
-  """The run's extra scorer members (``scorer_e1.ckpt``, ``scorer_e2.ckpt``, ... up to the
-  first missing one); with ``scorer.ckpt`` they make the planner's Ψθ."""
+def ensemble_paths(run_dir: str, family: str = "scorer") -> list[str]:
+  """The run's extra members of ``family`` ("scorer" or "judge": ``scorer_e1.ckpt``,
+  ``scorer_e2.ckpt``, ... up to the first missing one); with ``{family}.ckpt`` they make
+  the planner's Ψθ, or the judge."""
   out = []
-  while os.path.exists(p := os.path.join(run_dir, ENSEMBLE_CHECKPOINT.format(len(out) + 1))):
+  while os.path.exists(p := os.path.join(
+      run_dir, ENSEMBLE_CHECKPOINT.format(family, len(out) + 1))):
     out.append(p)
   return out
 
@@ -262,8 +264,8 @@ def input_errors() -> tuple[type[Exception], ...]:
 class Networks:
   """The networks of a run folder, loaded once: scorers as ``score_fn``s, the policy as a
   ``prior_fn``, and what is missing in ``notes``. The planner's scorer is ``scorer.ckpt``,
-  or the mean of it and the ``ensemble_paths`` members when the run has them; the binary
-  ablation and the judge are single networks."""
+  or the mean of it and its ``ensemble_paths`` members when the run has them, and the
+  judge likewise; the binary ablation is a single network."""
 
   def __init__(self, run_dir: str):
     from tsjax import scorer  # pylint: disable=import-outside-toplevel
@@ -284,12 +286,17 @@ class Networks:
     if self.ensemble > 1:
       self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers")
     self.binary = self.judge = None
+    self.judge_members = 0
     if os.path.exists(path("scorer_binary")):
       self.binary = scorer.make_score_fn(*scorer.load(path("scorer_binary"))[:2])
     else:
       self.notes.append("no scorer_binary.ckpt: tsmcts_binary is skipped")
     if os.path.exists(path("judge")):
-      self.judge = scorer.make_score_fn(*scorer.load(path("judge"))[:2])
+      judges = [path("judge")] + ensemble_paths(run_dir, "judge")
+      self.judge = scorer.make_ensemble_score_fn([scorer.load(p)[:2] for p in judges])
+      self.judge_members = len(judges)
+      if len(judges) > 1:
+        self.notes.append(f"the judge is the mean of {len(judges)} scorers")
     else:
       self.notes.append("no judge.ckpt: judge_success is false and judge_score null")
     self.policy = None

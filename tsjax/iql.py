@@ -130,10 +130,12 @@ def quick() -> IQLConfig:
   (measured: top5 0.117 vs 0.094 after 200 steps; the stride-32 map upsampled: see the
   issue's note). A larger, warm-up-cosine learning rate than the published 1e-4, which is
   too slow for ~1k steps; batch 8 (as good as 16 per step here, at half the cost).
-  1,600 steps: about one pass over the quick dataset's transitions.
+  1,600 steps: about one pass over the quick dataset's transitions. ``locate``: with the
+  object's own footprint as a 4th trunk channel, val top5 0.221 and object_top1 0.301
+  against 0.195 and 0.276 without (chance 0.019 and 0.242; 2,264 val transitions).
   """
   return IQLConfig(width=16, downsample=2, trunk_stride=4, batch=8, steps=1600, lr=1e-3,
-                   schedule="warmup_cosine", warmup=80, checkpoint_every=100)
+                   schedule="warmup_cosine", warmup=80, checkpoint_every=100, locate=True)
 
 
 def paper() -> IQLConfig:

@@ -14,9 +14,10 @@ is 0 (the tiny preset). Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
 ``RUN/scorer_binary.ckpt``, ``RUN/judge.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the
 plots ``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
 
-Data split of the scorers: the main and binary scorers train on the training trajectories
-with ``index % judge_every != judge_every - 1``, the judge on the others (disjoint), with
-seed + 1; all three are validated on the val split (unseen objects and templates).
+Data split of the scorers: within each environment, every ``judge_every``-th training
+trajectory (in index order) goes to the judge and the rest to the main and binary scorers
+(disjoint parts, every environment in both); the judge has seed + 1; all are validated on
+the val split (unseen objects and templates).
 """
 
 from __future__ import annotations
@@ -98,7 +99,8 @@ class Context:
     training split) or "val"."""
     if part not in self._frames:
       traj = self.trajectories()
-      keep = part_mask(traj.split, traj.index, part, self.config.judge_every)
+      keep = part_mask(traj.split, traj.index, part, self.config.judge_every,
+                       traj.environment)
       self._frames[part] = ttu.frames(_select(traj, keep))
     return self._frames[part]
 
@@ -111,11 +113,22 @@ class Context:
     return int(self.trajectories().scores.shape[1])
 
 
-def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int) -> np.ndarray:
-  """[n] bool: trajectories of "main", "judge" (by ``index % judge_every`` within the
-  training split) or "val"."""
-  split, index = np.asarray(split), np.asarray(index)
-  judge = index % judge_every == judge_every - 1
+def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
+              environment: np.ndarray) -> np.ndarray:
+  """[n] bool: trajectories of "main", "judge" or "val".
+
+  The judge gets every ``judge_every``-th training trajectory of each environment, counted
+  in index order. (Not ``index % judge_every`` alone: the dataset deals environments out
+  by ``index % 4``, so with ``judge_every = 2`` parity would hand the judge dining and
+  bathroom only and the main scorers coffee and office only.)
+  """
+  split, index, env = np.asarray(split), np.asarray(index), np.asarray(environment)
+  train = split == 0
+  rank = np.zeros(index.shape, np.int64)
+  for e in np.unique(env[train]):
+    at = np.flatnonzero(train & (env == e))
+    rank[at[np.argsort(index[at], kind="stable")]] = np.arange(at.size)
+  judge = train & (rank % judge_every == judge_every - 1)
   if part == "main":
     return (split == 0) & ~judge
   if part == "judge":
@@ -171,11 +184,17 @@ def data_stage(ctx: Context) -> dict:
       ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
   m = check_dataset(ctx.data_dir, ctx.config)
   traj = ctx.trajectories()
-  parts = {p: int(part_mask(traj.split, traj.index, p, ctx.config.judge_every).sum())
+  parts = {p: int(part_mask(traj.split, traj.index, p, ctx.config.judge_every,
+                            traj.environment).sum())
            for p in ("main", "judge", "val")}
+  parts_by_env = {ttu.ENVIRONMENTS[int(e)]: {
+      p: int((part_mask(traj.split, traj.index, p, ctx.config.judge_every, traj.environment)
+              & (traj.environment == e)).sum()) for p in ("main", "judge")}
+      for e in np.unique(traj.environment)}
   return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],
           "trajectories": int(len(traj.index)), "T": ctx.num_frames,
-          "trajectories_by_part": parts, "counts": m.get("counts")}
+          "trajectories_by_part": parts, "trajectories_by_part_and_env": parts_by_env,
+          "counts": m.get("counts")}
 
 
 def _num_trajectories(d: config_lib.DataConfig) -> int:

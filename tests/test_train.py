@@ -39,15 +39,24 @@ def _one_line_error(capsys, *needles):
 
 
 def test_part_masks_are_disjoint_and_cover_the_training_split():
-  split = np.array([0, 0, 0, 1, 0, 1, 0, 0])
-  index = np.arange(8)
-  main = train.part_mask(split, index, "main", 2)
-  judge = train.part_mask(split, index, "judge", 2)
-  np.testing.assert_array_equal(main, [1, 0, 1, 0, 1, 0, 1, 0])
-  np.testing.assert_array_equal(judge, [0, 1, 0, 0, 0, 0, 0, 1])
-  np.testing.assert_array_equal(train.part_mask(split, index, "val", 2), split == 1)
-  third = train.part_mask(split, index, "judge", 3)
-  np.testing.assert_array_equal(np.flatnonzero(third), [2])  # 5 is val
+  """Every judge_every-th training trajectory of each environment goes to the judge, so
+  both parts hold every environment (the dataset deals environments out by index % 4: a
+  split by index parity alone gave the judge dining and bathroom only)."""
+  index = np.arange(16)
+  env = index % 4
+  split = np.isin(index, [5, 10]).astype(int)  # two val trajectories
+  main = train.part_mask(split, index, "main", 2, env)
+  judge = train.part_mask(split, index, "judge", 2, env)
+  np.testing.assert_array_equal(np.flatnonzero(judge), [4, 6, 7, 9, 12, 15])
+  np.testing.assert_array_equal(np.flatnonzero(main), [0, 1, 2, 3, 8, 11, 13, 14])
+  np.testing.assert_array_equal(train.part_mask(split, index, "val", 2, env), split == 1)
+  assert set(env[main]) == set(env[judge]) == {0, 1, 2, 3}
+  third = train.part_mask(split, index, "judge", 3, env)
+  np.testing.assert_array_equal(np.flatnonzero(third), [8, 11, 13, 14])
+  # The order of the rows does not matter, only the indices.
+  perm = np.random.default_rng(0).permutation(16)
+  np.testing.assert_array_equal(train.part_mask(split[perm], index[perm], "judge", 2, env[perm]),
+                                judge[perm])
 
 
 def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
@@ -67,6 +76,8 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
   assert on_disk["seconds"]["total"] >= sum(on_disk["seconds"][n] for n in SINGLE)
   parts = on_disk["data"]["trajectories_by_part"]
   assert parts["main"] > 0 and parts["judge"] > 0 and parts["val"] > 0
+  by_env = on_disk["data"]["trajectories_by_part_and_env"]
+  assert sum(v["judge"] for v in by_env.values()) == parts["judge"]
   # The judge saw other trajectories than the main scorer, the binary scorer the same ones.
   assert on_disk["judge"]["train_frames"] == 5 * parts["judge"]
   assert on_disk["scorer_binary"]["train_frames"] == on_disk["scorer"]["train_frames"]

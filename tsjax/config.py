@@ -102,8 +102,8 @@ class TrainConfig:
 
   Scorers: the main scorer and the binary ablation train on the same trajectories; the
   independent judge trains on a disjoint part of the training split with another seed
-  (``scorer.seed + 1``): a training trajectory goes to the judge when
-  ``index % judge_every == judge_every - 1`` (``judge_every = 2``: halves by parity).
+  (``scorer.seed + 1``): every ``judge_every``-th training trajectory of each environment
+  goes to the judge (``judge_every = 2``: halves, every environment in both).
   ``ensemble`` networks make the planner's Ψθ and as many the judge, each the mean of its
   members: ``scorer`` and members k = 1 .. ensemble - 1 (seed ``scorer.seed + 2k``) on the
   main part, ``judge`` and its members (seed ``scorer.seed + 1 + 2k``) on the judge part.
@@ -160,9 +160,7 @@ def quick() -> TrainConfig:
   0.80 on average and passed only 39 % of them at ξ = 0.85.
 
   ``ensemble=2``: the planner's Ψθ and the judge are each the mean of two networks (seeds
-  differ). One network's calibration varies by environment from seed to seed (one judge
-  passed 93 % of the val split's tidy bathroom frames and 21 % of the office ones, the
-  main scorer 77 % and 84 %), and a search finds the states one network over-rates.
+  differ): a search finds the states one network over-rates, and two are harder to fool.
 
 
   Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap

@@ -125,6 +125,12 @@ def test_cli_bad_input_exit_status(tmp_path):
   assert not out.exists()
 
 
+def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
+  for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback")):
+    with pytest.raises(evaluate.EvaluationError, match=needle):
+      evaluate.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
+
+
 @pytest.mark.slow
 def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
   from experiments import evaluate as cli

@@ -359,7 +359,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  simulations: int = DEFAULT_SIMULATIONS, batch: int = DEFAULT_BATCH,
                  max_steps: int = MAX_STEPS, executor: str = "teleport", seed: int = 0,
                  progress: bool = True, keep_frames: bool = False,
-                 networks: Networks | None = None, stop_xi: float | None = None) -> dict:
+                 networks: Networks | None = None, stop_xi: float | None = None,
+                 fallback: str | None = None) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -378,6 +379,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     networks: preloaded ``Networks`` of ``run_dir``.
     stop_xi: episodes stop once the planner's Ψθ reaches this (None: ξ, the paper);
       success is still Ψθ >= ξ at the end.
+    fallback: with an arm, "teleport" moves the objects it finds no grasp for
+      (``lowlevel.make_executor``); None reports them as missed grasps.
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -393,6 +396,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if fallback not in (None, "teleport"):
+    raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
   if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
     raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
   if not os.path.isdir(run_dir):
@@ -413,7 +418,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi)
   notes = list(nets.notes)
   records = []
-  runner = lowlevel.make_executor(_EXECUTOR_KIND[executor])
+  kind = _EXECUTOR_KIND[executor]
+  runner = lowlevel.make_executor(kind, fallback=None if kind == "teleport" else fallback)
   key = jax.random.PRNGKey(seed)
   try:
     for mi, method in enumerate(method_list):
@@ -426,7 +432,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
-            "executor": executor, "seed": seed, "xi": cfg.xi, "stop_xi": cfg.stop,
+            "executor": executor, "fallback": fallback, "seed": seed, "xi": cfg.xi,
+            "stop_xi": cfg.stop,
             "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}
   return results(records, notes=notes, config=config)

@@ -38,6 +38,9 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--fallback", default=None, choices=("teleport",),
                  help="with an arm: teleport the objects it finds no grasp for (plates, "
                       "bowls, books: the kit's containers are solid)")
+  p.add_argument("--clearance", type=int, default=0,
+                 help="pixels kept free around every placement (default 0, the paper's "
+                      "mask-level rule; 1-2 leave room for the arm's fingers)")
   p.add_argument("--stop-xi", type=float, default=None,
                  help="stop an episode once its scorer gives this (default: xi = 0.85, "
                       "the paper); success is still score >= xi")
@@ -53,7 +56,7 @@ def main(argv=None) -> int:
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, simulations=args.K, batch=args.batch,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
-        stop_xi=args.stop_xi, fallback=args.fallback)
+        stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

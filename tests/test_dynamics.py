@@ -88,14 +88,28 @@ def composite_np(scene, poses, visible=None):
   return bg, mask
 
 
-def footprint_pixels(scene, n, i, j, r, grid=GRID):
+def grow_np(mask, k):
+  """A (2k+1)² square dilation of a [P, P] bool mask inside its own array."""
+  out = mask.copy()
+  p = mask.shape[0]
+  for du in range(-k, k + 1):
+    for dv in range(-k, k + 1):
+      shifted = np.zeros_like(mask)
+      shifted[max(du, 0):p + min(du, 0), max(dv, 0):p + min(dv, 0)] = \
+          mask[max(-du, 0):p + min(-du, 0), max(-dv, 0):p + min(-dv, 0)]
+      out |= shifted
+  return out
+
+
+def footprint_pixels(scene, n, i, j, r, grid=GRID, clearance=0):
   patch, top, left = placed_np(scene, n, i, j, r, grid)
-  a, b = np.nonzero(patch[..., 3] > 0.5)
+  a, b = np.nonzero(grow_np(patch[..., 3] > 0.5, clearance))
   return a + top, b + left
 
 
-def valid_np(scene, poses, grid=GRID):
-  """Reference validity: footprint pixels on the table and disjoint from the others'."""
+def valid_np(scene, poses, grid=GRID, clearance=0):
+  """Reference validity: footprint pixels (grown by ``clearance``) on the table and
+  disjoint from the others' (grown alike)."""
   n_obj, r_bins = scene.patches.shape[:2]
   poses = np.asarray(poses)
   valid = np.asarray(scene.valid)
@@ -108,12 +122,12 @@ def valid_np(scene, poses, grid=GRID):
     occ = set()
     for m in range(n_obj):
       if m != n and valid[m]:
-        ys, xs = footprint_pixels(scene, m, *poses[m], grid=grid)
+        ys, xs = footprint_pixels(scene, m, *poses[m], grid=grid, clearance=clearance)
         occ |= set(zip(ys.tolist(), xs.tolist()))
     for i in range(grid[0]):
       for j in range(grid[1]):
         for r in range(r_bins):
-          ys, xs = footprint_pixels(scene, n, i, j, r, grid=grid)
+          ys, xs = footprint_pixels(scene, n, i, j, r, grid=grid, clearance=clearance)
           on_table = np.all((ys + 0.5 >= r0) & (ys + 0.5 <= r1) & (xs + 0.5 >= c0)
                             & (xs + 0.5 <= c1))
           free = not (set(zip(ys.tolist(), xs.tolist())) & occ)
@@ -175,6 +189,20 @@ def test_valid_actions_match_brute_force(seed, grid, observed):
   expect = valid_np(scene, scene.poses, grid)
   assert expect.any() and not expect.all()  # the case is not trivial
   np.testing.assert_array_equal(np.asarray(got), expect)
+
+
+@pytest.mark.parametrize("grid,observed", [(GRID, True), ((4, 6), True), ((4, 6), False)])
+def test_clearance_grows_every_footprint(grid, observed):
+  """With clearance k every footprint is grown by k pixels first: placements keep 2k free
+  pixels from the others and k from the workspace's edge; fewer actions stay valid."""
+  scene = random_scene(11, n=4, observed=observed)
+  q = np.array(scene.poses)
+  q[:, :2] %= np.array(grid)
+  scene = scene._replace(poses=jnp.asarray(q))
+  plain = np.asarray(dynamics.valid_actions(scene, scene.poses, None, grid))
+  got = jax.jit(lambda s: dynamics.valid_actions(s, s.poses, None, grid, clearance=1))(scene)
+  np.testing.assert_array_equal(np.asarray(got), valid_np(scene, scene.poses, grid, 1))
+  assert np.asarray(got).sum() < plain.sum() and not (np.asarray(got) & ~plain).any()
 
 
 @pytest.mark.parametrize("observed", [False, True])

@@ -75,6 +75,8 @@ class AgentConfig:
   batch: int = 8  # B episodes in lockstep
   simulations: int = 32  # K simulations per search
   candidates: int = 8  # C candidate actions per node (C < K, or the search cannot compare)
+  clearance: int = 0  # pixels kept free around a placement (dynamics.footprints); 0: the
+  #                     paper's mask-level validity, > 0 leaves room for an arm's fingers
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails
   overlap_tolerance: float = 0.005  # metres two bodies may interpenetrate before it fails
   keep_frames: bool = True  # keep the per-step images (Fig. 8); off for big evaluations
@@ -245,11 +247,13 @@ def action_to_plan(obs, action, config: AgentConfig) -> lowlevel.PlacePlan:
 # ------------------------------------------------------------------------------ planning
 
 
-def uniform_prior_fn(grid: tuple[int, int] = camera.DEFAULT_GRID) -> PriorFn:
+def uniform_prior_fn(grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0
+                     ) -> PriorFn:
   """Logits 0 on every valid action, MASKED elsewhere (the ``uniform_prior`` method)."""
 
   def one(scene: PatchScene, poses: Array) -> Array:
-    return jnp.where(dynamics.valid_actions(scene, poses, None, grid), 0.0, MASKED)
+    valid = dynamics.valid_actions(scene, poses, None, grid, clearance)
+    return jnp.where(valid, 0.0, MASKED)
 
   return jax.vmap(one)
 
@@ -264,18 +268,19 @@ def _flat_choice(logits: Array, pick: Callable[[Array], Array]) -> Array:
 
 
 def greedy_actions(prior_fn: PriorFn, scenes: PatchScene, poses: Array,
-                   grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
   """[B, 4]: the argmax of the policy's logits over the valid actions (the
   ``greedy_policy`` method)."""
-  valid = jax.vmap(lambda s, p: dynamics.valid_actions(s, p, None, grid))(scenes, poses)
+  valid = jax.vmap(lambda s, p: dynamics.valid_actions(s, p, None, grid, clearance))(
+      scenes, poses)
   logits = jnp.where(valid, prior_fn(scenes, poses), MASKED)
   return jax.vmap(lambda l: _flat_choice(l, jnp.argmax))(logits)
 
 
 def random_actions(key: Array, scenes: PatchScene, poses: Array,
-                   grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
   """[B, 4]: a uniformly random valid action per row (the ``random`` method)."""
-  logits = uniform_prior_fn(grid)(scenes, poses)
+  logits = uniform_prior_fn(grid, clearance)(scenes, poses)
   keys = jax.random.split(key, logits.shape[0])
   return jax.vmap(lambda k, l: _flat_choice(l, lambda f: jax.random.categorical(k, f)))(
       keys, logits)
@@ -313,7 +318,7 @@ def search_config(config: AgentConfig, **overrides):
   """The ``tsjax.mcts.SearchConfig`` of the agent (K, grid, ξ), with overrides."""
   return mcts.SearchConfig(**{"num_simulations": config.simulations, "grid": config.grid,
                               "num_candidates": config.candidates, "xi": config.xi,
-                              **overrides})
+                              "clearance": config.clearance, **overrides})
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,
@@ -324,12 +329,13 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   = S, the B rows are S groups of B / S trees, group s searched with the s-th entry of the
   planner's [S]-shaped ``SearchParams`` (one vmapped call: a c × λ sweep).
   """
-  grid = config.grid
+  grid, gap = config.grid, config.clearance
   if planner.method == "random":
-    return jax.jit(lambda scenes, key: (random_actions(key, scenes, scenes.poses, grid), None))
+    return jax.jit(lambda scenes, key: (
+        random_actions(key, scenes, scenes.poses, grid, gap), None))
   if planner.method == "greedy_policy":
     return jax.jit(lambda scenes, key: (
-        greedy_actions(planner.prior_fn, scenes, scenes.poses, grid), None))
+        greedy_actions(planner.prior_fn, scenes, scenes.poses, grid, gap), None))
   sc = search_config(config, **(search_overrides or {}))
   run = functools.partial(mcts.search, config=sc, score_fn=planner.score_fn,
                           prior_fn=planner.prior_fn, rollout_fn=planner.prior_fn)

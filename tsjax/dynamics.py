@@ -312,8 +312,22 @@ def occupancy(scene: PatchScene, poses: Array, visible: Array | None = None,
 # --- validity -----------------------------------------------------------------------------
 
 
+def grow(feet: Array, pixels: int) -> Array:
+  """Footprints [..., P, P] bool grown by ``pixels`` (Chebyshev: a (2k+1)² square dilation,
+  clipped at the patch's edge)."""
+  if pixels <= 0:
+    return feet
+  k = 2 * pixels + 1
+  x = feet.astype(jnp.float32)
+  lead = x.shape[:-2]
+  x = x.reshape((-1,) + x.shape[-2:])
+  x = jax.lax.reduce_window(x, 0.0, jax.lax.max, (1, k, k), (1, 1, 1), "SAME")
+  return x.reshape(lead + x.shape[-2:]) > 0.5
+
+
 def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
-               table_x=camera.TABLE_X, table_y=camera.TABLE_Y) -> Footprints:
+               table_x=camera.TABLE_X, table_y=camera.TABLE_Y, clearance: int = 0
+               ) -> Footprints:
   """Per-scene tables for ``valid_actions``: workspace containment and pairwise overlaps.
 
   ``overlap[n, r, m, s, u, v]`` is whether footprint (n, r) placed at the (row, col) offset
@@ -326,6 +340,9 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
     scene: one PatchScene.
     grid: (Hg, Wg), static.
     table_x, table_y: the workspace, metres (static).
+    clearance: pixels every footprint is grown by first (static): a placement then keeps
+      ``2 · clearance`` free pixels from any other object and ``clearance`` from the
+      workspace's edge, room for a gripper's fingers and for placement error.
 
   Returns:
     Footprints.
@@ -333,7 +350,7 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
   (h, w), n, r, p = _shapes(scene)
   tops, lefts = cell_corners((h, w), grid, p)
   row_lo, row_hi, col_lo, col_hi = workspace_pixels((h, w), table_x, table_y)
-  feet = scene.patches[..., 3] > ALPHA_ON  # [N, R, P, P]
+  feet = grow(scene.patches[..., 3] > ALPHA_ON, clearance)  # [N, R, P, P]
 
   # Containment: the footprint's bounding box at each cell lies within the table's pixels.
   rows_on = feet.any(-1)  # [N, R, P]
@@ -359,11 +376,13 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
     pairs = _overlaps_listed(f, ro, co)
   pairs = pairs.reshape(n, r, n, r, ro.size, co.size)
   overlap = jnp.pad(pairs, ((0, 0),) * 4 + ((0, 1), (0, 1)))
-  observed = None if scene.observed is None else _observed_overlaps(scene, feet, grid)
+  observed = (None if scene.observed is None
+              else _observed_overlaps(scene, feet, grid, clearance))
   return Footprints(inside=inside, overlap=overlap, observed=observed)
 
 
-def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) -> Array:
+def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int],
+                       clearance: int = 0) -> Array:
   """[N, R, N(m), Hg, Wg] bool: footprint (n, r) at cell (i, j) shares a pixel with object
   m's observed footprint at its origin. One correlation of the N observed footprint
   canvases with the N·R footprints, read at the cell corners (strided when they are an
@@ -371,7 +390,7 @@ def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) ->
   (h, w), n, r, p = _shapes(scene)
   hg, wg = grid
   pt, pb, pl, pr = _pads((h, w), grid, p)
-  obs = (scene.observed[..., 3] > ALPHA_ON).astype(jnp.float32)  # [N, P, P]
+  obs = grow(scene.observed[..., 3] > ALPHA_ON, clearance).astype(jnp.float32)  # [N, P, P]
   origin = jnp.asarray(scene.origin, jnp.int32)
   blank = jnp.zeros((h + pt + pb, w + pl + pr), jnp.float32)
   canvas = jax.vmap(lambda f, o: jax.lax.dynamic_update_slice(blank, f, (o[0] + pt, o[1] + pl)))(
@@ -437,13 +456,13 @@ def _overlaps_listed(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
 
 
 def footprints_batch(scenes: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
-                     use_map: bool | None = None) -> Footprints:
+                     use_map: bool | None = None, clearance: int = 0) -> Footprints:
   """``footprints`` of a batch of scenes [B, ...]. On CPU one scene after another
   (``lax.map``): a vmapped strided correlation becomes a grouped convolution, much slower
   there."""
   if use_map is None:
     use_map = jax.default_backend() == "cpu"
-  one = lambda s: footprints(s, grid)
+  one = lambda s: footprints(s, grid, clearance=clearance)
   return jax.lax.map(one, scenes) if use_map else jax.vmap(one)(scenes)
 
 
@@ -472,7 +491,7 @@ def in_workspace(scene: PatchScene, fp: Footprints) -> Array:
 
 
 def valid_actions(scene: PatchScene, poses: Array, fp: Footprints | None = None,
-                  grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+                  grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
   """[N, Hg, Wg, R] bool: actions whose footprint is inside the workspace and overlaps no
   other object (DESIGN "State, actions and the tree"). A state with none is terminal.
 
@@ -480,8 +499,9 @@ def valid_actions(scene: PatchScene, poses: Array, fp: Footprints | None = None,
     scene: one PatchScene.
     poses: [N, 3] int32 state.
     fp: ``footprints(scene, grid)`` if already computed (the search computes it once).
+    clearance: see ``footprints`` (used only when ``fp`` is None).
     grid: (Hg, Wg), static.
   """
   if fp is None:
-    fp = footprints(scene, grid)
+    fp = footprints(scene, grid, clearance=clearance)
   return in_workspace(scene, fp) & ~collisions(scene, poses, fp, grid)

@@ -360,7 +360,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  max_steps: int = MAX_STEPS, executor: str = "teleport", seed: int = 0,
                  progress: bool = True, keep_frames: bool = False,
                  networks: Networks | None = None, stop_xi: float | None = None,
-                 fallback: str | None = None) -> dict:
+                 fallback: str | None = None, clearance: int = 0) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -381,6 +381,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       success is still Ψθ >= ξ at the end.
     fallback: with an arm, "teleport" moves the objects it finds no grasp for
       (``lowlevel.make_executor``); None reports them as missed grasps.
+    clearance: pixels every planned placement keeps free around it (``AgentConfig``).
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -396,6 +397,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if clearance < 0:
+    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
   if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
@@ -415,7 +418,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
                           simulations=simulations, candidates=min(8, simulations // 2),
-                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi)
+                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
+                          clearance=clearance)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -432,7 +436,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
-            "executor": executor, "fallback": fallback, "seed": seed, "xi": cfg.xi,
+            "executor": executor, "fallback": fallback, "clearance": clearance,
+            "seed": seed, "xi": cfg.xi,
             "stop_xi": cfg.stop,
             "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}

@@ -64,6 +64,8 @@ class SearchConfig:
     deterministic: no sampling: candidates are the top-C logits (lowest index first among
       equals) and rollouts take the first best action. For tests against ``reference``.
     grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
+    clearance: pixels of free space kept around placed objects
+      (``dynamics.footprints``); 0 is the paper's mask-level rule.
   """
 
   num_simulations: int = 64
@@ -77,6 +79,7 @@ class SearchConfig:
   terminal_on_collision: bool = False
   deterministic: bool = False
   grid: tuple[int, int] = camera.DEFAULT_GRID
+  clearance: int = 0
 
 
 class SearchParams(NamedTuple):
@@ -327,7 +330,7 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
   c, lam = jnp.asarray(params.c, jnp.float32), jnp.asarray(params.lam, jnp.float32)
 
   lay = jax.vmap(dynamics.layers)(scenes)
-  fp = dynamics.footprints_batch(scenes, grid)
+  fp = dynamics.footprints_batch(scenes, grid, clearance=config.clearance)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid), (None, None, 0)))
   draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))
   tree_keys = jax.random.split(key, b)

@@ -6,8 +6,9 @@ action for all of them (finished rows are masked), and each action is turned int
 pick-and-place by the low-level planner (``tsjax.lowlevel.plan_action``: the cell centre
 and the bin's major-axis yaw through ``tsjax.render.camera``) and executed (teleport or
 the PyBullet Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
-nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure rule fires (an object off the workspace, objects
-overlapping), or after ``max_steps`` moves.
+nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure
+rule fires (an object off the workspace, objects overlapping), or after ``max_steps``
+moves.
 
 Planner kinds (the evaluation's methods):
   ``tsmcts``          TSMCTS: scorer + IQL policy as prior and rollout (paper §V-C).

@@ -164,6 +164,17 @@ def test_composite_vmaps_over_states():
     np.testing.assert_array_equal(np.asarray(mask[k]), mask_np)
 
 
+@pytest.mark.parametrize("observed", [False, True])
+def test_footprint_is_the_mask_of_one_object_alone(observed):
+  scene = random_scene(12, valid=np.array([True, True, False, True]), observed=observed)
+  lay = dynamics.layers(scene)
+  one = jax.jit(lambda q, k: dynamics.footprint(lay, q, k, GRID))
+  for k in range(4):
+    _, mask_np = composite_np(scene, scene.poses, np.arange(4) == k)
+    np.testing.assert_array_equal(np.asarray(one(scene.poses, k)), mask_np)
+  assert not np.asarray(one(scene.poses, 2)).any()  # the padding object
+
+
 def test_apply_moves_one_object():
   scene = random_scene(0)
   poses = scene.poses

@@ -191,6 +191,27 @@ def _corners(poses: Array, origin: Array | None, size, grid, patch) -> tuple[Arr
   return jnp.where(home, origin[:, 0], t), jnp.where(home, origin[:, 1], l)
 
 
+def _take(x: Array, index: tuple, b=None) -> Array:
+  """``x[b, *index]`` as one ``dynamic_slice`` (``b`` None: ``x[*index]``), so a layer of
+  a batch is read without copying the batch out first."""
+  lead = tuple(index) if b is None else (b,) + tuple(index)
+  start = lead + (0,) * (x.ndim - len(lead))
+  return jax.lax.dynamic_slice(x, start, (1,) * len(lead) + x.shape[len(lead):]).reshape(
+      x.shape[len(lead):])
+
+
+def _layer_at(lay: Layers, poses: Array, k: int, b=None) -> tuple[Array, Array]:
+  """(weight, value) [P, P, 4] of object k in state ``poses``: its bin's layer, or its
+  observed one while it is ``AS_OBSERVED``."""
+  rot = jnp.maximum(poses[k, 2], 0)
+  wk, vk = _take(lay.weight, (k, rot), b), _take(lay.value, (k, rot), b)
+  if lay.observed_weight is None:
+    return wk, vk
+  home = is_observed(poses)[k]
+  return (jnp.where(home, _take(lay.observed_weight, (k,), b), wk),
+          jnp.where(home, _take(lay.observed_value, (k,), b), vk))
+
+
 def _paint(lay: Layers, poses: Array, show: Array | None, grid: tuple[int, int], b=None
            ) -> tuple[Array, Array]:
   """Paste every object's layer in object order; ``b`` indexes a batch of layers (the
@@ -198,31 +219,15 @@ def _paint(lay: Layers, poses: Array, show: Array | None, grid: tuple[int, int],
   pick = (lambda x: x) if b is None else (
       lambda x: jax.lax.dynamic_index_in_dim(x, b, keepdims=False))
   background = pick(lay.background)
-  weight, value = lay.weight, lay.value
   h, w = background.shape[:2]
-  n, _, p = weight.shape[-5:-2]
+  n, _, p = lay.weight.shape[-5:-2]
   pt, pb, pl, pr = _pads((h, w), grid, p)
   canvas = jnp.pad(background, ((pt, pb), (pl, pr), (0, 0)))
-  observed = lay.observed_weight is not None
-  t, l = _corners(poses, pick(lay.origin) if observed else None, (h, w), grid, p)
+  origin = None if lay.origin is None else pick(lay.origin)
+  t, l = _corners(poses, origin, (h, w), grid, p)
   t, l = t + pt, l + pl
-  rot = jnp.maximum(poses[:, 2], 0)
-  home = is_observed(poses)
   for k in range(n):
-    if b is None:
-      wk = jax.lax.dynamic_index_in_dim(weight[k], rot[k], keepdims=False)
-      vk = jax.lax.dynamic_index_in_dim(value[k], rot[k], keepdims=False)
-    else:
-      start = (b, k, rot[k], 0, 0, 0)
-      wk = jax.lax.dynamic_slice(weight, start, (1, 1, 1, p, p, 4))[0, 0, 0]
-      vk = jax.lax.dynamic_slice(value, start, (1, 1, 1, p, p, 4))[0, 0, 0]
-    if observed:
-      if b is None:
-        owk, ovk = lay.observed_weight[k], lay.observed_value[k]
-      else:
-        owk = jax.lax.dynamic_slice(lay.observed_weight, (b, k, 0, 0, 0), (1, 1, p, p, 4))[0, 0]
-        ovk = jax.lax.dynamic_slice(lay.observed_value, (b, k, 0, 0, 0), (1, 1, p, p, 4))[0, 0]
-      wk, vk = jnp.where(home[k], owk, wk), jnp.where(home[k], ovk, vk)
+    wk, vk = _layer_at(lay, poses, k, b)
     if show is not None:
       wk, vk = wk * show[k], vk * show[k]
     region = jax.lax.dynamic_slice(canvas, (t[k], l[k], 0), (p, p, 4))
@@ -236,6 +241,21 @@ def paint(lay: Layers, poses: Array, visible: Array | None = None,
   """``composite`` from precomputed ``Layers`` (one state); see ``composite``."""
   show = None if visible is None else visible.astype(lay.weight.dtype)
   return _paint(lay, poses, show, grid)
+
+
+def footprint(lay: Layers, poses: Array, k,
+              grid: tuple[int, int] = camera.DEFAULT_GRID) -> Array:
+  """[H, W_] bool: object k's (an int or a traced [] index) footprint alone where it
+  stands in ``poses`` (one state, one paste; what ``paint`` with only k visible gives as
+  its mask)."""
+  h, w = lay.background.shape[:2]
+  p = lay.weight.shape[-3]
+  pt, pb, pl, pr = _pads((h, w), grid, p)
+  t, l = _corners(poses, lay.origin, (h, w), grid, p)
+  on = _layer_at(lay, poses, k)[0][..., 3] > 0.5
+  canvas = jnp.zeros((h + pt + pb, w + pl + pr), bool)
+  canvas = jax.lax.dynamic_update_slice(canvas, on, (t[k] + pt, l[k] + pl))
+  return canvas[pt:pt + h, pl:pl + w]
 
 
 def paint_batch(lay: Layers, poses: Array, grid: tuple[int, int] = camera.DEFAULT_GRID,

@@ -412,7 +412,7 @@ def removed_images(scenes: PatchScene, poses: Array,
     rgb = dynamics.paint(l, q, shown[i], grid)[0]
     if not locate:
       return rgb
-    own = dynamics.paint(l, q, ~shown[i], grid)[1]
+    own = dynamics.footprint(l, q, i, grid)
     return jnp.concatenate([rgb, own[..., None].astype(rgb.dtype)], -1)
 
   if use_map is None:

@@ -21,6 +21,20 @@ class Ellipse(NamedTuple):
   major_yaw_deg: float  # angle of the major axis from the table's +x axis, in [0, 180)
 
 
+def mask_center(mask: np.ndarray) -> tuple[float, float]:
+  """(row, col) continuous centroid of a non-empty boolean mask (pixel k spans [k, k + 1))."""
+  rows, cols = np.nonzero(mask)
+  return float(rows.mean()) + 0.5, float(cols.mean()) + 0.5
+
+
+def crop_origin(center: tuple[float, float], patch: int) -> tuple[int, int]:
+  """Top-left pixel (row, col) of the P×P crop around ``center``: whole pixels, so the
+  centre lands within half a pixel of the crop's and an unrotated crop copies pixels
+  exactly (``object_patches`` and ``observed_patch`` both cut here)."""
+  mid = patch / 2.0
+  return int(np.round(center[0] - mid)), int(np.round(center[1] - mid))
+
+
 def fit_ellipse(mask: np.ndarray) -> Ellipse:
   """Least-squares ellipse fit of one object's boolean mask [H, W] (cv2.fitEllipse on the
   largest contour), falling back to cv2.minAreaRect for masks too small to fit.
@@ -32,7 +46,7 @@ def fit_ellipse(mask: np.ndarray) -> Ellipse:
   rows, cols = np.nonzero(mask)
   if rows.size == 0:
     raise ValueError("fit_ellipse: the mask is empty")
-  center = (float(rows.mean()) + 0.5, float(cols.mean()) + 0.5)
+  center = mask_center(mask)
   contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
                                  cv2.CHAIN_APPROX_NONE)
   contour = max(contours, key=cv2.contourArea)
@@ -124,12 +138,12 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int)
                        axis=-1)
   # cv2 coordinates put pixel centres at integers; Ellipse centres at k + 0.5.
   cy, cx = e.center[0] - 0.5, e.center[1] - 0.5
-  mid = patch / 2.0 - 0.5
+  top, left = crop_origin(e.center, patch)
   out = np.zeros((num_bins, patch, patch, 4), np.float32)
   for r in range(num_bins):
     delta = float(camera.bin_angle_deg(r, num_bins)) - e.major_yaw_deg
     m = cv2.getRotationMatrix2D((cx, cy), delta, 1.0)
-    m[:, 2] += (np.round(mid - cx), np.round(mid - cy))  # integer: no resampling at 0°
+    m[:, 2] -= (left, top)  # integer: no resampling at 0°
     warped = cv2.warpAffine(src, m, (patch, patch), flags=cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     a = np.clip(warped[..., 3], 0.0, 1.0)
@@ -149,12 +163,9 @@ def observed_patch(rgb: np.ndarray, mask: np.ndarray, patch: int):
   Returns:
     (patch [P, P, 4] float32 RGBA in [0, 1], origin (row, col) int top-left pixel).
   """
-  rows, cols = np.nonzero(mask)
-  if rows.size == 0:
+  if not mask.any():
     raise ValueError("observed_patch: the mask is empty")
-  mid = patch / 2.0 - 0.5
-  top = int(-np.round(mid - rows.mean()))
-  left = int(-np.round(mid - cols.mean()))
+  top, left = crop_origin(mask_center(mask), patch)
   h, w = mask.shape
   out = np.zeros((patch, patch, 4), np.float32)
   r0, r1 = max(top, 0), min(top + patch, h)

@@ -99,10 +99,13 @@ class Context:
     training split) or "val"."""
     if part not in self._frames:
       traj = self.trajectories()
-      keep = part_mask(traj.split, traj.index, part, self.config.judge_every,
-                       traj.environment)
-      self._frames[part] = ttu.frames(_select(traj, keep))
+      self._frames[part] = ttu.frames(_select(traj, self.part(part)))
     return self._frames[part]
+
+  def part(self, name: str) -> np.ndarray:
+    """[n] bool: the trajectories of part ``name`` ("main", "judge" or "val")."""
+    traj = self.trajectories()
+    return part_mask(traj.split, traj.index, name, self.config.judge_every, traj.environment)
 
   def release(self) -> None:
     """Drop the loaded dataset (it is reloaded on demand)."""
@@ -184,12 +187,10 @@ def data_stage(ctx: Context) -> dict:
       ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
   m = check_dataset(ctx.data_dir, ctx.config)
   traj = ctx.trajectories()
-  parts = {p: int(part_mask(traj.split, traj.index, p, ctx.config.judge_every,
-                            traj.environment).sum())
-           for p in ("main", "judge", "val")}
+  masks = {p: ctx.part(p) for p in ("main", "judge", "val")}
+  parts = {p: int(mask.sum()) for p, mask in masks.items()}
   parts_by_env = {ttu.ENVIRONMENTS[int(e)]: {
-      p: int((part_mask(traj.split, traj.index, p, ctx.config.judge_every, traj.environment)
-              & (traj.environment == e)).sum()) for p in ("main", "judge")}
+      p: int((masks[p] & (traj.environment == e)).sum()) for p in ("main", "judge")}
       for e in np.unique(traj.environment)}
   return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],
           "trajectories": int(len(traj.index)), "T": ctx.num_frames,

@@ -12,8 +12,6 @@ prints the dict as JSON.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 import sys
 import time
@@ -21,6 +19,7 @@ import time
 import jax
 import jax.numpy as jnp
 
+from experiments.benchmarks import cli
 from tsjax.nn import layers, optim, resnet
 
 SIZE = (96, 128)
@@ -95,12 +94,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m experiments.benchmarks.nn",
-                                   description=__doc__.splitlines()[0])
-  parser.add_argument("--quick", action="store_true", help="fewer iterations")
-  args = parser.parse_args(argv)
-  print(json.dumps(run(quick=args.quick), sort_keys=True))
-  return 0
+  return cli(run, "nn", argv, "fewer iterations", __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

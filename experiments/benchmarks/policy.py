@@ -26,14 +26,13 @@ is shared). ``python -m experiments.benchmarks.policy [--quick]`` prints the dic
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import sys
 import time
 
 import jax
 
+from experiments.benchmarks import cli
 from experiments.benchmarks.search import B, NUM_OBJECTS, W, synthetic_scenes
 from tsjax import iql
 
@@ -92,11 +91,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m experiments.benchmarks.policy")
-  parser.add_argument("--quick", action="store_true", help="fewer repeats, fewer variants")
-  args = parser.parse_args(argv)
-  print(json.dumps(run(quick=args.quick), sort_keys=True))
-  return 0
+  return cli(run, "policy", argv, "fewer repeats, fewer variants")
 
 
 if __name__ == "__main__":

@@ -29,9 +29,7 @@ both sides of a ratio alike). Rates are medians, composite costs minima.
 
 from __future__ import annotations
 
-import argparse
 import functools
-import json
 import sys
 import time
 
@@ -40,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments.benchmarks import cli
 from tsjax import dynamics, mcts, perception
 from tsjax.mcts.reference import reference_search
 from tsjax.render import camera
@@ -262,11 +261,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m experiments.benchmarks.search")
-  parser.add_argument("--quick", action="store_true")
-  args = parser.parse_args(argv)
-  print(json.dumps(run(quick=args.quick), sort_keys=True, indent=1))
-  return 0
+  return cli(run, "search", argv, indent=1)
 
 
 if __name__ == "__main__":

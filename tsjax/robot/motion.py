@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from tsjax.lowlevel import GRIPPER_MAX_OPENING, PlacePlan, wrap_deg, yaw_from_quat
+from tsjax.lowlevel import (GRIPPER_MAX_OPENING, ExecutionReport, PlacePlan, make_report,
+                            wrap_deg, yaw_from_quat)
 
 GRIPPER_OPEN = GRIPPER_MAX_OPENING
 # The Panda of pybullet_data/franka_panda/panda.urdf: arm joint limits, and the home pose
@@ -123,6 +125,12 @@ def panda_seeds(pos, yaw_deg: float, cfg: ArmConfig, random: int = 4) -> list[np
 
 class ArmSim(Protocol):
   """What a simulated arm offers the script (table-frame positions, metres)."""
+
+  steps: int  # physics steps taken since the scene was loaded
+
+  def step(self, n: int) -> None: ...
+
+  def read_scene(self, scene): ...
 
   def ik(self, pos, yaw_deg: float, seed: np.ndarray) -> np.ndarray | None:
     """Joint angles near ``seed`` that put the grasp point at pos, hand pointing down,
@@ -232,6 +240,25 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
       else:
         return path
   return None
+
+
+def execute_with(sim: ArmSim, scene, plan: PlacePlan, cfg: ArmConfig, settle_seconds: float,
+                 t0: float):
+  """What both arms do with a loaded scene: let it settle, read it, ``pick_and_place``,
+  settle again, read it back and report (``lowlevel.make_report``; ``t0`` is the
+  ``time.perf_counter()`` the execution started at). Returns (scene after, report)."""
+  n_settle = int(round(settle_seconds / cfg.time_step))
+  sim.step(n_settle)
+  before = sim.read_scene(scene)
+  out = pick_and_place(sim, plan, cfg)  # "none": does nothing
+  sim.step(n_settle)
+  after = sim.read_scene(scene)
+  report: ExecutionReport = make_report(
+      before, after, plan, placed=out.placed, grasp_missed=out.grasp_missed,
+      dropped=out.dropped, ik_failed=out.ik_failed, blocked=out.blocked,
+      no_grasp=out.no_grasp, collision_threshold=cfg.collision_threshold,
+      seconds=time.perf_counter() - t0, sim_steps=sim.steps)
+  return after, report
 
 
 def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import pybullet_data
 
-from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report
+from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
 from tsjax.robot.pybullet_arm import hand_quat
@@ -214,19 +214,7 @@ class MujocoArm:
                       f"{len(scene.objects)} objects")
     t0 = time.perf_counter()
     sim = _Sim(scene, self.config)
-    n_settle = int(round(self.settle_seconds / self.config.time_step))
-    sim.step(n_settle)
-    before = sim.read_scene(scene)
-    out = motion.pick_and_place(sim, plan, self.config)  # "none": does nothing
-    sim.step(n_settle)
-    after = sim.read_scene(scene)
-    report = make_report(before, after, plan, placed=out.placed,
-                         grasp_missed=out.grasp_missed, dropped=out.dropped,
-                         ik_failed=out.ik_failed, blocked=out.blocked,
-                         no_grasp=out.no_grasp,
-                         collision_threshold=self.config.collision_threshold,
-                         seconds=time.perf_counter() - t0, sim_steps=sim.steps)
-    return after, report
+    return motion.execute_with(sim, scene, plan, self.config, self.settle_seconds, t0)
 
   def close(self):
     pass

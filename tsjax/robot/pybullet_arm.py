@@ -21,7 +21,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError, make_report
+from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
 from tsjax.world.scene import PlacedObject, Scene
@@ -314,18 +314,7 @@ class PyBulletArm:
     sim.steps = 0
     sim.reset_arm()
     sim.load(scene)
-    sim.step(int(round(self.settle_seconds / self.config.time_step)))
-    before = sim.read_scene(scene)
-    out = motion.pick_and_place(sim, plan, self.config)  # "none": does nothing
-    sim.step(int(round(self.settle_seconds / self.config.time_step)))
-    after = sim.read_scene(scene)
-    report = make_report(before, after, plan, placed=out.placed,
-                         grasp_missed=out.grasp_missed, dropped=out.dropped,
-                         ik_failed=out.ik_failed, blocked=out.blocked,
-                         no_grasp=out.no_grasp,
-                         collision_threshold=self.config.collision_threshold,
-                         seconds=time.perf_counter() - t0, sim_steps=sim.steps)
-    return after, report
+    return motion.execute_with(sim, scene, plan, self.config, self.settle_seconds, t0)
 
   def settle(self, scene: Scene, seconds: float = 0.5) -> Scene:
     """Let ``scene``'s objects come to rest on the table (arm at home); their poses."""

@@ -102,6 +102,12 @@ class Context:
       self._frames[part] = ttu.frames(_select(traj, self.part(part)))
     return self._frames[part]
 
+  def environments(self, part: str) -> np.ndarray:
+    """[F] the environment name of every frame of ``part`` (in ``frames``' order)."""
+    traj = self.trajectories()
+    env = traj.environment[self.part(part)]
+    return np.repeat(np.asarray(ttu.ENVIRONMENTS)[env], self.num_frames)
+
   def part(self, name: str) -> np.ndarray:
     """[n] bool: the trajectories of part ``name`` ("main", "judge" or "val")."""
     traj = self.trajectories()
@@ -217,7 +223,8 @@ def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig]
     v_rgb, v_seg, v_psi = ctx.frames("val")
     scores = scorer.predict(params, state, v_rgb, v_seg, cfg.eval_batch, ctx.progress,
                             desc=f"{name} val")
-    res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames)
+    res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames,
+                          groups=ctx.environments("val"))
     res.update(train_frames=int(len(psi)), train_loss=history,
                train_seconds=round(t_train, 1),
                val_seconds=round(time.perf_counter() - t0 - t_train, 1))
@@ -243,7 +250,8 @@ def ensemble_stage(family: str) -> Stage:
     scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
                                      v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val")
                       for n in names], axis=0)
-    res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames)
+    res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames,
+                          groups=ctx.environments("val"))
     res["members"] = names
     return res
 

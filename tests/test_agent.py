@@ -51,6 +51,11 @@ def test_toy_goal_reached_with_teleport():
       assert 0.0 <= f.predicted_score <= 1.0
     rec = e.record("uniform_prior", CFG.xi)
     assert rec["success"] and rec["steps"] == e.steps
+    trace = rec["trace"]  # one entry per observed state; a move at every one but the last
+    assert len(trace) == e.steps + 1 and trace[-1]["action"] is None
+    assert all(len(t["action"]) == 4 for t in trace[:-1])
+    assert trace[-1]["score"] == pytest.approx(e.final_score, abs=1e-4)
+    assert trace[0]["judge"] == pytest.approx(e.frames[0].judge_score, abs=1e-4)
     assert [o["category"] for o in rec["final_objects"]] == ["mug", "book"]
 
 

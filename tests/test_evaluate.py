@@ -143,7 +143,8 @@ def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
   assert set(res["summary"]["tsmcts"]) == {"coffee", "mixed"}
   assert len(res["episodes"]) == 4
   for e in res["episodes"]:
-    assert list(e) == list(evaluate.EPISODE_KEYS) and 0 <= e["steps"] <= 2
+    assert list(e) == list(evaluate.EPISODE_KEYS + evaluate.EPISODE_EXTRA_KEYS)
+    assert 0 <= e["steps"] <= 2 and len(e["trace"]) == e["steps"] + 1
   assert (tmp_path / "res.md").exists()
 
 

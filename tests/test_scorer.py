@@ -47,6 +47,23 @@ def test_precision_recall_by_hand():
   assert p == pytest.approx(3 / 6) and r == 1.0
 
 
+def test_recall_by_group_by_hand():
+  scores = np.array([0.90, 0.80, 0.95, 0.30, 0.86, 0.10])
+  positive = np.array([1, 1, 0, 1, 1, 0], bool)
+  groups = np.array(["office", "office", "office", "bathroom", "bathroom", "coffee"])
+  # office: tidy frames 0 (passed) and 1 (not); bathroom: 3 (not) and 4 (passed);
+  # coffee has no tidy frame.
+  assert scorer.recall_by_group(scores, positive, groups, 0.85) == {
+      "office": 0.5, "bathroom": 0.5, "coffee": None}
+  assert scorer.recall_by_group(scores, positive, groups, 0.5) == {
+      "office": 1.0, "bathroom": 0.5, "coffee": None}
+  res = scorer.evaluate(scores, np.where(positive, 1.0, 0.0), groups=groups)
+  assert res["recall@0.85_by_group"]["office"] == 0.5
+  assert "recall@0.85_by_group" not in scorer.evaluate(scores, positive * 1.0)
+  with pytest.raises(ValueError, match="5 groups"):
+    scorer.recall_by_group(scores, positive, groups[:5])
+
+
 def test_pr_curve_is_monotone_in_recall():
   rng = np.random.default_rng(0)
   positive = rng.random(200) < 0.2

@@ -71,6 +71,9 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
     for key in ("val_mse", "precision@0.85", "recall@0.85", "spearman_t", "mean_score_by_t"):
       assert key in res, (name, key)
     assert len(res["mean_score_by_t"]) == 5 and 0.0 <= res["val_mse"] <= 1.0
+    by_env = res["recall@0.85_by_group"]  # tidy val frames passed, per environment
+    assert set(by_env) <= {"coffee", "dining", "office", "bathroom"} and by_env
+    assert all(v is None or 0.0 <= v <= 1.0 for v in by_env.values())
     assert os.path.exists(os.path.join(run_dir, f"{name}.ckpt"))
     assert name in on_disk["seconds"]
   assert on_disk["seconds"]["total"] >= sum(on_disk["seconds"][n] for n in SINGLE)

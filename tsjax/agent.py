@@ -145,7 +145,10 @@ class Episode:
     return self.failure in STATE_OK and self.judge_score >= xi
 
   def record(self, method: str, xi: float) -> dict:
-    """The episode record of the results JSON (DESIGN.md)."""
+    """The episode record of the results JSON (DESIGN.md), with two keys more: the
+    ``failure`` that ended it ("" when none) and its ``trace``, one entry per observed
+    state: the planner's and the judge's scores, the move chosen there and the planner's
+    score of its predicted outcome."""
     return {
         "method": method, "env": self.env, "scene": self.name,
         "success": bool(self.success), "judge_success": bool(self.judge_success(xi)),
@@ -156,7 +159,16 @@ class Episode:
                            "y": round(float(o.y), 4),
                            "yaw": round(float(lowlevel.object_yaw(o)), 2)}
                           for o in self.scene.objects],
+        "failure": self.failure,
+        "trace": [{"score": _round(f.observed_score), "judge": _round(f.judge_score),
+                   "action": None if f.action is None else list(f.action),
+                   "predicted": _round(f.predicted_score)} for f in self.frames],
     }
+
+
+def _round(v: float) -> float | None:
+  v = _finite(v)
+  return None if v is None else round(v, 4)
 
 
 def _finite(v: float) -> float | None:

@@ -49,6 +49,7 @@ EPISODE_KEYS = ("method", "env", "scene", "success", "judge_success", "final_sco
 SUMMARY_KEYS = ("success_rate", "success_ci", "judge_success_rate", "tidiness", "length",
                 "collisions")
 OBJECT_KEYS = ("category", "x", "y", "yaw")
+EPISODE_EXTRA_KEYS = ("failure", "trace")  # optional: what ended it, the per-step scores
 
 
 class EvaluationError(ValueError):
@@ -121,12 +122,14 @@ def results(episodes: Sequence[dict], **extra: Any) -> dict:
 
 
 def check_episode(e: dict) -> dict:
-  """Returns ``e`` with exactly the keys of DESIGN.md in order; raises on missing keys."""
+  """Returns ``e`` with the keys of DESIGN.md in order, then those of
+  ``EPISODE_EXTRA_KEYS`` it has; raises on missing keys."""
   missing = [k for k in EPISODE_KEYS if k not in e]
   if missing:
     raise EvaluationError(f"episode record lacks {missing[0]!r}")
   out = {k: e[k] for k in EPISODE_KEYS}
   out["final_objects"] = [{k: o[k] for k in OBJECT_KEYS} for o in e["final_objects"]]
+  out.update({k: e[k] for k in EPISODE_EXTRA_KEYS if k in e})
   return out
 
 

@@ -403,6 +403,22 @@ def precision_recall(scores: np.ndarray, positive: np.ndarray,
   return float(precision), float(recall)
 
 
+def recall_by_group(scores: np.ndarray, positive: np.ndarray, groups: Sequence[str],
+                    xi: float = XI) -> dict:
+  """{group: recall at ``xi``} over the positive frames of each group (None where a group
+  has none): e.g. the share of each environment's truly tidy frames a judge passes, the
+  ceiling of that environment's judged success."""
+  scores, positive, groups = np.asarray(scores), np.asarray(positive, bool), np.asarray(groups)
+  if not len(scores) == len(positive) == len(groups):
+    raise ValueError(f"recall_by_group: {len(scores)} scores, {len(positive)} labels and "
+                     f"{len(groups)} groups")
+  out = {}
+  for g in dict.fromkeys(groups.tolist()):
+    pos = positive & (groups == g)
+    out[str(g)] = float(np.mean(scores[pos] >= xi)) if pos.any() else None
+  return out
+
+
 def pr_curve(scores: np.ndarray, positive: np.ndarray,
              thresholds: Sequence[float] = THRESHOLDS) -> dict:
   """{"xi", "precision", "recall"} lists over the threshold sweep (paper Fig. 6 left)."""
@@ -441,7 +457,8 @@ def mean_by_t(scores: np.ndarray, t: np.ndarray, num_frames: int) -> list:
 
 
 def evaluate(scores: np.ndarray, psi: np.ndarray, binary: bool = False,
-             num_frames: int = 5, xi: float = XI) -> dict:
+             num_frames: int = 5, xi: float = XI, groups: Sequence[str] | None = None
+             ) -> dict:
   """Validation metrics of a scorer (the DESIGN.md ``metrics.json`` keys).
 
   Args:
@@ -450,10 +467,11 @@ def evaluate(scores: np.ndarray, psi: np.ndarray, binary: bool = False,
     binary: the scorer was trained on binary labels (``val_mse`` is against those).
     num_frames: T.
     xi: the threshold of the reported precision and recall.
+    groups: [F] a group name per frame (its environment); adds "recall@0.85_by_group".
 
   Returns:
     {"val_mse", "precision@0.85", "recall@0.85", "spearman_t", "mean_score_by_t",
-     "std_score_by_t", "frames", "pr_curve"}.
+     "std_score_by_t", "frames", "pr_curve"} (and "recall@0.85_by_group").
   """
   scores, psi = np.asarray(scores, np.float64), np.asarray(psi)
   positive = targets(psi, True).astype(bool)
@@ -461,6 +479,8 @@ def evaluate(scores: np.ndarray, psi: np.ndarray, binary: bool = False,
   p, r = precision_recall(scores, positive, xi)
   std = [float(scores[t == k].std()) if np.any(t == k) else None
          for k in range(1, num_frames + 1)]
+  extra = {} if groups is None else {
+      f"recall@{xi:g}_by_group": recall_by_group(scores, positive, groups, xi)}
   return {
       "val_mse": float(np.mean(np.square(scores - targets(psi, binary)))),
       f"precision@{xi:g}": p, f"recall@{xi:g}": r,
@@ -469,6 +489,7 @@ def evaluate(scores: np.ndarray, psi: np.ndarray, binary: bool = False,
       "std_score_by_t": std,
       "frames": int(len(scores)),
       "pr_curve": pr_curve(scores, positive),
+      **extra,
   }
 
 

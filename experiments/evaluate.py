@@ -44,6 +44,10 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--stop-xi", type=float, default=None,
                  help="stop an episode once its scorer gives this (default: xi = 0.85, "
                       "the paper); success is still score >= xi")
+  p.add_argument("--root-samples", type=int, default=0,
+                 help="widen each search's root: draw this many prior candidates, keep "
+                      "the C whose successors the scorer rates best (default 0: off, the "
+                      "paper)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -56,7 +60,8 @@ def main(argv=None) -> int:
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, simulations=args.K, batch=args.batch,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
-        stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance)
+        stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
+        root_samples=args.root_samples)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -78,6 +78,8 @@ class AgentConfig:
   candidates: int = 8  # C candidate actions per node (C < K, or the search cannot compare)
   clearance: int = 0  # pixels kept free around a placement (dynamics.footprints); 0: the
   #                     paper's mask-level validity, > 0 leaves room for an arm's fingers
+  root_samples: int = 0  # > candidates: prior draws scored at each root, the best C kept
+  #                        (``tsjax.mcts.SearchConfig.root_samples``); 0: the paper's root
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails
   overlap_tolerance: float = 0.005  # metres two bodies may interpenetrate before it fails
   keep_frames: bool = True  # keep the per-step images (Fig. 8); off for big evaluations
@@ -331,7 +333,8 @@ def search_config(config: AgentConfig, **overrides):
   """The ``tsjax.mcts.SearchConfig`` of the agent (K, grid, ξ), with overrides."""
   return mcts.SearchConfig(**{"num_simulations": config.simulations, "grid": config.grid,
                               "num_candidates": config.candidates, "xi": config.xi,
-                              "clearance": config.clearance, **overrides})
+                              "clearance": config.clearance,
+                              "root_samples": config.root_samples, **overrides})
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,

@@ -85,6 +85,12 @@ def wilson_ci(successes: int, n: int, z: float = 1.959963984540054) -> tuple[flo
   return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def candidates_for(simulations: int) -> int:
+  """C, the candidates per node of a K-simulation search: 8, or K // 2 for a small K (C < K
+  or the search cannot compare its candidates)."""
+  return min(8, simulations // 2)
+
+
 def _mean(values: Sequence[float]) -> float | None:
   return float(sum(values) / len(values)) if values else None
 
@@ -363,7 +369,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  max_steps: int = MAX_STEPS, executor: str = "teleport", seed: int = 0,
                  progress: bool = True, keep_frames: bool = False,
                  networks: Networks | None = None, stop_xi: float | None = None,
-                 fallback: str | None = None, clearance: int = 0) -> dict:
+                 fallback: str | None = None, clearance: int = 0,
+                 root_samples: int = 0) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -385,6 +392,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     fallback: with an arm, "teleport" moves the objects it finds no grasp for
       (``lowlevel.make_executor``); None reports them as missed grasps.
     clearance: pixels every planned placement keeps free around it (``AgentConfig``).
+    root_samples: prior draws scored at each search's root (``AgentConfig``; 0: off).
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -402,6 +410,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
   if clearance < 0:
     raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
+  if root_samples and root_samples <= candidates_for(simulations):
+    raise EvaluationError(f"--root-samples must be 0 or more than the "
+                          f"{candidates_for(simulations)} candidates per node, got {root_samples}")
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
   if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
@@ -420,9 +431,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   method_list = nets.methods(method_list)
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
-                          simulations=simulations, candidates=min(8, simulations // 2),
+                          simulations=simulations, candidates=candidates_for(simulations),
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
-                          clearance=clearance)
+                          clearance=clearance, root_samples=root_samples)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -440,6 +451,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
+            "root_samples": root_samples,
             "seed": seed, "xi": cfg.xi,
             "stop_xi": cfg.stop,
             "size": list(cfg.size),
@@ -495,7 +507,7 @@ def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
     raise EvaluationError(f"{run_dir}: method {method!r} needs scorer_binary.ckpt")
   episode = episodes[index]
   cfg = nets.agent_config(max_steps=max_steps, batch=1, simulations=simulations,
-                          candidates=min(8, simulations // 2),
+                          candidates=candidates_for(simulations),
                           max_objects=len(episode.scene.objects), keep_frames=True)
   runner = lowlevel.make_executor(_EXECUTOR_KIND[executor])
   try:
@@ -831,7 +843,7 @@ def plan_once(nets: Networks, scene, method: str = "tsmcts",
   if method not in agent.SEARCH_METHODS:
     raise EvaluationError(f"plan_once: {method!r} does not search")
   cfg = nets.agent_config(batch=1, simulations=simulations,
-                          candidates=min(8, simulations // 2),
+                          candidates=candidates_for(simulations),
                           max_objects=len(scene.objects))
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
   obs, ps = agent.observe(scene, cfg)

@@ -11,6 +11,7 @@ import pytest
 from tsjax import dynamics, mcts
 from tsjax.mcts import tree as tree_lib
 from tsjax.mcts.reference import reference_search
+from tsjax.mcts.search import _Candidates, rank_candidates
 from tsjax.types import ROOT, PatchScene
 
 SIZE, GRID, P = (32, 48), (6, 8), 12
@@ -130,6 +131,41 @@ def test_finds_the_rewarded_move():
   np.testing.assert_array_equal(np.asarray(out.action), [TARGET, TARGET])
   assert int(out.visits.sum()) == 2 * 128
   assert (np.asarray(out.visits).max(-1) >= 10).all()  # it concentrates there, not just ties
+
+
+def test_scored_root_finds_the_move_the_prior_ranks_low():
+  """With C = 3 deterministic candidates the prior offers object 1's first three cells
+  only; ``root_samples`` = 96 draws all of object 1's moves, scores their successors, and
+  keeps the three best, the rewarded move first."""
+  scene = make_scene(0)
+  score_fn = target_score(scene)
+  plain = mcts.SearchConfig(num_simulations=12, num_candidates=3, rollout_steps=0,
+                            max_depth=1, deterministic=True, grid=GRID)
+  wide = dataclasses.replace(plain, root_samples=96)
+  key, params = jax.random.PRNGKey(0), mcts.SearchParams(c=0.1, lam=0.0)
+  out = jitted(plain, score_fn, FAVOUR_TARGET)(stack([scene]), key, params)
+  assert tuple(np.asarray(out.action)[0]) != TARGET
+  out = jitted(wide, score_fn, FAVOUR_TARGET)(stack([scene]), key, params)
+  assert tuple(np.asarray(out.action)[0]) == TARGET
+  root = np.asarray(out.tree.child_action)[0, ROOT]
+  assert tuple(root[0]) == TARGET and (root[:, 0] == TARGET[0]).all()
+  # Best first: Ψ of the root's children in candidate order does not increase.
+  def psi(action):
+    rgb, mask = dynamics.composite(scene, dynamics.apply(None, scene.poses, action), None, GRID)
+    return float(score_fn(rgb[None], mask[None])[0])
+
+  psi = [psi(a) for a in root]
+  assert psi[0] >= psi[1] >= psi[2] and psi[0] > psi[2]
+
+
+def test_rank_candidates_puts_collisions_and_gaps_last():
+  cands = _Candidates(
+      action=jnp.arange(16, dtype=jnp.int32).reshape(4, 4),
+      valid=jnp.array([True, True, True, False]),
+      collision=jnp.array([False, True, False, False]), terminal=jnp.array(False))
+  out = rank_candidates(cands, jnp.array([0.2, 0.9, 0.5, 0.99]), 3)
+  np.testing.assert_array_equal(np.asarray(out.action)[:, 0], [8, 0, 4])
+  np.testing.assert_array_equal(np.asarray(out.collision), [False, False, True])
 
 
 def test_matches_sequential_reference():
@@ -254,6 +290,10 @@ def test_bad_config_is_a_clear_error():
   with pytest.raises(mcts.SearchConfigError, match="leaves_per_step"):
     mcts.search(stack([scene]), jax.random.PRNGKey(0), PARAMS,
                 mcts.SearchConfig(num_simulations=5, leaves_per_step=2, grid=GRID),
+                counting_score, uniform)
+  with pytest.raises(mcts.SearchConfigError, match="root_samples=8"):
+    mcts.search(stack([scene]), jax.random.PRNGKey(0), PARAMS,
+                mcts.SearchConfig(num_candidates=8, root_samples=8, grid=GRID),
                 counting_score, uniform)
   with pytest.raises(mcts.SearchConfigError, match="final_move"):
     mcts.search(stack([scene]), jax.random.PRNGKey(0), PARAMS,

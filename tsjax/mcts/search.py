@@ -66,6 +66,10 @@ class SearchConfig:
     grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
     clearance: pixels of free space kept around placed objects
       (``dynamics.footprints``); 0 is the paper's mask-level rule.
+    root_samples: S > C widens the root (0: off, the paper): S candidates are drawn from
+      the prior, their successor states scored by Ψθ in one network call, and the C best
+      become the root's candidates (best first). A weak prior's C draws often miss every
+      useful move; S draws scored by the network that defines the goal rarely do.
   """
 
   num_simulations: int = 64
@@ -80,6 +84,7 @@ class SearchConfig:
   deterministic: bool = False
   grid: tuple[int, int] = camera.DEFAULT_GRID
   clearance: int = 0
+  root_samples: int = 0
 
 
 class SearchParams(NamedTuple):
@@ -115,6 +120,10 @@ def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
                             "(objects × grid cells × rotation bins)")
   if c.max_depth < 1:
     raise SearchConfigError(f"max_depth must be >= 1, got {c.max_depth}")
+  if c.root_samples and not (c.num_candidates < c.root_samples
+                            and (num_actions is None or c.root_samples <= num_actions)):
+    raise SearchConfigError(f"root_samples={c.root_samples} must be 0 or in "
+                            f"({c.num_candidates}, {num_actions}] (more than num_candidates)")
   if c.rollout_steps < 0:
     raise SearchConfigError(f"rollout_steps must be >= 0, got {c.rollout_steps}")
   if c.final_move not in FINAL_MOVES:
@@ -159,6 +168,17 @@ def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
   action = jnp.where(ok[:, None], decode_action(index, logits.shape), NO_ACTION)
   collision = ok & ~valid.reshape(-1)[index]
   return _Candidates(action, ok, collision, ~jnp.any(allowed))
+
+
+def rank_candidates(cands: _Candidates, psi: Array, keep: int) -> _Candidates:
+  """The ``keep`` candidates of highest Ψθ of their successor (``psi`` [S]) among the S of
+  one node, best first; colliding and missing ones rank last (a collision scores 0 as a
+  terminal node would)."""
+  usable = cands.valid & ~cands.collision
+  rank = jnp.where(usable, psi, jnp.where(cands.valid, -1.0, -2.0))
+  _, index = jax.lax.top_k(rank, keep)
+  return _Candidates(cands.action[index], cands.valid[index], cands.collision[index],
+                     cands.terminal)
 
 
 def sample_action(key: Array, logits: Array, valid: Array,
@@ -340,7 +360,10 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
   valid, ws = masks(scenes, fp, root_poses)
   logits = _policy(prior_fn, scenes, root_poses, shape)
   root_keys = jax.vmap(lambda kk: jax.random.fold_in(kk, k + 1))(tree_keys)[:, None]
-  cands = jax.tree.map(lambda x: x[:, 0], draw(root_keys, logits, valid, ws))
+  if config.root_samples:
+    cands = _scored_root(root_keys, scenes, lay, logits, valid, ws, score_fn, config)
+  else:
+    cands = jax.tree.map(lambda x: x[:, 0], draw(root_keys, logits, valid, ws))
   trees = jax.vmap(lambda q: tree_lib.init(q, k + 1, config.num_candidates))(scenes.poses)
   trees = jax.vmap(lambda t, cd: tree_lib.set_candidates(
       t, ROOT, cd.action, cd.valid, cd.collision, cd.terminal, 0.0, True))(trees, cands)
@@ -362,6 +385,18 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
 
   return SearchOutput(action=root_move(trees, config.final_move),
                       visits=trees.child_visits[:, ROOT], tree=trees)
+
+
+def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config) -> _Candidates:
+  """The root's C candidates of ``config.root_samples`` (see ``SearchConfig``): [B, C]
+  fields. ``keys`` [B, 1], ``logits``/``valid``/``ws`` [B, 1, N, Hg, Wg, R]."""
+  wide = dataclasses.replace(config, num_candidates=config.root_samples)
+  draw = jax.vmap(lambda kk, l, v, w: draw_candidates(kk, l, v, w, wide))
+  cands = draw(keys[:, 0], logits[:, 0], valid[:, 0], ws[:, 0])  # [B, S] fields
+  moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, jnp.maximum(a, 0)),
+                            (None, 0)))(scenes.poses, cands.action)  # [B, S, N, 3]
+  psi = _score(score_fn, lay, moved, config.grid)
+  return jax.vmap(lambda cd, p: rank_candidates(cd, p, config.num_candidates))(cands, psi)
 
 
 def root_move(trees: Tree, final_move: str = "visits") -> Array:

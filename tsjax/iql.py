@@ -832,8 +832,7 @@ def load_policy(path: str) -> tuple[Network, IQLConfig]:
   """The actor of a policy checkpoint (a file, or a run folder holding ``policy.ckpt``)."""
   if os.path.isdir(path):
     path = os.path.join(path, CHECKPOINT)
-  _, saved = checkpoint.load(path)
-  config = config_from_dict(saved)
+  config = config_from_dict(checkpoint.read_config(path))
   state = load_state(path, config)
   return Network(state.actor.params, state.actor.bn), config
 

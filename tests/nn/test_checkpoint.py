@@ -47,6 +47,7 @@ def test_round_trip_with_and_without_like(tmp_path):
   assert isinstance(loaded["opt"], optim.AdamState) and isinstance(loaded["pair"], Pair)
   loaded, config = checkpoint.load(path, like=tree, config=CONFIG)
   _assert_same(loaded, tree)
+  assert checkpoint.read_config(path) == CONFIG  # the config alone, arrays left unread
 
 
 def test_config_dataclass_and_tuples_compare_as_json(tmp_path):
@@ -60,6 +61,8 @@ def test_config_dataclass_and_tuples_compare_as_json(tmp_path):
 def test_missing_file(tmp_path):
   with pytest.raises(CheckpointError, match="no such file"):
     checkpoint.load(tmp_path / "nope.npz")
+  with pytest.raises(CheckpointError, match="no such file"):
+    checkpoint.read_config(tmp_path / "nope.npz")
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "empty", "foreign"])

@@ -145,7 +145,8 @@ def _first_difference(saved, wanted, where: str = ""):
   return None if saved == wanted else (where or "<root>", saved, wanted)
 
 
-def _read(path: str) -> tuple[dict, list[np.ndarray]]:
+def _read(path: str, arrays: bool = True) -> tuple[dict, list[np.ndarray]]:
+  """(meta, leaves) of a checkpoint; with ``arrays=False`` the leaves stay on disk ([])."""
   if not os.path.exists(path):
     raise CheckpointError(f"checkpoint {path}: no such file")
   try:
@@ -156,6 +157,8 @@ def _read(path: str) -> tuple[dict, list[np.ndarray]]:
       if meta.get("version") != VERSION:
         raise CheckpointError(f"checkpoint {path}: version {meta.get('version')} is not "
                               f"{VERSION}")
+      if not arrays:
+        return meta, []
       arrays = [npz[_leaf_name(i)] for i in range(len(meta["leaves"]))]
   except CheckpointError:
     raise
@@ -169,6 +172,15 @@ def _read(path: str) -> tuple[dict, list[np.ndarray]]:
       raise CheckpointError(f"checkpoint {path}: leaf {leaf['path']} does not match its "
                             f"recorded shape/dtype (corrupt file)")
   return meta, arrays
+
+
+def read_config(path: str | os.PathLike) -> dict:
+  """The config saved with a checkpoint, without reading its arrays.
+
+  Raises:
+    CheckpointError: missing file, or not a checkpoint of this format and version.
+  """
+  return _read(os.fspath(path), arrays=False)[0]["config"]
 
 
 def load(path: str | os.PathLike, like=None, config: dict | None = None):

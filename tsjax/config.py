@@ -154,10 +154,12 @@ def quick() -> TrainConfig:
   """This 2-core CPU: data + scorer + binary scorer + judge in <= 15 minutes (idle).
 
   Session 2 doubled the scorers' budget for the closed loop: 1,000 trajectories per
-  environment, two epochs, and the judge on one half of the training split (the scorers
-  on the other) instead of one third, so that the judge is as well trained as the scorer
-  it grades. With one epoch on a third, the judge scored the val split's tidy frames at
-  0.80 on average and passed only 39 % of them at ξ = 0.85.
+  environment and the judge on one half of the training split (the scorers on the other)
+  instead of one third, so that the judge is as well trained as the scorer it grades.
+  With one epoch on a third, the judge scored the val split's tidy frames at 0.80 on
+  average and passed only 39 % of them at ξ = 0.85. Session 3 raised two epochs to five
+  (~8 min a network here): the planner's Ψθ (mean of 2) went from val MSE 0.039 /
+  recall@0.85 0.756 / ρ 0.819 to 0.034 / 0.873 / 0.848 on the same data.
 
   ``ensemble=2``: the planner's Ψθ and the judge are each the mean of two networks (seeds
   differ): a search finds the states one network over-rates, and two are harder to fool.
@@ -176,7 +178,7 @@ def quick() -> TrainConfig:
       preset="quick",
       data=DataConfig(trajectories_per_env=1000, size=size, seed=0, workers=2),
       scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
-                          warmup=0.05, batch=32, epochs=2),
+                          warmup=0.05, batch=32, epochs=5),
       judge_every=2,
       ensemble=2,
   )

@@ -1,5 +1,6 @@
 """``python -m experiments.sweep --run RUN --c 0.5,1,2 --lam 0,0.3,1 --K 16,64
-[--scenarios N] [--env E] [--method tsmcts] --out FILE.json``: batched planning sweeps.
+[--scenarios N] [--env E] [--method tsmcts] [--stop-xi X] [--root-samples S]
+--out FILE.json``: batched planning sweeps.
 
 For each K, every (c, λ) setting tidies the same scenarios, all settings × scenarios as
 one batch of episodes: one vmapped search call per planning step, c and λ per tree.
@@ -29,6 +30,10 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--method", default="tsmcts")
   p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
   p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS)
+  p.add_argument("--stop-xi", type=float, default=None,
+                 help="stop an episode once its scorer gives this (default: xi = 0.85)")
+  p.add_argument("--root-samples", type=int, default=0,
+                 help="prior draws scored at each search's root (default 0: off)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True)
   return p
@@ -42,7 +47,8 @@ def main(argv=None) -> int:
     ks = evaluate.parse_ints(args.K, "K", minimum=2)
     res = evaluate.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,
                              method=args.method, max_steps=args.max_steps,
-                             executor=args.executor, seed=args.seed, progress=True)
+                             executor=args.executor, seed=args.seed, progress=True,
+                             stop_xi=args.stop_xi, root_samples=args.root_samples)
   except evaluate.input_errors() as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2

@@ -91,6 +91,17 @@ def candidates_for(simulations: int) -> int:
   return min(8, simulations // 2)
 
 
+def check_search_options(ks: Sequence[int], root_samples: int, stop_xi: float | None) -> None:
+  """``--root-samples`` (0, or more than the candidates per node of every K) and
+  ``--stop-xi`` (in [ξ, 1]); raises EvaluationError naming the flag."""
+  if root_samples and any(root_samples <= candidates_for(k) for k in ks):
+    c = max(candidates_for(k) for k in ks)
+    raise EvaluationError(f"--root-samples must be 0 or more than the {c} candidates per "
+                          f"node, got {root_samples}")
+  if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
+    raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
+
+
 def _mean(values: Sequence[float]) -> float | None:
   return float(sum(values) / len(values)) if values else None
 
@@ -410,13 +421,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
   if clearance < 0:
     raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
-  if root_samples and root_samples <= candidates_for(simulations):
-    raise EvaluationError(f"--root-samples must be 0 or more than the "
-                          f"{candidates_for(simulations)} candidates per node, got {root_samples}")
+  check_search_options((simulations,), root_samples, stop_xi)
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
-  if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
-    raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")
@@ -714,12 +721,14 @@ def parse_ints(text: str, what: str, minimum: int = 1) -> tuple[int, ...]:
 def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
               ks: Sequence[int], envs: str | Sequence[str] = "all", scenarios: int = 2,
               method: str = "tsmcts", max_steps: int = MAX_STEPS, executor: str = "teleport",
-              seed: int = 0, progress: bool = True, networks: Networks | None = None) -> dict:
+              seed: int = 0, progress: bool = True, networks: Networks | None = None,
+              stop_xi: float | None = None, root_samples: int = 0) -> dict:
   """Batched planning sweep over c × λ (paper Eq. 6-7), one K at a time.
 
   For each K every (c, λ) setting runs the same scenarios, all S·E episodes as ONE batch:
   one vmapped ``tsjax.mcts.search`` call per planning step, setting s searching its E
-  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``).
+  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). ``stop_xi`` and
+  ``root_samples`` are ``evaluate_run``'s, the same for every setting.
 
   Returns:
     {"settings": [{"K", "c", "lam", "episodes", "success_rate", "success_ci",
@@ -738,6 +747,7 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
     raise EvaluationError("sweep: need --scenarios >= 1 and every K >= 2")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  check_search_options(ks, root_samples, stop_xi)
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")
@@ -755,8 +765,8 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
   try:
     for k in ks:
       cfg = nets.agent_config(max_steps=max_steps, batch=s * len(base), simulations=k,
-                              candidates=min(8, k // 2), max_objects=n_obj,
-                              keep_frames=False)
+                              candidates=candidates_for(k), max_objects=n_obj,
+                              keep_frames=False, stop_xi=stop_xi, root_samples=root_samples)
       planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg, params)
       compiled = agent.compile_planner(planner, cfg, nets.judge, settings=s)
       eps = [e for _ in grid for e in _copy_episodes(base)]
@@ -775,7 +785,7 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
       runner.close()
   config = {"run": os.fspath(run_dir), "method": method, "envs": list(env_list),
             "scenarios": scenarios, "max_steps": max_steps, "executor": executor,
-            "seed": seed}
+            "seed": seed, "stop_xi": stop_xi, "root_samples": root_samples}
   return {"settings": rows, "grid": {"c": list(cs), "lam": list(lams), "K": list(ks)},
           "notes": list(nets.notes), "config": config}
 

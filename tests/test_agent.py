@@ -170,6 +170,27 @@ def test_stop_threshold(stop_xi, score, step, expect):
   assert e.success == (expect[1] and not expect[2])
 
 
+@pytest.mark.parametrize("predicted,moves", [(0.90, 0), (0.95, 1)])
+def test_a_tidy_table_stops_when_the_planned_move_promises_no_gain(predicted, moves):
+  """stop_xi 0.95 and a table at 0.90 (tidy by ξ): a move predicted to give no more is not
+  played (the episode ends tidy); one predicted to give more is."""
+  cfg = dataclasses.replace(CFG, stop_xi=0.95, batch=1, max_steps=1, keep_frames=False)
+  row, col = camera.table_to_cell(0.15, -0.2, cfg.size, cfg.grid)  # the mug's own cell
+  action = np.array([[0, int(row), int(col), 0]], np.int32)
+  compiled = agent.Compiled(
+      plan=lambda scenes, key: (action, None),
+      score=lambda rgb, mask: np.full((rgb.shape[0],), 0.90, np.float32), judge=None,
+      predict=lambda scenes, a: (np.zeros((1,) + cfg.size + (3,), np.float32),
+                                 np.full((1,), predicted, np.float32)))
+  e = agent.Episode("x", "coffee", _two_object_scene())
+  agent.run_episodes([e], compiled, cfg, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
+  assert e.steps == moves and e.success and e.failure == ""
+  assert len(e.frames) == moves + 1 and e.frames[-1].action is None
+  off = dataclasses.replace(cfg, stop_on_no_gain=False)
+  assert not agent.no_gain(0.90, predicted, off)
+  assert agent.no_gain(0.90, 0.90, cfg) and not agent.no_gain(0.80, 0.70, cfg)
+
+
 def test_stop_threshold_below_xi_is_refused():
   with pytest.raises(agent.AgentError, match="stop_xi"):
     agent.AgentConfig(stop_xi=0.5)

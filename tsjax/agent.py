@@ -8,7 +8,8 @@ and the bin's major-axis yaw through ``tsjax.render.camera``) and executed (tele
 the PyBullet Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
 nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure
 rule fires (an object off the workspace, objects overlapping), or after ``max_steps``
-moves.
+moves. With ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) also stops when the move
+planned for it is predicted to score no higher than the table does (``no_gain``).
 
 Planner kinds (the evaluation's methods):
   ``tsmcts``          TSMCTS: scorer + IQL policy as prior and rollout (paper §V-C).
@@ -83,6 +84,8 @@ class AgentConfig:
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails
   overlap_tolerance: float = 0.005  # metres two bodies may interpenetrate before it fails
   keep_frames: bool = True  # keep the per-step images (Fig. 8); off for big evaluations
+  stop_on_no_gain: bool = True  # with stop_xi > ξ: a table already tidy (Ψθ >= ξ) stops
+  #                               when the planned move's predicted Ψθ is no higher
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -507,12 +510,24 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     if hooks.on_plan is not None:
       hooks.on_plan(step, chunk, scenes, actions, tree)
     for k in acting:
+      if no_gain(chunk[k].final_score, float(pred_psi[k]), config):
+        chunk[k].done, chunk[k].tidy = True, True
+        continue
       _execute(chunk[k], acting[k][0], actions[k], pred_rgb[k], float(pred_psi[k]), config,
                executor)
       if hooks.on_step is not None:
         hooks.on_step()
   for e in chunk:
     e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
+
+
+def no_gain(score: float, predicted: float, config: AgentConfig) -> bool:
+  """Whether an episode whose table scores ``score`` (already >= ξ) stops instead of
+  playing a move predicted to score ``predicted``: with ``stop_xi`` above ξ the search
+  keeps looking for a tidier table, and its most visited move may promise less than the
+  table has (a move chosen for what could follow it, or one that changes nothing); the
+  table is tidy already, so that move is not played (``AgentConfig.stop_on_no_gain``)."""
+  return config.stop_on_no_gain and score >= config.xi and predicted <= score
 
 
 def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi: float,

@@ -460,7 +460,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples,
             "seed": seed, "xi": cfg.xi,
-            "stop_xi": cfg.stop,
+            "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}
   return results(records, notes=notes, config=config)

@@ -171,9 +171,9 @@ def test_stop_threshold(stop_xi, score, step, expect):
 
 
 @pytest.mark.parametrize("predicted,moves", [(0.90, 0), (0.95, 1)])
-def test_a_tidy_table_stops_when_the_planned_move_promises_no_gain(predicted, moves):
-  """stop_xi 0.95 and a table at 0.90 (tidy by ξ): a move predicted to give no more is not
-  played (the episode ends tidy); one predicted to give more is."""
+def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
+  """stop_xi 0.95, one step allowed and a table at 0.90 (tidy by ξ): a last move predicted
+  to give no more is not played (the episode ends tidy); one predicted to give more is."""
   cfg = dataclasses.replace(CFG, stop_xi=0.95, batch=1, max_steps=1, keep_frames=False)
   row, col = camera.table_to_cell(0.15, -0.2, cfg.size, cfg.grid)  # the mug's own cell
   action = np.array([[0, int(row), int(col), 0]], np.int32)
@@ -187,8 +187,10 @@ def test_a_tidy_table_stops_when_the_planned_move_promises_no_gain(predicted, mo
   assert e.steps == moves and e.success and e.failure == ""
   assert len(e.frames) == moves + 1 and e.frames[-1].action is None
   off = dataclasses.replace(cfg, stop_on_no_gain=False)
-  assert not agent.no_gain(0.90, predicted, off)
-  assert agent.no_gain(0.90, 0.90, cfg) and not agent.no_gain(0.80, 0.70, cfg)
+  assert not agent.no_gain(0.90, predicted, 0, off)
+  assert agent.no_gain(0.90, 0.90, 0, cfg) and not agent.no_gain(0.80, 0.70, 0, cfg)
+  more = dataclasses.replace(cfg, max_steps=3)  # only the last move is held back
+  assert not agent.no_gain(0.90, 0.85, 1, more) and agent.no_gain(0.90, 0.85, 2, more)
 
 
 def test_stop_threshold_below_xi_is_refused():

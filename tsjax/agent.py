@@ -8,8 +8,8 @@ and the bin's major-axis yaw through ``tsjax.render.camera``) and executed (tele
 the PyBullet Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
 nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure
 rule fires (an object off the workspace, objects overlapping), or after ``max_steps``
-moves. With ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) also stops when the move
-planned for it is predicted to score no higher than the table does (``no_gain``).
+moves. With ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) is not moved a last time
+by a move predicted to score no higher than the table does (``no_gain``).
 
 Planner kinds (the evaluation's methods):
   ``tsmcts``          TSMCTS: scorer + IQL policy as prior and rollout (paper §V-C).
@@ -84,8 +84,9 @@ class AgentConfig:
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails
   overlap_tolerance: float = 0.005  # metres two bodies may interpenetrate before it fails
   keep_frames: bool = True  # keep the per-step images (Fig. 8); off for big evaluations
-  stop_on_no_gain: bool = True  # with stop_xi > ξ: a table already tidy (Ψθ >= ξ) stops
-  #                               when the planned move's predicted Ψθ is no higher
+  stop_on_no_gain: bool = True  # with stop_xi > ξ: a table already tidy (Ψθ >= ξ) is not
+  #                               moved a last time (step max_steps) by a move whose
+  #                               predicted Ψθ is no higher
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -510,7 +511,7 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     if hooks.on_plan is not None:
       hooks.on_plan(step, chunk, scenes, actions, tree)
     for k in acting:
-      if no_gain(chunk[k].final_score, float(pred_psi[k]), config):
+      if no_gain(chunk[k].final_score, float(pred_psi[k]), chunk[k].steps, config):
         chunk[k].done, chunk[k].tidy = True, True
         continue
       _execute(chunk[k], acting[k][0], actions[k], pred_rgb[k], float(pred_psi[k]), config,
@@ -521,13 +522,18 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
 
 
-def no_gain(score: float, predicted: float, config: AgentConfig) -> bool:
-  """Whether an episode whose table scores ``score`` (already >= ξ) stops instead of
-  playing a move predicted to score ``predicted``: with ``stop_xi`` above ξ the search
-  keeps looking for a tidier table, and its most visited move may promise less than the
-  table has (a move chosen for what could follow it, or one that changes nothing); the
-  table is tidy already, so that move is not played (``AgentConfig.stop_on_no_gain``)."""
-  return config.stop_on_no_gain and score >= config.xi and predicted <= score
+def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> bool:
+  """Whether an episode that has made ``steps`` moves, on a table scoring ``score``
+  (already >= ξ), stops instead of playing its last move, one predicted to score
+  ``predicted`` no higher (``AgentConfig.stop_on_no_gain``).
+
+  With ``stop_xi`` above ξ the search keeps looking for a tidier table, and its most
+  visited move may promise less than the table has now: chosen for what could follow it,
+  which is sound while moves remain. The last move has nothing to follow it. (Stopping at
+  every such move instead was measured: 4.75 steps instead of 7.05, but 18 of 20 tables
+  judged tidy instead of 19, stopped at 0.87 where later searches found 0.95.)"""
+  return (config.stop_on_no_gain and steps == config.max_steps - 1 and score >= config.xi
+          and predicted <= score)
 
 
 def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi: float,

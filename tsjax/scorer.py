@@ -414,8 +414,9 @@ def recall_by_group(scores: np.ndarray, positive: np.ndarray, groups: Sequence[s
                      f"{len(groups)} groups")
   out = {}
   for g in dict.fromkeys(groups.tolist()):
-    pos = positive & (groups == g)
-    out[str(g)] = float(np.mean(scores[pos] >= xi)) if pos.any() else None
+    inside = groups == g
+    recall = precision_recall(scores[inside], positive[inside], xi)[1]
+    out[str(g)] = None if math.isnan(recall) else recall
   return out
 
 

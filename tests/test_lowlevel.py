@@ -183,17 +183,22 @@ def test_plan_pick_place_fields():
   assert plan.place_z == pytest.approx(plan.grasp.z + 0.005)
   # Carried with its bottom (grasp.z below the grasp point) 4 cm over the 10 cm box.
   assert plan.travel_z == pytest.approx(0.10 + plan.grasp.z + 0.04, abs=1e-4)
-  assert plan.gripper_target == pytest.approx((-0.05, 0.05))  # grasp at the centre
+  # The camera sees only the box's top, 6 cm up: put where the camera sees (-0.05, 0.05)
+  # on the table, the top's centre is at (-0.05, 0.05) · (1.2 - 0.06) / 1.2.
+  seen = (-0.05 * 0.95, 0.05 * 0.95)
+  assert (plan.target_x, plan.target_y) == pytest.approx(seen, abs=1e-6)
+  assert plan.gripper_target == pytest.approx(seen, abs=1e-6)  # grasp at the centre
   off = plan._replace(center_x=plan.grasp.x - 0.01, rotation_deg=90.0)
-  assert off.gripper_target == pytest.approx((-0.05, 0.05 + 0.01))  # the offset turns
+  assert off.gripper_target == pytest.approx((seen[0], seen[1] + 0.01))  # the offset turns
 
 
 def test_plan_action_goes_through_the_camera():
   seg, depth = _synthetic([(0.1, -0.1, 20.0, 0.12, 0.05, 0.06)])
   act = Action(obj=np.int32(0), row=np.int32(3), col=np.int32(11), rot=np.int32(1))
   plan = lowlevel.plan_action(seg, depth, act, num_bins=2)
-  x, y = camera.cell_to_table(3, 11, SIZE, camera.DEFAULT_GRID)
-  assert (plan.target_x, plan.target_y) == pytest.approx((float(x), float(y)))
+  # The box's top (all the camera sees of it, 6 cm up) goes where the cell centre is seen.
+  seen = camera.project(plan.target_x, plan.target_y, 0.06, SIZE)
+  assert seen == pytest.approx(camera.cell_center_pixel(3, 11, SIZE, camera.DEFAULT_GRID))
   assert plan.target_major_yaw_deg == pytest.approx(90.0)
 
 
@@ -224,7 +229,10 @@ def test_teleport_places_exactly():
   plan = lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.1, 90.0)
   new, rep = lowlevel.TeleportExecutor().execute(scene, plan)
   o = new.objects[0]
-  assert (o.x, o.y) == pytest.approx((0.0, 0.1))
+  # The perceived centre lands on the target exactly; it is the box's centre to within a
+  # fraction of a pixel, and the target is (0, 0.1) seen from the box's top, 6 cm up.
+  assert rep.position_error == pytest.approx(0.0, abs=1e-9)
+  assert (o.x, o.y) == pytest.approx((0.0, 0.1 * 0.95), abs=1e-3)
   assert o.yaw == pytest.approx(20.0 + plan.rotation_deg)
   assert new.objects[1] == scene.objects[1]
   assert rep.success and rep.yaw_error == pytest.approx(0.0, abs=1e-9)
@@ -377,7 +385,7 @@ def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
   assert rep.success and rep.teleported and rep.reason == "no_grasp"
   assert (new.objects[0].x, new.objects[0].y) == pytest.approx((0.05, 0.05), abs=0.01)
   # A graspable object still goes to the arm.
-  plan = lowlevel.plan_pick_place(seg, depth, 1, 0.15, 0.0, 90.0)
+  plan = lowlevel.plan_pick_place(seg, depth, 1, 0.15, 0.1, 90.0)  # clear of the plate
   assert plan.grasp.strategy == "centroid"
   _, rep = both.execute(scene, plan)
   assert rep.success and not rep.teleported and rep.sim_steps > 1000
@@ -481,3 +489,34 @@ def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
   plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.0, 0.07, 0.0)
   _, rep = pybullet_arm.execute(scene, plan)
   assert rep.collision and not rep.success
+
+
+@pytest.mark.parametrize("category, start, cell", [
+    ("cup", (0.2, 0.3), (9, 2)),  # a tall object from one corner of the view to the other
+    ("spoon", (-0.15, 0.1), (3, 12)),  # a flat one whose origin is not its mask centroid
+    ("knife", (0.0, -0.2), (6, 4)),
+])
+def test_teleport_realises_the_patch_shift_prediction(category, start, cell):
+  """What the planner predicts for a move (the object's patch pasted with its mask centroid
+  on the cell centre, turned to the bin) is what the executor does: the re-observed mask
+  lands within a pixel and a half of the predicted one and overlaps it. (Most of what is
+  left is the patch's rotation: a thin part such as a spoon's handle, warped bilinearly,
+  loses pixels under the footprint's alpha threshold; the spoon's centroid moves 1.4 px.
+  Carrying the origin instead of the perceived centre was off by 2-4 px.)"""
+  import jax.numpy as jnp
+  from tsjax import agent, dynamics
+  from tsjax.world import objects
+  inst = objects.instances(category)[0]
+  scene = _scene(PlacedObject(inst, *start, 35.0))
+  cfg = agent.AgentConfig(max_objects=2)
+  obs, ps = agent.observe(scene, cfg)
+  for rot in (0, 1):
+    action = jnp.array([0, *cell, rot])
+    predicted = np.asarray(dynamics.occupancy(ps, dynamics.apply(ps, ps.poses, action)))
+    plan = agent.action_to_plan(obs, action, cfg)
+    moved, rep = lowlevel.TeleportExecutor().execute(scene, plan)
+    seen, _ = agent.observe(moved, cfg)
+    seen = seen.seg == 1
+    err = np.linalg.norm(np.argwhere(seen).mean(0) - np.argwhere(predicted).mean(0))
+    assert err < 1.5, (rot, err)
+    assert (seen & predicted).sum() / (seen | predicted).sum() > 0.5

@@ -26,6 +26,34 @@ def test_fit_ellipse_recovers_major_axis(yaw):
   assert abs(e.center[0] - 48) < 1.5 and abs(e.center[1] - 64) < 1.5
 
 
+@pytest.mark.parametrize("yaw", [0.0, 90.0])
+@pytest.mark.parametrize("width", [1, 2])
+def test_thin_masks_keep_their_axis(yaw, width):
+  """A knife seen edge-on is a bar 1-2 px wide; OpenCV's fit of such a contour can
+  degenerate (axes 1 and 0 px at angle 0, i.e. the wrong axis for a bar along the
+  columns), and the second-moment ellipse takes over."""
+  m = np.zeros((96, 128), bool)
+  if yaw == 0.0:  # along table x: the image rows
+    m[20:50, 60:60 + width] = True
+  else:
+    m[40:40 + width, 30:60] = True
+  e = perception.fit_ellipse(m)
+  diff = (e.major_yaw_deg - yaw + 90.0) % 180.0 - 90.0
+  assert abs(diff) < 1.0
+  assert e.major == pytest.approx(30.0 * 2 / np.sqrt(3), rel=0.1) and e.minor < 3.0
+
+
+def test_moment_ellipse_of_a_filled_rectangle():
+  """Second moments of a 40 × 10 rectangle: variances (40² - 1)/12 + 1/12 and (10² - 1)/12
+  + 1/12 along its sides, full axes 4·sqrt(var) = 80/sqrt(3) and 20/sqrt(3) (the
+  ellipse with a rectangle's moments is longer than the rectangle)."""
+  m = np.zeros((96, 128), bool)
+  m[40:50, 20:60] = True  # 10 rows, 40 columns: long along +col
+  major, minor, angle = perception.moment_ellipse(m)
+  assert major == pytest.approx(80 / np.sqrt(3)) and minor == pytest.approx(20 / np.sqrt(3))
+  assert abs((angle + 90.0) % 180.0 - 90.0) < 1e-6
+
+
 def test_rotation_bins():
   assert perception.rotation_bin(2.0, 2) == 0
   assert perception.rotation_bin(88.0, 2) == 1

@@ -24,8 +24,10 @@ teleports such objects instead. ``PlannerConfig(grasp_mode="centroid")`` keeps t
 The mask is back-projected with the depth image (a pixel of depth d sees a surface at
 height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
 ``tsjax.render.camera``), which removes the perspective of tall objects seen off the
-optical axis: the centroid is that of the object's top band and the axis the principal
-axis of its visible surface.
+optical axis: the grasp's centroid is that of the object's top band and its axis the
+principal axis of the visible surface. What is carried to the target is another point, the
+one the planner moved (``image_centre``): the mask centroid, seen from the object's mean
+height, turned about by the rotation of the mask ellipse's axis.
 
 Executors (``execute(scene, plan) -> (new_scene, ExecutionReport)``):
   ``TeleportExecutor`` (here): puts the object exactly at the planned pose, no physics.
@@ -48,9 +50,9 @@ from tsjax.world.scene import PlacedObject, Scene
 __all__ = [
     "ExecutionReport", "Executor", "FallbackExecutor", "GRASP_STRATEGIES",
     "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
-    "TeleportExecutor", "execute_action", "make_executor", "make_report",
+    "TeleportExecutor", "execute_action", "image_centre", "make_executor", "make_report",
     "pixel_to_table_at_height", "place_rotation", "plan_action", "plan_grasp",
-    "plan_pick_place", "sample_grasps",
+    "plan_pick_place", "sample_grasps", "seen_at_height",
 ]
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
@@ -80,7 +82,7 @@ class PlannerConfig:
   min_grasp_height: float = 0.0085  # grasp point never lower (fingertips 7 mm below it)
   top_radius: float = 0.015  # the top is read within this radius of the grasp point, metres
   top_band: float = 0.01  # surface this close to the object's top is its top face, metres
-  axis: str = "surface"  # major axis from the back-projected "surface" or the "mask" ellipse
+  axis: str = "surface"  # the grasp's major axis: back-projected "surface" or "mask" ellipse
   palm_clearance: float = 0.01  # palm at least this far above anything under the hand
   top_quantile: float = 0.9  # robust "top": this quantile of the heights there
   travel_clearance: float = 0.04  # carried object's bottom above everything else, metres
@@ -118,10 +120,10 @@ class PlacePlan(NamedTuple):
 
   obj: int  # object index in the scene (segmentation id obj + 1)
   grasp: Grasp
-  center_x: float  # the object's centre as perceived (= the grasp point), metres
+  center_x: float  # the object's centre as the planner sees it (``image_centre``), metres
   center_y: float
-  major_yaw_deg: float  # perceived major-axis yaw, [0, 180)
-  target_x: float  # where the object's centre should end up, metres
+  major_yaw_deg: float  # major-axis yaw of the mask's ellipse (the planner's axis), [0, 180)
+  target_x: float  # where the centre should end up (``seen_at_height``), metres
   target_y: float
   target_major_yaw_deg: float  # where its major axis should point, [0, 180)
   rotation_deg: float  # rotation about z to apply, (-90, 90]
@@ -188,6 +190,33 @@ def pixel_to_table_at_height(row, col, z, size: tuple[int, int]):
   x0, y0 = camera.pixel_to_table(row, col, size)
   s = (camera.HEIGHT - np.asarray(z)) / camera.HEIGHT
   return x0 * s, y0 * s
+
+
+def image_centre(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int
+                 ) -> tuple[float, float, float]:
+  """The object's centre as the planner sees it: (x, y, z) of the point at the mask's
+  mean surface height z whose image is the mask centroid.
+
+  The patch-shift dynamics paste an object's patch with its mask centroid on the target
+  cell's centre and turn it about that centroid, so this is the point a move carries to
+  the target and turns about. For a flat object it is the mask centroid on the table; a
+  tall one seen off the optical axis shows a side too, and its centroid is seen from about
+  its mean height.
+  """
+  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
+  mask = _check_images(seg, depth, obj_index)
+  z = float(np.maximum(heights_from_depth(depth[mask]), 0.0).mean())
+  row, col = perception.mask_center(mask)
+  x, y = pixel_to_table_at_height(row, col, z, seg.shape)
+  return float(x), float(y), z
+
+
+def seen_at_height(x: float, y: float, z: float) -> tuple[float, float]:
+  """The point at height ``z`` that the camera sees where it sees the table point (x, y):
+  a centre seen from height z lands on a target's pixel when it is put here."""
+  row, col = camera.table_to_pixel(x, y)
+  sx, sy = pixel_to_table_at_height(row, col, z, camera.DEFAULT_SIZE)
+  return float(sx), float(sy)
 
 
 def _extent_along(points: np.ndarray, yaw_deg: float, pixel_m: float) -> float:
@@ -462,17 +491,22 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
                     config: PlannerConfig = PlannerConfig()) -> PlacePlan:
   """High-level action (object, place position in metres, major-axis yaw) -> PlacePlan.
 
-  The grasp is ``plan_grasp``'s; the object's centre is the top-band centroid (the
-  centroid grasp's point; a rim or handle grasp is off it and ``gripper_target`` turns
-  that offset with the object). The
-  rotation is ``place_rotation(φ, target)`` with φ the perceived major-axis yaw (paper
-  §V-B, Fig. 4). The support under the target is the height seen there if another object
-  covers it, else the table. The object is carried with its bottom ``travel_clearance``
-  above the highest other object seen.
+  The plan realises what the planner predicted (``tsjax.dynamics``): the object's image
+  centre (``image_centre``) goes where the camera sees the target, i.e. to
+  ``seen_at_height(target, z)``, and the object turns about it by
+  ``place_rotation(φ, target yaw)`` with φ the major axis of the mask's ellipse, the axis
+  the planner's patches were rotated from (paper §V-B, Fig. 4). The grasp is
+  ``plan_grasp``'s; it is usually off that centre (a cup's rim centre, a handle) and
+  ``gripper_target`` turns the offset with the object. The support under the target is
+  the height seen there if another object covers it, else the table. The object is
+  carried with its bottom ``travel_clearance`` above the highest other object seen.
   """
-  grasp, major, (cx, cy) = _plan_grasp(obs_seg, obs_depth, obj_index, config)
+  grasp, _, _ = _plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
   size = seg.shape
+  cx, cy, cz = image_centre(seg, obs_depth, obj_index)
+  major = perception.fit_ellipse(seg == obj_index + 1).major_yaw_deg
+  target_x, target_y = seen_at_height(target_x, target_y, cz)
   heights = heights_from_depth(obs_depth)
   row, col = camera.table_to_pixel(target_x, target_y, size)
   r = int(np.clip(np.floor(row), 0, size[0] - 1))
@@ -597,8 +631,9 @@ def _replace_object(scene: Scene, index: int, obj: PlacedObject) -> Scene:
 
 
 class TeleportExecutor:
-  """Places the object exactly at the planned pose (no physics): centre at the target, body
-  turned by the planned rotation, resting on the planned support. The fast evaluator and
+  """Places the object exactly at the planned pose (no physics): its perceived centre
+  (``plan.center_x, center_y``) on the target, the body turned about that centre by the
+  planned rotation, resting on the planned support. The fast evaluator and
   the 'perfect robot' ablation."""
 
   def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
@@ -610,7 +645,9 @@ class TeleportExecutor:
     quat = None
     if o.quat is not None:
       quat = quat_mul(quat_from_yaw(plan.rotation_deg), o.quat)
-    new = dataclasses.replace(o, x=plan.target_x, y=plan.target_y,
+    x, y = np.array([plan.target_x, plan.target_y]) + _rotate(
+        (o.x - plan.center_x, o.y - plan.center_y), plan.rotation_deg)
+    new = dataclasses.replace(o, x=float(x), y=float(y),
                               yaw=float(wrap_deg(yaw)), z=plan.support_z, quat=quat)
     after = _replace_object(scene, plan.obj, new)
     return after, make_report(scene, after, plan, placed=True)

@@ -6,6 +6,7 @@ from the major axis (see ``tsjax.render.camera.bin_angle_deg``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import cv2
@@ -35,31 +36,47 @@ def crop_origin(center: tuple[float, float], patch: int) -> tuple[int, int]:
   return int(np.round(center[0] - mid)), int(np.round(center[1] - mid))
 
 
+def moment_ellipse(mask: np.ndarray) -> tuple[float, float, float]:
+  """(major, minor, image angle) of the ellipse with a non-empty mask's second moments:
+  full axis lengths 4·sqrt(eigenvalue) of the pixel covariance (a pixel counts as a unit
+  square, variance 1/12 along each axis), the angle of the major axis in degrees from +col
+  towards +row (OpenCV's convention)."""
+  rows, cols = np.nonzero(mask)
+  pts = np.stack([cols, rows], axis=1).astype(np.float64)
+  cov = np.cov(pts, rowvar=False, bias=True) if len(pts) > 1 else np.zeros((2, 2))
+  vals, vecs = np.linalg.eigh(cov + np.eye(2) / 12.0)
+  angle = math.degrees(math.atan2(vecs[1, -1], vecs[0, -1]))
+  return 4.0 * math.sqrt(vals[-1]), 4.0 * math.sqrt(vals[0]), angle
+
+
 def fit_ellipse(mask: np.ndarray) -> Ellipse:
   """Least-squares ellipse fit of one object's boolean mask [H, W] (cv2.fitEllipse on the
-  largest contour), falling back to cv2.minAreaRect for masks too small to fit.
+  largest contour, paper §V-B).
+
+  A mask too small for a fit (a contour of < 5 points), or one so thin that the fit
+  degenerates (a knife seen edge-on: OpenCV can return axes of 1 and 0 pixels at an
+  arbitrary angle), gets the ellipse of its second moments (``moment_ellipse``) instead:
+  the fit is used only when finite, at least a pixel across, and no shorter than half the
+  moments' major axis.
 
   Raises:
     ValueError: if the mask is empty.
   """
   mask = np.asarray(mask, bool)
-  rows, cols = np.nonzero(mask)
-  if rows.size == 0:
+  if not mask.any():
     raise ValueError("fit_ellipse: the mask is empty")
   center = mask_center(mask)
+  moments = moment_ellipse(mask)
+  major, minor, major_img = moments
   contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
                                  cv2.CHAIN_APPROX_NONE)
   contour = max(contours, key=cv2.contourArea)
   if len(contour) >= 5:
     (_, _), (d1, d2), angle = cv2.fitEllipse(contour)
-  else:
-    points = np.stack([cols, rows], axis=1).astype(np.float32)
-    (_, _), (d1, d2), angle = cv2.minAreaRect(points)
-  # OpenCV's angle rotates the first axis (length d1) from +col towards +row.
-  if d1 >= d2:
-    major, minor, major_img = d1, d2, angle
-  else:
-    major, minor, major_img = d2, d1, angle + 90.0
+    # OpenCV's angle rotates the first axis (length d1) from +col towards +row.
+    fit = (d1, d2, angle) if d1 >= d2 else (d2, d1, angle + 90.0)
+    if all(map(math.isfinite, fit)) and fit[1] >= 1.0 and fit[0] >= 0.5 * moments[0]:
+      major, minor, major_img = fit
   yaw = float(camera.image_angle_to_yaw(major_img)) % 180.0
   return Ellipse(center, float(major), float(minor), yaw)
 

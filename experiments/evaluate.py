@@ -39,8 +39,9 @@ def parser() -> argparse.ArgumentParser:
                  help="with an arm: teleport the objects it finds no grasp for (plates, "
                       "bowls, books: the kit's containers are solid)")
   p.add_argument("--clearance", type=int, default=0,
-                 help="pixels kept free around every placement (default 0, the paper's "
-                      "mask-level rule; 1-2 leave room for the arm's fingers)")
+                 help="pixels every placement keeps free from other objects and the "
+                      "workspace's edge (default 0, the paper's mask-level rule; 1 covers "
+                      "the pixel grid's 6 mm, 2 leaves room for the arm's fingers)")
   p.add_argument("--stop-xi", type=float, default=None,
                  help="stop an episode once its scorer gives this (default: xi = 0.85, "
                       "the paper); success is still score >= xi")

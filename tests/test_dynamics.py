@@ -108,8 +108,8 @@ def footprint_pixels(scene, n, i, j, r, grid=GRID, clearance=0):
 
 
 def valid_np(scene, poses, grid=GRID, clearance=0):
-  """Reference validity: footprint pixels (grown by ``clearance``) on the table and
-  disjoint from the others' (grown alike)."""
+  """Reference validity: the moving footprint's pixels, grown by ``clearance``, on the
+  table and disjoint from the others' footprints as they are."""
   n_obj, r_bins = scene.patches.shape[:2]
   poses = np.asarray(poses)
   valid = np.asarray(scene.valid)
@@ -122,7 +122,7 @@ def valid_np(scene, poses, grid=GRID, clearance=0):
     occ = set()
     for m in range(n_obj):
       if m != n and valid[m]:
-        ys, xs = footprint_pixels(scene, m, *poses[m], grid=grid, clearance=clearance)
+        ys, xs = footprint_pixels(scene, m, *poses[m], grid=grid)
         occ |= set(zip(ys.tolist(), xs.tolist()))
     for i in range(grid[0]):
       for j in range(grid[1]):
@@ -202,17 +202,18 @@ def test_valid_actions_match_brute_force(seed, grid, observed):
   np.testing.assert_array_equal(np.asarray(got), expect)
 
 
-@pytest.mark.parametrize("grid,observed", [(GRID, True), ((4, 6), True), ((4, 6), False)])
-def test_clearance_grows_every_footprint(grid, observed):
-  """With clearance k every footprint is grown by k pixels first: placements keep 2k free
-  pixels from the others and k from the workspace's edge; fewer actions stay valid."""
+@pytest.mark.parametrize("grid,observed,k", [(GRID, True, 1), ((4, 6), True, 2),
+                                             ((4, 6), False, 1)])
+def test_clearance_keeps_free_pixels_around_a_placement(grid, observed, k):
+  """With clearance k the moving footprint is grown by k pixels: a placement keeps k free
+  pixels from the other objects and from the workspace's edge; fewer actions stay valid."""
   scene = random_scene(11, n=4, observed=observed)
   q = np.array(scene.poses)
   q[:, :2] %= np.array(grid)
   scene = scene._replace(poses=jnp.asarray(q))
   plain = np.asarray(dynamics.valid_actions(scene, scene.poses, None, grid))
-  got = jax.jit(lambda s: dynamics.valid_actions(s, s.poses, None, grid, clearance=1))(scene)
-  np.testing.assert_array_equal(np.asarray(got), valid_np(scene, scene.poses, grid, 1))
+  got = jax.jit(lambda s: dynamics.valid_actions(s, s.poses, None, grid, clearance=k))(scene)
+  np.testing.assert_array_equal(np.asarray(got), valid_np(scene, scene.poses, grid, k))
   assert np.asarray(got).sum() < plain.sum() and not (np.asarray(got) & ~plain).any()
 
 

@@ -77,8 +77,8 @@ class AgentConfig:
   batch: int = 8  # B episodes in lockstep
   simulations: int = 32  # K simulations per search
   candidates: int = 8  # C candidate actions per node (C < K, or the search cannot compare)
-  clearance: int = 0  # pixels kept free around a placement (dynamics.footprints); 0: the
-  #                     paper's mask-level validity, > 0 leaves room for an arm's fingers
+  clearance: int = 0  # pixels a placement keeps free from the others and the workspace's
+  #                     edge (dynamics.footprints); 0: the paper's mask-level validity
   root_samples: int = 0  # > candidates: prior draws scored at each root, the best C kept
   #                        (``tsjax.mcts.SearchConfig.root_samples``); 0: the paper's root
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails

@@ -360,9 +360,12 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
     scene: one PatchScene.
     grid: (Hg, Wg), static.
     table_x, table_y: the workspace, metres (static).
-    clearance: pixels every footprint is grown by first (static): a placement then keeps
-      ``2 · clearance`` free pixels from any other object and ``clearance`` from the
-      workspace's edge, room for a gripper's fingers and for placement error.
+    clearance: pixels a placement keeps free (static): the moving object's footprint is
+      grown by it (``grow``, Chebyshev) before it is tested against the workspace and
+      against the other objects' footprints as they are, so it stays ``clearance`` pixels
+      from the workspace's edge and from any other object: room for a gripper's fingers,
+      and for what a mask-level test cannot see (bodies whose masks only touch can
+      interpenetrate by up to a pixel, 6 mm at 96×128).
 
   Returns:
     Footprints.
@@ -370,11 +373,12 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
   (h, w), n, r, p = _shapes(scene)
   tops, lefts = cell_corners((h, w), grid, p)
   row_lo, row_hi, col_lo, col_hi = workspace_pixels((h, w), table_x, table_y)
-  feet = grow(scene.patches[..., 3] > ALPHA_ON, clearance)  # [N, R, P, P]
+  feet = scene.patches[..., 3] > ALPHA_ON  # [N, R, P, P]
+  moving = grow(feet, clearance)
 
   # Containment: the footprint's bounding box at each cell lies within the table's pixels.
-  rows_on = feet.any(-1)  # [N, R, P]
-  cols_on = feet.any(-2)
+  rows_on = moving.any(-1)  # [N, R, P]
+  cols_on = moving.any(-2)
   idx = jnp.arange(p)
   big = p + 1
   rmin = jnp.min(jnp.where(rows_on, idx, big), -1)
@@ -387,30 +391,32 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
   col_ok = (l + cmin[None] >= col_lo) & (l + cmax[None] <= col_hi)  # [Wg, N, R]
   inside = row_ok.transpose(1, 0, 2)[:, :, None, :] & col_ok.transpose(1, 0, 2)[:, None, :, :]
 
-  # Pairwise overlaps at every relative offset two cells can have.
+  # Pairwise overlaps at every relative offset two cells can have. A grown footprint meets
+  # a plain one exactly when the two are within ``clearance`` pixels (Chebyshev), which is
+  # symmetric in the pair, as the tables below assume.
   ro, _, co, _ = offset_index((h, w), grid, p)
   f = feet.reshape(n * r, p, p).astype(jnp.float32)
+  g = moving.reshape(n * r, p, p).astype(jnp.float32)
   if _is_progression(ro) and _is_progression(co):
-    pairs = _overlaps_strided(f, ro, co)
+    pairs = _overlaps_strided(f, g, ro, co)
   else:
-    pairs = _overlaps_listed(f, ro, co)
+    pairs = _overlaps_listed(f, g, ro, co)
   pairs = pairs.reshape(n, r, n, r, ro.size, co.size)
   overlap = jnp.pad(pairs, ((0, 0),) * 4 + ((0, 1), (0, 1)))
   observed = (None if scene.observed is None
-              else _observed_overlaps(scene, feet, grid, clearance))
+              else _observed_overlaps(scene, moving, grid))
   return Footprints(inside=inside, overlap=overlap, observed=observed)
 
 
-def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int],
-                       clearance: int = 0) -> Array:
-  """[N, R, N(m), Hg, Wg] bool: footprint (n, r) at cell (i, j) shares a pixel with object
-  m's observed footprint at its origin. One correlation of the N observed footprint
+def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) -> Array:
+  """[N, R, N(m), Hg, Wg] bool: footprint ``feet`` (n, r) [N, R, P, P] (grown by the
+  clearance) at cell (i, j) shares a pixel with object m's observed footprint at its origin. One correlation of the N observed footprint
   canvases with the N·R footprints, read at the cell corners (strided when they are an
   arithmetic progression, else one window per cell)."""
   (h, w), n, r, p = _shapes(scene)
   hg, wg = grid
   pt, pb, pl, pr = _pads((h, w), grid, p)
-  obs = grow(scene.observed[..., 3] > ALPHA_ON, clearance).astype(jnp.float32)  # [N, P, P]
+  obs = (scene.observed[..., 3] > ALPHA_ON).astype(jnp.float32)  # [N, P, P]
   origin = jnp.asarray(scene.origin, jnp.int32)
   blank = jnp.zeros((h + pt + pb, w + pl + pr), jnp.float32)
   canvas = jax.vmap(lambda f, o: jax.lax.dynamic_update_slice(blank, f, (o[0] + pt, o[1] + pl)))(
@@ -441,16 +447,18 @@ def _is_progression(offsets: np.ndarray) -> bool:
   return offsets.size < 3 or bool(np.all(np.diff(offsets) == offsets[1] - offsets[0]))
 
 
-def _overlaps_strided(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
-  """[NR, NR, Ur, Uc] overlaps when the offsets are arithmetic progressions (integer cell
-  sizes): a strided correlation, out[x, y, u, v] = sum_ab f_x[a, b] f_y[a + du, b + dv],
-  which XLA runs as one well-shaped matrix product (im2col). Offsets are symmetric, and
-  overlap(x, y, d) = overlap(y, x, -d), so only the rows du >= 0 are computed."""
+def _overlaps_strided(f: Array, g: Array, ro: np.ndarray, co: np.ndarray) -> Array:
+  """[NR, NR, Ur, Uc] overlaps of moving footprints ``g`` with footprints ``f`` (both
+  [NR, P, P]) when the offsets are arithmetic progressions (integer cell sizes): a strided
+  correlation, out[x, y, u, v] = sum_ab g_x[a, b] f_y[a + du, b + dv], which XLA runs as
+  one well-shaped matrix product (im2col). Offsets are symmetric, and overlap(x, y, d) =
+  overlap(y, x, -d) (``g`` is ``f`` grown, and nearness is symmetric), so only the rows
+  du >= 0 are computed."""
   step_r = int(ro[1] - ro[0]) if ro.size > 1 else 1
   step_c = int(co[1] - co[0]) if co.size > 1 else 1
   mid = ro.size // 2  # ro[mid] == 0
   lhs = jnp.pad(f, ((0, 0), (0, int(ro[-1])), (-int(co[0]), int(co[-1]))))[..., None]
-  rhs = f.transpose(1, 2, 0)[:, :, None, :]  # [P, P, 1, NR (x)]
+  rhs = g.transpose(1, 2, 0)[:, :, None, :]  # [P, P, 1, NR (x)]
   out = jax.lax.conv_general_dilated(lhs, rhs, (step_r, step_c), "VALID",
                                      dimension_numbers=("NHWC", "HWIO", "NHWC"))
   upper = out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur - mid, Uc]: du >= 0
@@ -458,14 +466,14 @@ def _overlaps_strided(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
   return jnp.concatenate([lower, upper], 2)
 
 
-def _overlaps_listed(f: Array, ro: np.ndarray, co: np.ndarray) -> Array:
-  """[NR, NR, Ur, Uc] overlaps for arbitrary offset lists: one [NR, P²] × [P², NR] product
-  per offset."""
+def _overlaps_listed(f: Array, g: Array, ro: np.ndarray, co: np.ndarray) -> Array:
+  """[NR, NR, Ur, Uc] overlaps of moving ``g`` with ``f`` for arbitrary offset lists: one
+  [NR, P²] × [P², NR] product per offset."""
   nr, p = f.shape[:2]
   fpad = jnp.pad(f, ((0, 0), (p, p), (p, p)))
   du = jnp.asarray(np.repeat(ro, co.size))
   dv = jnp.asarray(np.tile(co, ro.size))
-  flat = f.reshape(nr, p * p)
+  flat = g.reshape(nr, p * p)
 
   def one_offset(d):
     shifted = jax.lax.dynamic_slice(fpad, (0, p + d[0], p + d[1]), (nr, p, p))

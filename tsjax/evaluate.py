@@ -402,7 +402,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       success is still Ψθ >= ξ at the end.
     fallback: with an arm, "teleport" moves the objects it finds no grasp for
       (``lowlevel.make_executor``); None reports them as missed grasps.
-    clearance: pixels every planned placement keeps free around it (``AgentConfig``).
+    clearance: pixels every planned placement keeps free from other objects and the
+      workspace's edge (``AgentConfig``).
     root_samples: prior draws scored at each search's root (``AgentConfig``; 0: off).
 
   Returns:

@@ -64,8 +64,8 @@ class SearchConfig:
     deterministic: no sampling: candidates are the top-C logits (lowest index first among
       equals) and rollouts take the first best action. For tests against ``reference``.
     grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
-    clearance: pixels of free space kept around placed objects
-      (``dynamics.footprints``); 0 is the paper's mask-level rule.
+    clearance: pixels a placement keeps free from other objects and from the workspace's
+      edge (``dynamics.footprints``); 0 is the paper's mask-level rule.
     root_samples: S > C widens the root (0: off, the paper): S candidates are drawn from
       the prior, their successor states scored by Ψθ in one network call, and the C best
       become the root's candidates (best first). A weak prior's C draws often miss every

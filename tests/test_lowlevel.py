@@ -491,12 +491,12 @@ def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
   assert rep.collision and not rep.success
 
 
-@pytest.mark.parametrize("category, start, cell", [
-    ("cup", (0.2, 0.3), (9, 2)),  # a tall object from one corner of the view to the other
-    ("spoon", (-0.15, 0.1), (3, 12)),  # a flat one whose origin is not its mask centroid
-    ("knife", (0.0, -0.2), (6, 4)),
+@pytest.mark.parametrize("category, start, yaw, cell", [
+    ("cup", (0.2, 0.3), 35.0, (9, 2)),  # a tall object from one corner of the view to another
+    ("spoon", (-0.15, 0.1), 35.0, (3, 12)),  # a flat one whose origin is not its centroid
+    ("knife", (0.0, -0.2), 35.0, (6, 4)),
 ])
-def test_teleport_realises_the_patch_shift_prediction(category, start, cell):
+def test_teleport_realises_the_patch_shift_prediction(category, start, yaw, cell):
   """What the planner predicts for a move (the object's patch pasted with its mask centroid
   on the cell centre, turned to the bin) is what the executor does: the re-observed mask
   lands within a pixel and a half of the predicted one and overlaps it. (Most of what is
@@ -507,7 +507,7 @@ def test_teleport_realises_the_patch_shift_prediction(category, start, cell):
   from tsjax import agent, dynamics
   from tsjax.world import objects
   inst = objects.instances(category)[0]
-  scene = _scene(PlacedObject(inst, *start, 35.0))
+  scene = _scene(PlacedObject(inst, *start, yaw))
   cfg = agent.AgentConfig(max_objects=2)
   obs, ps = agent.observe(scene, cfg)
   for rot in (0, 1):
@@ -519,4 +519,26 @@ def test_teleport_realises_the_patch_shift_prediction(category, start, cell):
     seen = seen.seg == 1
     err = np.linalg.norm(np.argwhere(seen).mean(0) - np.argwhere(predicted).mean(0))
     assert err < 1.5, (rot, err)
-    assert (seen & predicted).sum() / (seen | predicted).sum() > 0.5
+    assert (seen & predicted).sum() / (seen | predicted).sum() > 0.6, rot
+
+
+def test_patches_and_robot_turn_an_object_the_same_way_round():
+  """A spoon at 150° goes to bin 0: +30° and -150° both put its axis there, but only one
+  puts the bowl where the patch has it. The patch and the robot both take the smaller
+  (``perception.axis_rotation``), so the predicted bowl is where the bowl lands."""
+  import jax.numpy as jnp
+  from tsjax import agent, dynamics
+  from tsjax.world import objects
+  scene = _scene(PlacedObject(objects.instances("spoon")[0], -0.15, 0.1, 150.0))
+  cfg = agent.AgentConfig(max_objects=2)
+  obs, ps = agent.observe(scene, cfg)
+  action = jnp.array([0, 3, 12, 0])
+  predicted = np.asarray(dynamics.occupancy(ps, dynamics.apply(ps, ps.poses, action)))
+  plan = agent.action_to_plan(obs, action, cfg)
+  assert plan.rotation_deg == pytest.approx(30.0, abs=2.0)
+  moved, _ = lowlevel.TeleportExecutor().execute(scene, plan)
+  seen = agent.observe(moved, cfg)[0].seg == 1
+  assert (seen & predicted).sum() / (seen | predicted).sum() > 0.6
+  # The bowl is the wide end: the half of each mask with more pixels is the same half.
+  mid = int(np.argwhere(seen)[:, 0].mean())
+  assert (seen[:mid].sum() > seen[mid:].sum()) == (predicted[:mid].sum() > predicted[mid:].sum())

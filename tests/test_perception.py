@@ -54,6 +54,26 @@ def test_moment_ellipse_of_a_filled_rectangle():
   assert abs((angle + 90.0) % 180.0 - 90.0) < 1e-6
 
 
+@pytest.mark.parametrize("current, target, expected", [
+    (30.0, 0.0, -30.0), (150.0, 0.0, 30.0), (150.0, 90.0, -60.0), (10.0, 90.0, 80.0),
+    (0.0, 90.0, 90.0), (90.0, 0.0, 90.0), (179.0, 0.0, 1.0)])
+def test_axis_rotation_takes_the_smaller_turn(current, target, expected):
+  assert perception.axis_rotation(current, target) == pytest.approx(expected)
+
+
+def test_thin_objects_survive_the_patch_rotation():
+  """A pen 2 px wide along the rows, turned 90° about its centroid (which lies between two
+  pixel columns): bilinear sampling gives its pixels alpha 1/2, and a footprint
+  thresholded at 1/2 kept 28 of its 58 pixels. The nearest-neighbour mask keeps them."""
+  m = np.zeros((96, 128), bool)
+  m[34:63, 60:62] = True  # 29 rows × 2 columns
+  rgb = np.full((96, 128, 3), 200, np.uint8)
+  patches, e = perception.object_patches(rgb, m, 2, 64)
+  assert e.major_yaw_deg == pytest.approx(0.0, abs=1.0)
+  assert (patches[0, ..., 3] > 0.5).sum() == m.sum()  # bin 0: no rotation, an exact copy
+  assert (patches[1, ..., 3] > 0.5).sum() >= 0.9 * m.sum()
+
+
 def test_rotation_bins():
   assert perception.rotation_bin(2.0, 2) == 0
   assert perception.rotation_bin(88.0, 2) == 1

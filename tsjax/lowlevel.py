@@ -175,8 +175,9 @@ def wrap_deg(angle, period: float = 360.0):
 
 def place_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
   """The rotation about z, in (-90, 90] degrees, that takes a major axis at the current yaw
-  to the target yaw. An axis is a line, so r and r + 180 do the same; the smaller wins."""
-  return float(wrap_deg(target_major_yaw_deg - current_major_yaw_deg, 180.0))
+  to the target yaw (``perception.axis_rotation``, the rotation the planner's patches
+  were made with)."""
+  return perception.axis_rotation(current_major_yaw_deg, target_major_yaw_deg)
 
 
 def heights_from_depth(depth: np.ndarray) -> np.ndarray:

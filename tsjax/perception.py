@@ -81,6 +81,16 @@ def fit_ellipse(mask: np.ndarray) -> Ellipse:
   return Ellipse(center, float(major), float(minor), yaw)
 
 
+def axis_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
+  """The rotation about z, in (-90, 90] degrees, that takes a major axis at the current yaw
+  to the target yaw. An axis is a line, so r and r + 180 both do it; the smaller wins. The
+  patches (``object_patches``) and the robot (``tsjax.lowlevel.place_rotation``) both
+  turn by it, so an object that is not symmetric end to end (scissors, a spoon) is not
+  predicted the wrong way round."""
+  d = float(target_major_yaw_deg) - float(current_major_yaw_deg)
+  return 90.0 - (90.0 - d) % 180.0
+
+
 def rotation_bin(major_yaw_deg: float, num_bins: int) -> int:
   """The rotation bin nearest to a major-axis angle (degrees from table +x, mod 180)."""
   step = 180.0 / num_bins
@@ -133,6 +143,20 @@ def fill_background(rgb: np.ndarray, objects: np.ndarray, table: np.ndarray | No
   raise ObservationError(f"fill_background: unknown fill {fill!r} (use 'inpaint' or 'median')")
 
 
+def _warp_nearest(src: np.ndarray, m: np.ndarray, patch: int) -> np.ndarray:
+  """``cv2.warpAffine(src, m, (patch, patch))`` with nearest-neighbour sampling that rounds
+  to the nearest source pixel (OpenCV's INTER_NEAREST truncates, a half-pixel shift)."""
+  inv = cv2.invertAffineTransform(m)
+  rows, cols = np.indices((patch, patch), dtype=np.float64)
+  x = np.rint(inv[0, 0] * cols + inv[0, 1] * rows + inv[0, 2]).astype(np.int64)
+  y = np.rint(inv[1, 0] * cols + inv[1, 1] * rows + inv[1, 2]).astype(np.int64)
+  h, w = src.shape[:2]
+  inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+  out = np.zeros((patch, patch) + src.shape[2:], src.dtype)
+  out[inside] = src[y[inside], x[inside]]
+  return out
+
+
 def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int):
   """Pre-rotated RGBA patches of one object (paper §V-C, Fig. 4).
 
@@ -142,7 +166,10 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int)
   (-row, -col), a reflection, so a table rotation by d is an image rotation by -d in
   OpenCV's (col, row) frame, which ``cv2.getRotationMatrix2D`` writes as angle +d.
   RGB is warped premultiplied by alpha and divided back, so no table colour bleeds into
-  the object's edge. The crop is shifted by whole pixels (the centroid lands within half a
+  the object's edge. Alpha is the mask warped nearest-neighbour: the rotated mask samples
+  the object at pixel centres as the renderer does, where a bilinear mask thresholded at
+  one half loses thin parts (a bar 2 px wide turned 90° about a centroid between pixels
+  kept half its pixels; a pen could leave no footprint at all). The crop is shifted by whole pixels (the centroid lands within half a
   pixel of the patch centre), so a bin that needs no rotation copies the object exactly.
 
   Returns:
@@ -158,15 +185,17 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int)
   top, left = crop_origin(e.center, patch)
   out = np.zeros((num_bins, patch, patch, 4), np.float32)
   for r in range(num_bins):
-    delta = float(camera.bin_angle_deg(r, num_bins)) - e.major_yaw_deg
+    delta = axis_rotation(e.major_yaw_deg, float(camera.bin_angle_deg(r, num_bins)))
     m = cv2.getRotationMatrix2D((cx, cy), delta, 1.0)
     m[:, 2] -= (left, top)  # integer: no resampling at 0°
     warped = cv2.warpAffine(src, m, (patch, patch), flags=cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    nearest = _warp_nearest(src, m, patch)
     a = np.clip(warped[..., 3], 0.0, 1.0)
-    rgb_r = np.where(a[..., None] > 1e-6, warped[..., :3] / np.maximum(a[..., None], 1e-6), 0.0)
+    rgb_r = np.where(a[..., None] > 1e-6, warped[..., :3] / np.maximum(a[..., None], 1e-6),
+                     nearest[..., :3])
     out[r, ..., :3] = np.clip(rgb_r, 0.0, 1.0)
-    out[r, ..., 3] = a
+    out[r, ..., 3] = nearest[..., 3]
   return out, e
 
 

@@ -409,10 +409,11 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
 
 
 def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) -> Array:
-  """[N, R, N(m), Hg, Wg] bool: footprint ``feet`` (n, r) [N, R, P, P] (grown by the
-  clearance) at cell (i, j) shares a pixel with object m's observed footprint at its origin. One correlation of the N observed footprint
-  canvases with the N·R footprints, read at the cell corners (strided when they are an
-  arithmetic progression, else one window per cell)."""
+  """[N, R, N(m), Hg, Wg] bool: footprint (n, r) of ``feet`` [N, R, P, P] (grown by the
+  clearance) at cell (i, j) shares a pixel with object m's observed footprint at its
+  origin. One correlation of the N observed footprint canvases with the N·R footprints,
+  read at the cell corners (strided when they are an arithmetic progression, else one
+  window per cell)."""
   (h, w), n, r, p = _shapes(scene)
   hg, wg = grid
   pt, pb, pl, pr = _pads((h, w), grid, p)

@@ -49,6 +49,10 @@ def parser() -> argparse.ArgumentParser:
                  help="widen each search's root: draw this many prior candidates, keep "
                       "the C whose successors the scorer rates best (default 0: off, the "
                       "paper)")
+  p.add_argument("--pessimism", type=float, default=0.0,
+                 help="score states by the planner's ensemble mean less this many standard "
+                      "deviations of its members (default 0: the mean); 1 with two "
+                      "members is the lower score")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -62,7 +66,7 @@ def main(argv=None) -> int:
         methods=args.methods, simulations=args.K, batch=args.batch,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
-        root_samples=args.root_samples)
+        root_samples=args.root_samples, pessimism=args.pessimism)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -127,7 +127,8 @@ def test_cli_bad_input_exit_status(tmp_path):
 
 def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
   for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback"),
-                         ({"root_samples": 8, "simulations": 64}, "--root-samples")):
+                         ({"root_samples": 8, "simulations": 64}, "--root-samples"),
+                         ({"pessimism": -1.0}, "--pessimism")):
     with pytest.raises(evaluate.EvaluationError, match=needle):
       evaluate.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
 

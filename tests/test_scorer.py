@@ -3,6 +3,7 @@ import math
 import os
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -87,6 +88,30 @@ def test_spearman_with_ties_by_hand():
   assert scorer.spearman(x, y[::-1]) == pytest.approx(-9 / math.sqrt(90))
   assert scorer.spearman([1, 5, 2], [10, 50, 20]) == pytest.approx(1.0)  # monotone
   assert math.isnan(scorer.spearman(x, [2] * 5))
+
+
+def test_pessimistic_ensemble_by_hand():
+  """Members (0.9, 0.5) and (0.7, 0.5): means 0.8 and 0.5, standard deviations 0.1 and 0;
+  with κ = 1 two members give the lower score, with κ = 2 mean - 2 std."""
+  s = jnp.array([[0.9, 0.5], [0.7, 0.5]])
+  np.testing.assert_allclose(scorer.pessimistic(s, 0.0), [0.8, 0.5], atol=1e-6)
+  np.testing.assert_allclose(scorer.pessimistic(s, 1.0), [0.7, 0.5], atol=1e-6)
+  np.testing.assert_allclose(scorer.pessimistic(s, 2.0), [0.6, 0.5], atol=1e-6)
+
+
+def test_ensemble_score_fn_mean_and_pessimism():
+  rng = np.random.default_rng(0)
+  rgb = rng.integers(0, 255, (3,) + tuple(CFG.size) + (3,), dtype=np.uint8)
+  mask = np.ones((3,) + tuple(CFG.size), bool)
+  members = [scorer.init(jax.random.PRNGKey(k), CFG) for k in range(2)]
+  one = [np.asarray(scorer.make_score_fn(*m)(rgb, mask)) for m in members]
+  assert not np.allclose(one[0], one[1])
+  mean = scorer.make_ensemble_score_fn(members)(rgb, mask)
+  low = scorer.make_ensemble_score_fn(members, pessimism=1.0)(rgb, mask)
+  np.testing.assert_allclose(mean, (one[0] + one[1]) / 2, atol=1e-5)
+  np.testing.assert_allclose(low, np.minimum(one[0], one[1]), atol=1e-5)
+  with pytest.raises(ValueError, match="pessimism"):
+    scorer.make_ensemble_score_fn(members, pessimism=-0.5)
 
 
 def test_evaluate_of_a_perfect_scorer():

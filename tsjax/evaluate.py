@@ -284,10 +284,11 @@ def input_errors() -> tuple[type[Exception], ...]:
 class Networks:
   """The networks of a run folder, loaded once: scorers as ``score_fn``s, the policy as a
   ``prior_fn``, and what is missing in ``notes``. The planner's scorer is ``scorer.ckpt``,
-  or the mean of it and its ``ensemble_paths`` members when the run has them, and the
-  judge likewise; the binary ablation is a single network."""
+  or the mean of it and its ``ensemble_paths`` members when the run has them (less
+  ``pessimism`` standard deviations, ``scorer.pessimistic``), and the judge is the plain
+  mean of its own; the binary ablation is a single network."""
 
-  def __init__(self, run_dir: str):
+  def __init__(self, run_dir: str, pessimism: float = 0.0):
     from tsjax import scorer  # pylint: disable=import-outside-toplevel
     if not os.path.isdir(run_dir):
       raise EvaluationError(f"{run_dir}: no such run folder (make one with "
@@ -301,10 +302,13 @@ class Networks:
     params, state, cfg = scorer.load(path("scorer"))
     self.size = tuple(cfg.size)
     members = [(params, state)] + [scorer.load(p)[:2] for p in ensemble_paths(run_dir)]
-    self.scorer = scorer.make_ensemble_score_fn(members)
+    self.scorer = scorer.make_ensemble_score_fn(members, pessimism)
     self.ensemble = len(members)
     if self.ensemble > 1:
-      self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers")
+      self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers"
+                        + (f" less {pessimism:g} standard deviations" if pessimism else ""))
+    elif pessimism:
+      self.notes.append("pessimism has no effect: the run has one scorer")
     self.binary = self.judge = None
     self.judge_members = 0
     if os.path.exists(path("scorer_binary")):
@@ -381,7 +385,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  progress: bool = True, keep_frames: bool = False,
                  networks: Networks | None = None, stop_xi: float | None = None,
                  fallback: str | None = None, clearance: int = 0,
-                 root_samples: int = 0) -> dict:
+                 root_samples: int = 0, pessimism: float = 0.0) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -405,6 +409,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     clearance: pixels every planned placement keeps free from other objects and the
       workspace's edge (``AgentConfig``).
     root_samples: prior draws scored at each search's root (``AgentConfig``; 0: off).
+    pessimism: κ of the planner's ensemble score, mean - κ·std (``Networks``; 0: the mean).
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -422,6 +427,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
   if clearance < 0:
     raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
+  if not pessimism >= 0:
+    raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
   check_search_options((simulations,), root_samples, stop_xi)
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
@@ -435,7 +442,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   import jax  # pylint: disable=import-outside-toplevel
 
   from tsjax import agent, lowlevel  # pylint: disable=import-outside-toplevel
-  nets = networks or Networks(run_dir)
+  nets = networks or Networks(run_dir, pessimism)
   method_list = nets.methods(method_list)
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
@@ -459,7 +466,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
-            "root_samples": root_samples,
+            "root_samples": root_samples, "pessimism": pessimism,
             "seed": seed, "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),

@@ -235,23 +235,33 @@ def make_score_fn(params: dict, state: dict) -> Callable[[Array, Array], Array]:
   return lambda rgb, mask: score(params, state, prepare(rgb, mask))
 
 
-def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]]
+def pessimistic(scores: Array, pessimism: float) -> Array:
+  """[M, B] member scores -> [B]: their mean less ``pessimism`` times their (population)
+  standard deviation. With two members and pessimism 1 that is the lower of the two."""
+  return jnp.mean(scores, 0) - pessimism * jnp.std(scores, 0)
+
+
+def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]], pessimism: float = 0.0
                            ) -> Callable[[Array, Array], Array]:
-  """The mean Ψθ of scorers trained alike with different seeds: ``score_fn`` of
-  ``make_score_fn``'s signature over ``members`` = [(params, state)].
+  """The Ψθ of scorers trained alike with different seeds: ``score_fn`` of
+  ``make_score_fn``'s signature over ``members`` = [(params, state)], their mean, or with
+  ``pessimism`` κ > 0 their mean less κ standard deviations (``pessimistic``).
 
   A search maximises its scorer, and so seeks out the states one network over-rates; the
   members' errors are partly independent, so their mean is harder to fool (one member is
-  ``make_score_fn`` itself). The input is preprocessed once for all members.
+  ``make_score_fn`` itself), and a state they disagree on is worth less still with κ > 0.
+  The input is preprocessed once for all members.
   """
   if not members:
     raise ValueError("make_ensemble_score_fn: no members")
+  if pessimism < 0:
+    raise ValueError(f"make_ensemble_score_fn: pessimism must be >= 0, got {pessimism}")
   if len(members) == 1:
     return make_score_fn(*members[0])
 
   def score_fn(rgb, mask):
     x = prepare(rgb, mask)
-    return sum(score(p, s, x) for p, s in members) / len(members)
+    return pessimistic(jnp.stack([score(p, s, x) for p, s in members]), pessimism)
 
   return score_fn
 

@@ -281,13 +281,6 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   Raises:
     PlanError: if the object is not visible or the images disagree in shape.
   """
-  grasp, major, _ = _plan_grasp(obs_seg, obs_depth, obj_index, config)
-  return grasp, major
-
-
-def _plan_grasp(obs_seg, obs_depth, obj_index: int, config: PlannerConfig):
-  """``plan_grasp``, and the perceived centre (x, y) of the object (the top-band centroid,
-  which is also the centroid grasp's point)."""
   if config.axis not in ("surface", "mask"):
     raise PlanError(f"PlannerConfig.axis must be 'surface' or 'mask', got {config.axis!r}")
   if config.grasp_mode not in ("auto", "centroid"):
@@ -319,14 +312,13 @@ def _plan_grasp(obs_seg, obs_depth, obj_index: int, config: PlannerConfig):
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
-  centre = (float(x), float(y))
   if (config.grasp_mode == "centroid"
       or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
-    return grasp, float(major), centre
-  found = sample_grasps(xy, heights, mask, centre, config)
+    return grasp, float(major)
+  found = sample_grasps(xy, heights, mask, (float(x), float(y)), config)
   if found is None:
-    return grasp._replace(strategy="none"), float(major), centre
-  return found, float(major), centre
+    return grasp._replace(strategy="none"), float(major)
+  return found, float(major)
 
 
 def _finger_opening(width, config: PlannerConfig):
@@ -502,7 +494,7 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   the height seen there if another object covers it, else the table. The object is
   carried with its bottom ``travel_clearance`` above the highest other object seen.
   """
-  grasp, _, _ = _plan_grasp(obs_seg, obs_depth, obj_index, config)
+  grasp, _ = plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
   size = seg.shape
   cx, cy, cz = image_centre(seg, obs_depth, obj_index)

@@ -298,6 +298,7 @@ class Networks:
       raise EvaluationError(f"{run_dir}: no {CHECKPOINTS['scorer']}; train the run first "
                             "(python -m experiments.train)")
     self.run_dir = run_dir
+    self.pessimism = pessimism
     self.notes: list[str] = []
     params, state, cfg = scorer.load(path("scorer"))
     self.size = tuple(cfg.size)
@@ -443,6 +444,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
 
   from tsjax import agent, lowlevel  # pylint: disable=import-outside-toplevel
   nets = networks or Networks(run_dir, pessimism)
+  if nets.pessimism != pessimism:
+    raise EvaluationError(f"--pessimism {pessimism:g} differs from the preloaded networks' "
+                          f"{nets.pessimism:g}")
   method_list = nets.methods(method_list)
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),

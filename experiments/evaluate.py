@@ -36,8 +36,8 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS,
                  help="teleport (exact placement) or panda (PyBullet arm with physics)")
   p.add_argument("--fallback", default=None, choices=("teleport",),
-                 help="with an arm: teleport the objects it finds no grasp for (plates, "
-                      "bowls, books: the kit's containers are solid)")
+                 help="with an arm: teleport the objects it finds no grasp for, neither "
+                      "by the fingers nor by the suction cup at their tips")
   p.add_argument("--clearance", type=int, default=0,
                  help="pixels every placement keeps free from other objects and the "
                       "workspace's edge (default 0, the paper's mask-level rule; 1 covers "

@@ -56,6 +56,11 @@ def test_toy_goal_reached_with_teleport():
     assert all(len(t["action"]) == 4 for t in trace[:-1])
     assert trace[-1]["score"] == pytest.approx(e.final_score, abs=1e-4)
     assert trace[0]["judge"] == pytest.approx(e.frames[0].judge_score, abs=1e-4)
+    # Every state after a move says how the move was executed (teleport: exactly).
+    assert "execution" not in trace[0]
+    for t, rep in zip(trace[1:], e.reports):
+      assert t["execution"]["reason"] == rep.reason and not t["execution"]["teleported"]
+      assert t["execution"]["position_error"] == pytest.approx(0.0, abs=1e-3)
     assert [o["category"] for o in rec["final_objects"]] == ["mug", "book"]
 
 

@@ -134,15 +134,60 @@ def test_narrow_objects_keep_the_centroid_grasp():
   assert (g.x, g.y) == pytest.approx((0.1, -0.05), abs=camera.metres_per_pixel(SIZE)[0])
 
 
-def test_wide_flat_box_has_no_grasp_unless_the_old_mode_is_asked_for():
+def test_wide_flat_box_is_sucked_at_its_centre_and_has_no_jaw_grasp():
   seg, depth = _synthetic([(0.05, 0.0, 0.0, 0.14, 0.12, 0.04)],  # a 12 cm wide block
                           camera.DEFAULT_SIZE)
   g, _ = lowlevel.plan_grasp(seg, depth, 0)
+  assert g.strategy == "suction" and g.width == 0.0
+  mpp = camera.metres_per_pixel(camera.DEFAULT_SIZE)[0]
+  assert (g.x, g.y) == pytest.approx((0.05, 0.0), abs=1.5 * mpp)  # its centre: no torque
+  assert g.top_z == pytest.approx(0.04, abs=1e-3)
+  # The closed fingertips press suction_press into the top; the grasp point is above them.
+  cfg = lowlevel.PlannerConfig()
+  assert g.z == pytest.approx(0.04 - cfg.suction_press + lowlevel.FINGERTIP_BELOW_GRASP,
+                              abs=1e-3)
+  g, _ = lowlevel.plan_grasp(seg, depth, 0, lowlevel.PlannerConfig(suction=False))
   assert g.strategy == "none"
   old, _ = lowlevel.plan_grasp(seg, depth, 0, lowlevel.PlannerConfig(grasp_mode="centroid"))
   assert old.strategy == "centroid" and old.width > lowlevel.GRIPPER_MAX_OPENING
   with pytest.raises(lowlevel.PlanError, match="grasp_mode"):
     lowlevel.plan_grasp(seg, depth, 0, lowlevel.PlannerConfig(grasp_mode="rim"))
+
+
+def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbours():
+  size = camera.DEFAULT_SIZE
+  mpp = camera.metres_per_pixel(size)[0]
+  # A 16 x 14 cm tray 2 cm high, with a 3 cm wide, 1 cm high ridge along its middle.
+  tray = [(0.0, 0.0, 0.0, 0.16, 0.14, 0.02), (0.0, 0.0, 0.0, 0.16, 0.03, 0.03)]
+  seg, depth = _synthetic(tray, size)
+  seg = (seg > 0).astype(np.int16)
+  cfg = lowlevel.PlannerConfig()
+  xy, heights = lowlevel._backproject(depth)
+  g = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert g.strategy == "suction"
+  # The ridge's top is 3 cm wide, more than the 2.4 cm cup: the cup sits on it, at the
+  # centre (the cheapest), with the ridge's height.
+  assert g.top_z == pytest.approx(0.03, abs=1e-3) and abs(g.y) <= 1.5 * mpp
+  # A ridge 1.5 cm wide is too narrow to seal on and makes the tray's top uneven near it:
+  # the cup goes on the tray's flat floor, a cup radius plus a pixel beside the ridge.
+  seg, depth = _synthetic([tray[0], (0.0, 0.0, 0.0, 0.16, 0.015, 0.03)], size)
+  seg = (seg > 0).astype(np.int16)
+  xy, heights = lowlevel._backproject(depth)
+  g = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert g.top_z == pytest.approx(0.02, abs=1e-3)
+  assert abs(g.y) >= 0.0075 + cfg.suction_radius - mpp
+  # A 20 cm tower beside a small tray: the hand cannot come down on the tray there.
+  seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.09, 0.09, 0.02),
+                           (0.0, 0.075, 0.0, 0.04, 0.04, 0.20)], size)
+  xy, heights = lowlevel._backproject(depth)
+  along_y = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 90.0, cfg)
+  along_x = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert along_y is None  # the hand, 21 cm along its closing direction, meets the tower
+  assert along_x is not None and along_x.strategy == "suction"
+  # No flat disc at all (a 1.2 cm wide bar): no suction grasp.
+  seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.16, 0.012, 0.01)], size)
+  xy, heights = lowlevel._backproject(depth)
+  assert lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg) is None
 
 
 def _open_box(x0, y0, side, wall, h):
@@ -313,10 +358,37 @@ def test_pybullet_pick_and_place_box(pybullet_arm):
 def test_pybullet_too_wide_object_is_a_missed_grasp(pybullet_arm):
   wide = _box(0.14, 0.12, 0.04)
   scene = pybullet_arm.settle(_scene(PlacedObject(wide, 0.05, 0.0, 0.0)))
-  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.2, 0.0)
+  no_suction = lowlevel.PlannerConfig(suction=False)
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.2, 0.0, no_suction)
   assert plan.grasp.width > lowlevel.GRIPPER_MAX_OPENING
   _, rep = pybullet_arm.execute(scene, plan)
   assert rep.grasp_missed and not rep.success
+
+
+@pytest.mark.parametrize("category, yaw", [("plate", 20.0), ("book", 30.0),
+                                           ("keyboard", -60.0)])
+def test_pybullet_suction_moves_what_the_fingers_cannot_hold(pybullet_arm, category, yaw):
+  from tsjax.world import objects
+  inst = objects.instances(category)[1]
+  box = _box(0.10, 0.05, 0.06)
+  scene = pybullet_arm.settle(_scene(PlacedObject(inst, 0.0, -0.12, 20.0),
+                                     PlacedObject(box, 0.15, 0.25, 0.0)))
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.08, yaw)
+  assert plan.grasp.strategy == "suction"
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and rep.reason == "ok" and rep.grasp_strategy == "suction", rep
+  assert rep.position_error < 0.015 and rep.yaw_error < 5.0 and not rep.teleported
+  assert rep.max_displacement < 0.01
+  o = new.objects[0]
+  assert math.hypot(o.x - scene.objects[0].x, o.y - scene.objects[0].y) > 0.15
+  assert abs(o.z - scene.objects[0].z) < 0.005  # put down, not dropped on its side
+  # Off the object the cup holds nothing: a missed grasp, nothing moved.
+  g = plan.grasp
+  off = plan._replace(grasp=g._replace(y=g.y - 0.2))
+  new, rep = pybullet_arm.execute(scene, off)
+  assert rep.grasp_missed and rep.reason == "grasp_missed" and not rep.success
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.005)
 
 
 def hollow_bowl(r=0.07, h=0.05, wall=0.008, n=12):
@@ -366,7 +438,8 @@ def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
   scene = pybullet_arm.settle(_scene(PlacedObject(plate, 0.0, -0.1, 0.0),
                                      PlacedObject(box, 0.1, 0.2, 0.0)))
   seg, depth = _observe(scene)
-  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0)
+  no_suction = lowlevel.PlannerConfig(suction=False)
+  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0, no_suction)
   assert plan.grasp.strategy == "none"
   # The arm alone tries the centroid grasp, misses and says why.
   new, rep = pybullet_arm.execute(scene, plan)
@@ -392,6 +465,15 @@ def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
   arm = lowlevel.make_executor("pybullet", fallback="teleport")
   assert isinstance(arm, lowlevel.FallbackExecutor)
   arm.close()
+  # An arm without the suction cup does not try a suction plan; the fallback teleports.
+  sucked = lowlevel.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0)
+  assert sucked.grasp.strategy == "suction"
+  with PyBulletArm(ArmConfig(suction=False)) as fingers_only:
+    _, rep = fingers_only.execute(scene, sucked)
+    assert rep.reason == "no_grasp" and not rep.success and rep.sim_steps < 100
+    new, rep = lowlevel.FallbackExecutor(fingers_only, lowlevel.TeleportExecutor()).execute(
+        scene, sucked)
+  assert rep.success and rep.teleported
 
 
 def test_pybullet_grasp_off_the_object_is_a_missed_grasp(pybullet_arm):
@@ -426,6 +508,24 @@ def test_mujoco_pick_and_place_box():
   assert rep.success, rep
   assert rep.position_error < 0.02 and rep.yaw_error < 10.0
   assert rep.max_displacement < 0.01
+
+
+def test_mujoco_suction_moves_a_plate():
+  from tsjax.robot.mujoco_arm import MujocoArm
+  from tsjax.world import objects
+  arm = MujocoArm()
+  plate = objects.instances("plate")[0]
+  scene = arm.settle(_scene(PlacedObject(plate, 0.0, -0.12, 0.0),
+                            PlacedObject(_box(0.10, 0.05, 0.06), 0.15, 0.25, 0.0)))
+  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.05, 0.08, 45.0)
+  assert plan.grasp.strategy == "suction"
+  new, rep = arm.execute(scene, plan)
+  assert rep.success and rep.grasp_strategy == "suction", rep
+  assert rep.position_error < 0.015 and rep.max_displacement < 0.01
+  assert math.hypot(new.objects[0].x - 0.0, new.objects[0].y + 0.12) > 0.15
+  off = plan._replace(grasp=plan.grasp._replace(y=plan.grasp.y - 0.2))
+  _, rep = arm.execute(scene, off)
+  assert rep.reason == "grasp_missed"
 
 
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):

@@ -153,8 +153,11 @@ class Episode:
   def record(self, method: str, xi: float) -> dict:
     """The episode record of the results JSON (DESIGN.md), with two keys more: the
     ``failure`` that ended it ("" when none) and its ``trace``, one entry per observed
-    state: the planner's and the judge's scores, the move chosen there and the planner's
-    score of its predicted outcome."""
+    state: the planner's and the judge's scores, the move chosen there, the planner's
+    score of its predicted outcome and, for a state left by a move, how the executor
+    carried that move out (``execution``: its ``ExecutionReport``'s reason, grasp
+    strategy, whether it teleported and the place error in metres; None if the move could
+    not be planned)."""
     return {
         "method": method, "env": self.env, "scene": self.name,
         "success": bool(self.success), "judge_success": bool(self.judge_success(xi)),
@@ -168,8 +171,19 @@ class Episode:
         "failure": self.failure,
         "trace": [{"score": _round(f.observed_score), "judge": _round(f.judge_score),
                    "action": None if f.action is None else list(f.action),
-                   "predicted": _round(f.predicted_score)} for f in self.frames],
+                   "predicted": _round(f.predicted_score),
+                   **({"execution": _execution(self.reports[i - 1])}
+                      if 0 < i <= len(self.reports) else {})}
+                  for i, f in enumerate(self.frames)],
     }
+
+
+def _execution(report) -> dict | None:
+  if report is None:
+    return None
+  return {"reason": report.reason, "grasp": report.grasp_strategy,
+          "teleported": bool(report.teleported),
+          "position_error": _round(report.position_error)}
 
 
 def _round(v: float) -> float | None:

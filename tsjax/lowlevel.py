@@ -16,10 +16,14 @@ fingertips: a rim grasp's inner finger goes inside a hollow container, a handle 
 fingers beside the handle), and the palm must clear everything under the hand. The best
 one is a ``"rim"`` grasp (the object continues beyond one finger: a container wall, a
 plate's raised rim) or a ``"part"`` grasp (a handle, a knob, a lid, a neck). If none is
-feasible the grasp's ``strategy`` is ``"none"`` (its other fields are the centroid
-grasp's): the arm executors try that anyway (``ArmConfig.attempt_without_grasp``) and a
-miss is reported as ``reason="no_grasp"``; ``make_executor(..., fallback="teleport")``
-teleports such objects instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the old behaviour.
+feasible, ``plan_suction`` looks for a ``"suction"`` grasp: the closed fingertips carry a
+suction cup, pressed on a flat part of the top (plates, books, keyboards, trays; the arms
+hold the object by a force-limited rigid attachment while the cup is on, as simulated
+suction usually is). If that fails too (or ``PlannerConfig(suction=False)``), the grasp's
+``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the arm executors
+try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is reported as
+``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports such objects
+instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the old behaviour.
 
 The mask is back-projected with the depth image (a pixel of depth d sees a surface at
 height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
@@ -52,7 +56,7 @@ __all__ = [
     "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
     "TeleportExecutor", "execute_action", "image_centre", "make_executor", "make_report",
     "pixel_to_table_at_height", "place_rotation", "plan_action", "plan_grasp",
-    "plan_pick_place", "sample_grasps", "seen_at_height",
+    "plan_pick_place", "plan_suction", "sample_grasps", "seen_at_height",
 ]
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
@@ -65,8 +69,9 @@ FINGER_THICKNESS = 0.014  # a finger's extent along the closing direction, metre
 
 # Grasp.strategy: "centroid" (top-down at the mask centroid, across the minor axis), "rim"
 # (fingers straddling a wall or rim, the object continuing beyond one finger), "part" (a
-# narrower section elsewhere: a handle, knob, lid), "none" (no feasible grasp was found).
-GRASP_STRATEGIES = ("centroid", "rim", "part", "none")
+# narrower section elsewhere: a handle, knob, lid), "suction" (a suction cup at the closed
+# fingertips on a flat part of the top: plates, books, trays), "none" (nothing feasible).
+GRASP_STRATEGIES = ("centroid", "rim", "part", "suction", "none")
 # ExecutionReport.reason: why it went as it did, the first that applies in this order.
 REASONS = ("ok", "ik_failed", "no_grasp", "grasp_missed", "dropped", "collision", "toppled",
            "not_placed")
@@ -100,6 +105,11 @@ class PlannerConfig:
   contact_tolerance: float = 0.004  # antipodal test: face misalignment allowed, metres
   robot_base: tuple[float, float] = (-0.46, 0.0)  # table (x, y) of the arm's base
   base_weight: float = 0.3  # cost per metre of distance from the base (prefer near rims)
+  suction: bool = True  # no parallel-jaw grasp: a suction grasp on a flat top (plan_suction)
+  suction_radius: float = 0.012  # the cup's seal: a flat disc of the object this wide, metres
+  suction_flatness: float = 0.004  # heights in that disc within this of each other, metres
+  suction_press: float = 0.002  # the closed fingertips go this far below the top, metres
+  suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
 
 
 class Grasp(NamedTuple):
@@ -315,7 +325,14 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   if (config.grasp_mode == "centroid"
       or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
     return grasp, float(major)
-  found = sample_grasps(xy, heights, mask, (float(x), float(y)), config)
+  centre = (float(x), float(y))
+  tries = [lambda: sample_grasps(xy, heights, mask, centre, config)]
+  if config.suction:  # first for flat objects: the fingers would pinch a few mm of side
+    suck = lambda: plan_suction(xy, heights, mask, centre, close_yaw, config)
+    tries.insert(0 if top_all <= config.suction_first_below else 1, suck)
+  found = None
+  for plan in tries:
+    found = found or plan()
   if found is None:
     return grasp._replace(strategy="none"), float(major)
   return found, float(major)
@@ -477,6 +494,71 @@ def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
                    float(yaw), float(width[i]), float(top[i]),
                    "rim" if sides == 1 else "part")
   return best
+
+
+def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                 yaw_deg: float, config: PlannerConfig = PlannerConfig()) -> Grasp | None:
+  """A suction grasp: the closed fingertips, carrying a suction cup, pressed on a flat
+  part of the object's top (for objects no parallel-jaw grasp fits: plates, books, trays).
+
+  Candidates are the object's surface points on a ``sample_spacing`` grid. One is
+  feasible if the cup seals there: every back-projected surface point within
+  ``suction_radius`` of it belongs to the object and lies within ``suction_flatness`` of
+  its height; and if the hand fits: nothing under the hand's footprint (turned to
+  ``yaw_deg``) stands higher than ``palm_clearance`` below the palm. The cheapest wins,
+  with ``sample_grasps``' cost (distance from the centre, ``base_weight`` times distance
+  from the robot's base). The grasp point is ``FINGERTIP_BELOW_GRASP`` above the
+  fingertips, which go ``suction_press`` below the top.
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    yaw_deg: the hand's closing direction (the fingers are closed; it sets the footprint).
+    config: planner constants.
+
+  Returns:
+    The grasp (strategy "suction", width 0), or None if no candidate is feasible.
+  """
+  size = mask.shape
+  pixel_m = float(np.mean(camera.metres_per_pixel(size)))
+  rows, cols = np.nonzero(mask)
+  stride = max(1, int(round(config.sample_spacing / pixel_m)))
+  while (((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates):
+    stride += 1
+  keep = (rows % stride == 0) & (cols % stride == 0)
+  rows, cols = rows[keep], cols[keep]
+  if rows.size == 0:
+    return None
+  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
+  far = np.array([1e3, 1e3])
+  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
+  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
+  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
+  off = np.arange(-rad, rad + 1)
+  wr = rows[:, None, None] + rad + off[None, :, None]
+  wc = cols[:, None, None] + rad + off[None, None, :]
+  cand, hc = xy[rows, cols], heights[rows, cols]  # [C, 2], [C]
+  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]  # [C, M, 2]
+  hh = h_p[wr, wc].reshape(len(rows), -1)
+  obj = obj_p[wr, wc].reshape(len(rows), -1)
+  disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
+  seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
+  t = math.radians(yaw_deg)
+  along = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
+  across = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
+  under_hand = (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
+  highest = np.where(under_hand, hh, 0.0).max(axis=1)
+  tip = hc - config.suction_press
+  ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
+                - config.palm_clearance)
+  if not ok.any():
+    return None
+  cost = (np.hypot(cand[:, 0] - centre[0], cand[:, 1] - centre[1])
+          + config.base_weight * np.hypot(cand[:, 0] - config.robot_base[0],
+                                          cand[:, 1] - config.robot_base[1]))
+  i = int(np.argmin(np.where(ok, cost, np.inf)))
+  return Grasp(float(cand[i, 0]), float(cand[i, 1]), float(tip[i] + FINGERTIP_BELOW_GRASP),
+               float(yaw_deg % 180.0), 0.0, float(hc[i]), "suction")
 
 
 def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,

@@ -8,6 +8,9 @@ object and grasp-point positions. ``pick_and_place`` plans the whole joint path 
   home -> hover high above the object -> pre-grasp -> descend (hand pre-shaped) -> close
   -> lift -> carry while turning the wrist -> lower -> release -> retreat
 
+(with a suction grasp the fingers stay closed, and "close" and "release" switch the cup
+at their tips on and off: ``ArmSim.attach`` / ``detach``)
+
 and says what went wrong, if anything. Positions are in the table frame of
 ``tsjax.render.camera`` (metres, z = 0 on the table); a hand yaw is the direction (degrees
 from +x towards +y) of the axis the fingers close along, taken mod 360 because the wrist
@@ -64,6 +67,12 @@ class ArmConfig:
   # A plan with no feasible grasp (Grasp.strategy "none") still carries the centroid
   # grasp: try it anyway (objects a little wider than the opening sometimes hold), or not.
   attempt_without_grasp: bool = True
+  # A suction cup at the closed fingertips (plans of Grasp.strategy "suction"): it holds
+  # the object it touches (within suction_reach) by a rigid attachment of at most
+  # suction_force newtons; False: such plans are not attempted (reported "no_grasp").
+  suction: bool = True
+  suction_force: float = 60.0
+  suction_reach: float = 0.006
 
 
 def orientation_error(rot: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -143,6 +152,13 @@ class ArmSim(Protocol):
   def grip(self, width: float, force: float, seconds: float) -> None: ...
 
   def finger_gap(self) -> float: ...
+
+  def attach(self, index: int, reach: float, force: float) -> bool:
+    """Suction on: hold object ``index`` rigidly to the hand (at most ``force`` N) if a
+    fingertip is within ``reach`` of it; False (nothing held) otherwise."""
+
+  def detach(self) -> None:
+    """Suction off: let go of the held object, if any."""
 
   def object_position(self, index: int) -> np.ndarray: ...
 
@@ -265,13 +281,16 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   """Run the script; the arm starts at home with the fingers open. The path is planned in
   full first (``plan_path``), so an unreachable plan moves nothing. A move that ends more
   than ``block_tolerance`` from its goal was stopped by a contact."""
-  if plan.grasp.strategy == "none" and not cfg.attempt_without_grasp:
+  suction = plan.grasp.strategy == "suction"
+  if ((plan.grasp.strategy == "none" and not cfg.attempt_without_grasp)
+      or (suction and not cfg.suction)):
     return Outcome(False, no_grasp=True)
   path = plan_path(sim, plan, cfg)
   if path is None:
     return Outcome(False, ik_failed=True)
   # Pre-shape the hand to the object's width plus a margin: a wide-open hand hits neighbours.
-  open_w = min(GRIPPER_OPEN, plan.grasp.width + 2 * cfg.finger_margin)
+  # With suction the fingers stay closed: their tips carry the cup.
+  open_w = 0.0 if suction else min(GRIPPER_OPEN, plan.grasp.width + 2 * cfg.finger_margin)
   force = cfg.grip_force
 
   def go(k: int, width: float) -> bool:
@@ -281,7 +300,15 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     return np.linalg.norm(sim.grasp_point() - seg.end) <= cfg.block_tolerance
 
   def release() -> None:
-    sim.grip(open_w, force, cfg.open_seconds)
+    if suction:
+      sim.detach()
+      sim.step(int(round(cfg.open_seconds / cfg.time_step)))
+    else:
+      sim.grip(open_w, force, cfg.open_seconds)
+
+  def holding() -> bool:
+    """The grasp still holds: fingers not closed on nothing (suction: always)."""
+    return suction or sim.finger_gap() >= cfg.min_finger_gap
 
   if not (go(0, open_w) and go(1, open_w)):  # hover, pre-grasp
     release()
@@ -290,10 +317,14 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     release()
     return Outcome(False, grasp_missed=True)
   z0 = float(sim.object_position(plan.obj)[2])
-  sim.grip(0.0, force, cfg.close_seconds)
+  if suction:
+    if not sim.attach(plan.obj, cfg.suction_reach, cfg.suction_force):
+      return Outcome(False, grasp_missed=True)  # the cup touches nothing of the object
+  else:
+    sim.grip(0.0, force, cfg.close_seconds)
   reached = go(3, 0.0)  # lift
   lifted = float(sim.object_position(plan.obj)[2]) - z0 > cfg.lift_check
-  if not lifted or sim.finger_gap() < cfg.min_finger_gap:
+  if not lifted or not holding():
     release()
     return Outcome(False, grasp_missed=True, blocked=not reached)
   # Once the object is in the hand, a stopped move ends the script: let go where it is.
@@ -307,7 +338,7 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   offset[:2] = (math.cos(t) * offset[0] - math.sin(t) * offset[1],
                 math.sin(t) * offset[0] + math.cos(t) * offset[1])
   moved = np.linalg.norm(sim.object_position(plan.obj) - sim.grasp_point() - offset)
-  if moved > cfg.hold_tolerance or sim.finger_gap() < cfg.min_finger_gap:
+  if moved > cfg.hold_tolerance or not holding():
     release()
     return Outcome(False, dropped=True, blocked=not reached)
   if not (reached and go(5, 0.0)):  # lower

@@ -31,6 +31,7 @@ ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch objects and table, not itself
 PAD_HALF = (0.0085, 0.002, 0.011)  # fingertip pad boxes, half extents in the finger frame
 PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, 40 N squeeze
+HAND_BODY = "panda/panda_hand"  # the fingers' parent: suction welds objects to it
 
 
 def default_config() -> ArmConfig:
@@ -84,6 +85,11 @@ def build_spec(scene: Scene, cfg: ArmConfig) -> mujoco.MjSpec:
   robot.body("panda_grasptarget").add_site(name="grasp", size=[0.005, 0, 0])
   frame = spec.worldbody.add_frame(pos=[cfg.base_x, cfg.base_y, cfg.table_z])
   frame.attach_body(robot.body("panda_link0"), "panda/", "")
+  # Suction: one weld per object from the hand, off until ``_Sim.attach`` sets its pose.
+  for i in range(len(scene.objects)):
+    spec.add_equality(name=f"suction{i}", type=mujoco.mjtEq.mjEQ_WELD,
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, name1=HAND_BODY, name2=f"obj{i}",
+                      active=False, solref=[0.01, 1.0])
   for k in range(7):
     act = spec.add_actuator(name=f"a{k}", target=f"panda/panda_joint{k + 1}",
                             trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -117,6 +123,12 @@ class _Sim:
     self.site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "panda/grasp")
     self.bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"obj{i}")
                    for i in range(len(scene.objects))]
+    self.welds = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"suction{i}")
+                  for i in range(len(scene.objects))]
+    self.hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HAND_BODY)
+    self.fingers = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"panda/panda_{k}finger")
+                    for k in ("left", "right")]
+    self.held: int | None = None
     self.steps = 0
     d = self.data
     d.qpos[self.qadr] = HOME_Q
@@ -185,6 +197,36 @@ class _Sim:
 
   def object_position(self, index):
     return self.object_pose(index)[0]
+
+  def attach(self, index, reach, force):
+    """Switch on object ``index``'s weld to the hand, in their current relative pose, if
+    a fingertip geom is within ``reach`` of one of its geoms. ``force`` is not enforced
+    by the weld (MuJoCo has no breaking force); the script's hold checks still apply."""
+    m, d = self.model, self.data
+    body = self.bodies[index]
+    geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+    tips = [g for g in range(m.ngeom) if m.geom_bodyid[g] in self.fingers]
+    near = any(mujoco.mj_geomDistance(m, d, a, b, reach, None) < reach
+               for a in tips for b in geoms)
+    if not near:
+      return False
+    # relpose: body2's (the object's) pose in body1's (the hand's) frame.
+    inv_pos, inv_quat = np.zeros(3), np.zeros(4)
+    mujoco.mju_negPose(inv_pos, inv_quat, d.xpos[self.hand], d.xquat[self.hand])
+    rel_pos, rel_quat = np.zeros(3), np.zeros(4)
+    mujoco.mju_mulPose(rel_pos, rel_quat, inv_pos, inv_quat, d.xpos[body], d.xquat[body])
+    e = self.welds[index]
+    m.eq_data[e, :3] = 0.0  # anchor at the object's origin
+    m.eq_data[e, 3:6], m.eq_data[e, 6:10] = rel_pos, rel_quat
+    m.eq_data[e, 10] = 1.0  # torquescale
+    d.eq_active[e] = 1
+    self.held = e
+    return True
+
+  def detach(self):
+    if self.held is not None:
+      self.data.eq_active[self.held] = 0
+      self.held = None
 
   def grasp_point(self):
     p = self.data.site_xpos[self.site].copy()

@@ -28,6 +28,7 @@ from tsjax.world.scene import PlacedObject, Scene
 
 ARM_JOINTS = tuple(range(7))
 FINGER_JOINTS = (9, 10)
+HAND_LINK = 8  # panda_hand, the fingers' parent: suction attaches objects to it
 GRASP_LINK = 11  # panda_grasptarget: 0.105 m below the hand, 7 mm above the fingertips
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 
@@ -150,11 +151,13 @@ class _Sim:
     self.bodies: list[int] = []
     self.steps = 0
     self._target = HOME_Q.copy()
+    self._suction: int | None = None  # the constraint holding an object by suction
     self.reset_arm()
 
   # ---------------------------------------------------------------- scene
   def reset_arm(self):
     c = self.client
+    self.detach()
     for j, q in zip(ARM_JOINTS, HOME_Q):
       pb.resetJointState(self.robot, j, q, physicsClientId=c)
     for f in FINGER_JOINTS:
@@ -280,6 +283,29 @@ class _Sim:
 
   def object_position(self, index):
     return self.object_pose(index)[0]
+
+  def attach(self, index, reach, force):
+    """A fixed constraint from the hand to the object, in their current relative pose,
+    if a fingertip is within ``reach`` of it; ``force`` caps what the cup holds."""
+    c, body = self.client, self.bodies[index]
+    near = any(pb.getClosestPoints(self.robot, body, reach, linkIndexA=f, physicsClientId=c)
+               for f in FINGER_JOINTS)
+    if not near:
+      return False
+    hand = pb.getLinkState(self.robot, HAND_LINK, physicsClientId=c)
+    obj = pb.getBasePositionAndOrientation(body, physicsClientId=c)  # its inertial frame
+    inv_pos, inv_orn = pb.invertTransform(hand[0], hand[1])  # the hand's inertial frame
+    rel_pos, rel_orn = pb.multiplyTransforms(inv_pos, inv_orn, obj[0], obj[1])
+    self._suction = pb.createConstraint(
+        self.robot, HAND_LINK, body, -1, pb.JOINT_FIXED, (0, 0, 0), rel_pos, (0, 0, 0),
+        rel_orn, (0, 0, 0, 1), physicsClientId=c)
+    pb.changeConstraint(self._suction, maxForce=force, physicsClientId=c)
+    return True
+
+  def detach(self):
+    if self._suction is not None:
+      pb.removeConstraint(self._suction, physicsClientId=self.client)
+      self._suction = None
 
   def grasp_point(self):
     s = pb.getLinkState(self.robot, GRASP_LINK, computeForwardKinematics=True,

@@ -744,7 +744,8 @@ def execute_action(executor: Executor, scene: Scene, action, num_bins: int,
 class FallbackExecutor:
   """An arm that hands the objects it cannot grasp to another executor (a
   ``TeleportExecutor``): those with no feasible grasp (``plan.grasp.strategy == "none"``)
-  that the arm then missed (``reason == "no_grasp"``, nothing else displaced). Their
+  that the arm then missed, or with a suction grasp for an arm without the cup
+  (``ArmConfig(suction=False)``): ``reason == "no_grasp"``, nothing else displaced. Their
   reports say ``teleported=True``, ``reason="no_grasp"`` and the arm's time and steps
   (``seconds``, ``sim_steps``). Everything else is the arm's, failures included."""
 

@@ -171,7 +171,8 @@ class Outcome(NamedTuple):
   dropped: bool = False
   ik_failed: bool = False
   blocked: bool = False  # the arm stopped short of a waypoint: it ran into something
-  no_grasp: bool = False  # no feasible grasp (strategy "none") and not attempted
+  no_grasp: bool = False  # not attempted: no feasible grasp (strategy "none"), or suction
+  # planned for an arm without the cup
 
 
 class Segment(NamedTuple):

@@ -66,6 +66,26 @@ def test_poses_keep_margin_and_gap():
                  for i in range(3) for j in range(i + 1, 3))
 
 
+def test_a_crowded_draw_is_placed_largest_first_when_the_drawn_order_finds_no_room():
+  # Seed 6's mixed scenario 1: a candle, a banana, a 31 x 27 cm laptop, a soap dish and a
+  # book. Placed in that order, the small ones leave the laptop no room in 20 layouts.
+  cfg = scenarios.ScenarioConfig(settle=False)
+  rng = scenarios.rng_for(6, "mixed", 1)
+  insts = scenarios.draw_instances(rng, "mixed", scenarios.draw_categories(rng, "mixed", cfg))
+  assert [i.category for i in insts] == ["candle", "fruit", "laptop", "soap_dish", "book"]
+  assert all(scenarios.draw_poses(rng, insts, cfg) is None for _ in range(cfg.layouts))
+  placed = scenarios.draw_poses(rng, insts, cfg, largest_first=True)
+  assert [o.instance for o in placed] == list(insts)  # in the drawn order all the same
+  sc = scenarios.scenario(6, "mixed", 1)
+  assert physics.off_table(sc.scene) == [] and physics.overlapping_pairs(sc.scene) == []
+  # A draw that found room in the drawn order is what it was before the fallback existed.
+  a = scenarios.scenario(0, "dining", 0, cfg)
+  rng = scenarios.rng_for(0, "dining", 0)
+  insts = scenarios.draw_instances(rng, "dining", scenarios.draw_categories(rng, "dining", cfg))
+  assert _poses(a.scene) == [(o.instance.category, o.instance.instance_id, o.x, o.y, o.yaw)
+                             for o in scenarios.draw_poses(rng, insts, cfg)]
+
+
 def test_bad_input():
   with pytest.raises(scenarios.ScenarioError, match="unknown environment 'kitchen'"):
     scenarios.scenario(0, "kitchen", 0)

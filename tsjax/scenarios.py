@@ -53,7 +53,8 @@ class ScenarioConfig:
   margin: float = 0.02  # footprint box kept this far inside the table edge, metres
   gap: float = 0.02  # smallest gap between two footprints at spawn, metres
   attempts: int = 200  # pose draws per object before the whole layout is redrawn
-  layouts: int = 20  # whole layouts (poses + settling) before giving up
+  layouts: int = 20  # whole layouts (poses + settling) in the drawn order, then as many
+  # largest first, before giving up
   settle: bool = True  # drop and settle with PyBullet (off in fast unit tests)
 
   def __post_init__(self):
@@ -132,15 +133,20 @@ def draw_instances(rng: np.random.Generator, env: str, categories):
 # ------------------------------------------------------------------------------ poses
 
 
-def draw_poses(rng: np.random.Generator, instances, config: ScenarioConfig = ScenarioConfig()
-               ) -> list[PlacedObject] | None:
+def draw_poses(rng: np.random.Generator, instances, config: ScenarioConfig = ScenarioConfig(),
+               largest_first: bool = False) -> list[PlacedObject] | None:
   """Random placements, footprints ``margin`` inside the table and ``gap`` apart
-  (``physics.footprint_polygon``); None when some object found no room in
-  ``config.attempts`` draws."""
+  (``physics.footprint_polygon``), drawn object by object in the given order, or from the
+  largest footprint down (``largest_first``; returned in the given order all the same);
+  None when some object found no room in ``config.attempts`` draws."""
   (x0, x1), (y0, y1) = config.table_x, config.table_y
+  order = list(range(len(instances)))
+  if largest_first:
+    order.sort(key=lambda k: -float(np.prod(instances[k].footprint)))
   polys: list[np.ndarray] = []
-  placed = []
-  for inst in instances:
+  placed = {}
+  for k in order:
+    inst = instances[k]
     for _ in range(config.attempts):
       obj = PlacedObject(inst, float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)),
                          float(rng.uniform(-180.0, 180.0)))
@@ -152,11 +158,11 @@ def draw_poses(rng: np.random.Generator, instances, config: ScenarioConfig = Sce
       if any(physics.polygons_intersect(poly, other) for other in polys):
         continue
       polys.append(poly)
-      placed.append(obj)
+      placed[k] = obj
       break
     else:
       return None
-  return placed
+  return [placed[k] for k in range(len(instances))]
 
 
 def is_valid(scene: Scene) -> bool:
@@ -169,13 +175,16 @@ def scenario(seed: int, env: str, index: int,
   """Scenario ``index`` of environment ``env`` under ``seed`` (deterministic).
 
   Raises:
-    ScenarioError: unknown environment, or no valid layout in ``config.layouts`` draws.
+    ScenarioError: unknown environment, or no valid layout in ``2 * config.layouts``
+      draws (half of them largest first).
   """
   rng = rng_for(seed, env, index)
   cats = draw_categories(rng, env, config)
   insts = draw_instances(rng, env, cats)
-  for _ in range(config.layouts):
-    placed = draw_poses(rng, insts, config)
+  # Objects in the drawn order first; if that never finds room (a laptop drawn after
+  # small objects scattered over the table), largest first.
+  for attempt in range(2 * config.layouts):
+    placed = draw_poses(rng, insts, config, largest_first=attempt >= config.layouts)
     if placed is None:
       continue
     scene = Scene(environment=env, objects=tuple(placed), table_x=config.table_x,
@@ -186,7 +195,7 @@ def scenario(seed: int, env: str, index: int,
         continue
     return Scenario(f"{env}-{seed}-{index:04d}", env, int(index), scene)
   raise ScenarioError(f"scenario {env}-{seed}-{index}: no valid layout of {list(cats)} "
-                      f"in {config.layouts} draws")
+                      f"in {2 * config.layouts} draws")
 
 
 def scenarios(seed: int, env: str, count: int, config: ScenarioConfig = ScenarioConfig(),

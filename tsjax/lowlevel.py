@@ -358,6 +358,40 @@ def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
   return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
 
 
+def _hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
+                  config: PlannerConfig):
+  """Grasp candidates and what the hand could cover at each: the object's pixels on a
+  grid of about ``sample_spacing`` (at most ``max_candidates`` of them) and, for each,
+  the window of pixels within reach of the hand (off-image pixels are far away).
+
+  Returns:
+    None if the mask is empty, else (cand [C, 2] table (x, y), cand_h [C] heights,
+    d [C, M, 2] the window's points relative to the candidate, hh [C, M] their heights,
+    obj [C, M] bool whether they are the object's).
+  """
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  rows, cols = np.nonzero(mask)
+  stride = max(1, int(round(config.sample_spacing / pixel_m)))
+  while ((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates:
+    stride += 1
+  keep = (rows % stride == 0) & (cols % stride == 0)
+  rows, cols = rows[keep], cols[keep]
+  if rows.size == 0:
+    return None
+  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
+  far = np.array([1e3, 1e3])
+  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
+  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
+  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
+  off = np.arange(-rad, rad + 1)
+  wr = rows[:, None, None] + rad + off[None, :, None]  # [C, 2R+1, 1]
+  wc = cols[:, None, None] + rad + off[None, None, :]  # [C, 1, 2R+1]
+  cand = xy[rows, cols]
+  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]
+  return (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
+          obj_p[wr, wc].reshape(len(rows), -1))
+
+
 def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
                   config: PlannerConfig = PlannerConfig()) -> Grasp | None:
   """The best feasible top-down parallel-jaw grasp of one object, checked on the height map.
@@ -392,34 +426,11 @@ def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   Returns:
     The grasp (strategy "rim" or "part"), or None if no candidate is feasible.
   """
-  size = mask.shape
-  pixel_m = float(np.mean(camera.metres_per_pixel(size)))
-  # Candidate pixels: the object's on a grid of about sample_spacing (and at most
-  # max_candidates of them); for each, the window of pixels the hand can cover.
-  rows, cols = np.nonzero(mask)
-  stride = max(1, int(round(config.sample_spacing / pixel_m)))
-  while True:
-    keep = (rows % stride == 0) & (cols % stride == 0)
-    if keep.sum() <= config.max_candidates:
-      break
-    stride += 1
-  rows, cols = rows[keep], cols[keep]
-  if rows.size == 0:
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  win = _hand_windows(xy, heights, mask, config)
+  if win is None:
     return None
-  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
-  far = np.array([1e3, 1e3])
-  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
-  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
-  h_p = np.pad(heights, rad)
-  obj_p = np.pad(mask, rad)
-  off = np.arange(-rad, rad + 1)
-  wr = (rows[:, None, None] + rad + off[None, :, None])  # [C, 2R+1, 1]
-  wc = (cols[:, None, None] + rad + off[None, None, :])  # [C, 1, 2R+1]
-  cand = xy[rows, cols]  # [C, 2]
-  p = xy_p[wr, wc].reshape(len(rows), -1, 2)  # [C, M, 2]
-  hh = h_p[wr, wc].reshape(len(rows), -1)  # [C, M]
-  obj = obj_p[wr, wc].reshape(len(rows), -1)
-  d = p - cand[:, None, :]
+  cand, _, d, hh, obj = win
   best, best_cost = None, np.inf
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
@@ -519,28 +530,10 @@ def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   Returns:
     The grasp (strategy "suction", width 0), or None if no candidate is feasible.
   """
-  size = mask.shape
-  pixel_m = float(np.mean(camera.metres_per_pixel(size)))
-  rows, cols = np.nonzero(mask)
-  stride = max(1, int(round(config.sample_spacing / pixel_m)))
-  while (((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates):
-    stride += 1
-  keep = (rows % stride == 0) & (cols % stride == 0)
-  rows, cols = rows[keep], cols[keep]
-  if rows.size == 0:
+  win = _hand_windows(xy, heights, mask, config)
+  if win is None:
     return None
-  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
-  far = np.array([1e3, 1e3])
-  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
-  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
-  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
-  off = np.arange(-rad, rad + 1)
-  wr = rows[:, None, None] + rad + off[None, :, None]
-  wc = cols[:, None, None] + rad + off[None, None, :]
-  cand, hc = xy[rows, cols], heights[rows, cols]  # [C, 2], [C]
-  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]  # [C, M, 2]
-  hh = h_p[wr, wc].reshape(len(rows), -1)
-  obj = obj_p[wr, wc].reshape(len(rows), -1)
+  cand, hc, d, hh, obj = win
   disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
   seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
   t = math.radians(yaw_deg)

@@ -148,6 +148,10 @@ def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
     assert list(e) == list(evaluate.EPISODE_KEYS + evaluate.EPISODE_EXTRA_KEYS)
     assert 0 <= e["steps"] <= 2 and len(e["trace"]) == e["steps"] + 1
   assert (tmp_path / "res.md").exists()
+  # A method's episodes depend on the seed, not on which other methods run beside it.
+  alone = evaluate.evaluate_run(run, envs="coffee,mixed", scenarios=1, simulations=4,
+                                max_steps=2, methods="random")
+  assert alone["episodes"] == [e for e in res["episodes"] if e["method"] == "random"]
 
 
 @pytest.mark.slow

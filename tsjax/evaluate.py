@@ -459,9 +459,10 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   runner = lowlevel.make_executor(kind, fallback=None if kind == "teleport" else fallback)
   key = jax.random.PRNGKey(seed)
   try:
-    for mi, method in enumerate(method_list):
-      eps = run_method(nets, method, episodes, cfg, runner, jax.random.fold_in(key, mi),
-                       progress)
+    for method in method_list:
+      # Each method's key is fixed by its name, not by the other methods in the command.
+      eps = run_method(nets, method, episodes, cfg, runner,
+                       jax.random.fold_in(key, METHODS.index(method)), progress)
       records += [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):

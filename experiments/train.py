@@ -244,7 +244,7 @@ def ensemble_stage(family: str) -> Stage:
   judge)."""
 
   def run(ctx: Context) -> dict:
-    names = [family] + [member_name(family, k) for k in range(1, ctx.config.ensemble)]
+    names = [family] + [member_name(family, k) for k in range(1, ctx.config.members(family))]
     v_rgb, v_seg, v_psi = ctx.frames("val")
     batch = ctx.config.scorer.eval_batch
     scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
@@ -255,7 +255,7 @@ def ensemble_stage(family: str) -> Stage:
     res["members"] = names
     return res
 
-  return Stage(f"{family}_ensemble", run, lambda ctx: ctx.config.ensemble > 1)
+  return Stage(f"{family}_ensemble", run, lambda ctx: ctx.config.members(family) > 1)
 
 
 def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
@@ -263,7 +263,7 @@ def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
   config's ensemble is larger than its k)."""
   return tuple(
       scorer_stage(member_name(family, k), part, lambda c, k=k: recipe(c, k))._replace(
-          available=lambda ctx, k=k: ctx.config.ensemble > k)
+          available=lambda ctx, k=k: ctx.config.members(family) > k)
       for k in range(1, config_lib.MAX_ENSEMBLE))
 
 

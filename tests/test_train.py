@@ -212,3 +212,18 @@ def test_cli_tiny_end_to_end_with_every_stage(tmp_path):
   metrics = run_lib.load_metrics(str(tmp_path / "run"))
   assert metrics["finished"] and "judge" in metrics
   assert "scorer" in proc.stdout and "judge" in proc.stdout
+
+
+def test_the_planner_and_the_judge_can_have_ensembles_of_different_sizes():
+  import dataclasses
+  cfg = dataclasses.replace(config_lib.tiny(), ensemble=3, judge_ensemble=1)
+  assert (cfg.members("scorer"), cfg.members("judge")) == (3, 1)
+  ctx = train.Context(cfg, "unused", "unused", make_data=False, progress=False)
+  names = {s.name for s in train.STAGES if s.available(ctx)}
+  assert {"scorer_e1", "scorer_e2", "scorer_ensemble"} <= names
+  assert not names & {"scorer_e3", "judge_e1", "judge_ensemble"}
+  both = dataclasses.replace(cfg, judge_ensemble=None)  # None: as many as the planner's
+  assert both.members("judge") == 3
+  assert config_lib.from_dict(config_lib.to_dict(cfg)) == cfg
+  with pytest.raises(config_lib.ConfigError, match="judge_ensemble"):
+    dataclasses.replace(cfg, judge_ensemble=5)

@@ -104,9 +104,10 @@ class TrainConfig:
   independent judge trains on a disjoint part of the training split with another seed
   (``scorer.seed + 1``): every ``judge_every``-th training trajectory of each environment
   goes to the judge (``judge_every = 2``: halves, every environment in both).
-  ``ensemble`` networks make the planner's Ψθ and as many the judge, each the mean of its
-  members: ``scorer`` and members k = 1 .. ensemble - 1 (seed ``scorer.seed + 2k``) on the
-  main part, ``judge`` and its members (seed ``scorer.seed + 1 + 2k``) on the judge part.
+  ``ensemble`` networks make the planner's Ψθ and ``judge_ensemble`` (None: as many) the
+  judge, each the mean of its members: ``scorer`` and members k = 1 .. ensemble - 1 (seed
+  ``scorer.seed + 2k``) on the main part, ``judge`` and its members (seed
+  ``scorer.seed + 1 + 2k``) on the judge part.
   ``policy`` is a slot for ``tsjax.iql.IQLConfig`` (None: the preset's default) and
   ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
   0: no evaluation stage).
@@ -117,15 +118,25 @@ class TrainConfig:
   scorer: ScorerConfig = ScorerConfig()
   judge_every: int = 2
   ensemble: int = 1
+  judge_ensemble: int | None = None
   policy: Any = None
   evaluation: Any = None
 
   def __post_init__(self):
     _check(self.judge_every >= 2, f"judge_every: expected >= 2, got {self.judge_every!r}")
-    _check(isinstance(self.ensemble, int) and 1 <= self.ensemble <= MAX_ENSEMBLE,
-           f"ensemble: expected an integer in [1, {MAX_ENSEMBLE}], got {self.ensemble!r}")
+    for name in ("ensemble", "judge_ensemble"):
+      v = getattr(self, name)
+      _check((v is None and name == "judge_ensemble")
+             or (isinstance(v, int) and 1 <= v <= MAX_ENSEMBLE),
+             f"{name}: expected an integer in [1, {MAX_ENSEMBLE}], got {v!r}")
     _check(self.data.size == self.scorer.size,
            f"scorer.size {self.scorer.size} differs from data.size {self.data.size}")
+
+  def members(self, family: str) -> int:
+    """Networks of ``family``: "scorer" (the planner's Ψθ) or "judge"."""
+    if family == "judge" and self.judge_ensemble is not None:
+      return self.judge_ensemble
+    return self.ensemble
 
   def binary(self) -> ScorerConfig:
     """The TSMCTS-binary ablation: the main scorer's recipe with binary labels."""

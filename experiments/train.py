@@ -392,7 +392,9 @@ def main(argv=None) -> int:
     run_dir = args.out or os.path.join("runs", args.preset)
     if args.data is not None:
       check_dataset(args.data, config)  # before anything is written
-    metrics = run_lib.open_run(run_dir, config_lib.to_dict(config), resume=args.resume)
+    metrics = run_lib.open_run(
+        run_dir, config_lib.to_dict(config), resume=args.resume,
+        normalize=lambda d: config_lib.to_dict(config_lib.from_dict(d)))
     metrics.update(preset=config.preset, config=config_lib.to_dict(config))
     ctx = Context(config, data_dir, run_dir, make_data=args.data is None,
                   progress=not args.no_progress)

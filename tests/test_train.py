@@ -227,3 +227,26 @@ def test_the_planner_and_the_judge_can_have_ensembles_of_different_sizes():
   assert config_lib.from_dict(config_lib.to_dict(cfg)) == cfg
   with pytest.raises(config_lib.ConfigError, match="judge_ensemble"):
     dataclasses.replace(cfg, judge_ensemble=5)
+
+
+def test_a_run_made_before_a_config_key_existed_still_resumes(tmp_path):
+  """A key added to TrainConfig since a run was made (here judge_ensemble) is filled in
+  with its default before the stored config is compared; another value is refused."""
+  import dataclasses
+  cfg = config_lib.tiny()
+  normalize = lambda d: config_lib.to_dict(config_lib.from_dict(d))
+  run_dir = str(tmp_path / "run")
+  run_lib.open_run(run_dir, config_lib.to_dict(cfg))
+  stored = run_lib.read_json(os.path.join(run_dir, run_lib.CONFIG))
+  del stored["judge_ensemble"]  # as an older version wrote it
+  run_lib.write_json(os.path.join(run_dir, run_lib.CONFIG), stored)
+  with pytest.raises(run_lib.RunError, match="judge_ensemble"):
+    run_lib.open_run(run_dir, config_lib.to_dict(cfg))  # compared as stored: refused
+  assert run_lib.open_run(run_dir, config_lib.to_dict(cfg), normalize=normalize) == {}
+  other = dataclasses.replace(cfg, judge_ensemble=1)
+  with pytest.raises(run_lib.RunError, match="judge_ensemble"):
+    run_lib.open_run(run_dir, config_lib.to_dict(other), normalize=normalize)
+  stored["ensemble"] = 99  # a stored config the config class refuses
+  run_lib.write_json(os.path.join(run_dir, run_lib.CONFIG), stored)
+  with pytest.raises(run_lib.RunError, match="another config"):
+    run_lib.open_run(run_dir, config_lib.to_dict(cfg), normalize=normalize)

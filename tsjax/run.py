@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 CONFIG = "config.json"
 METRICS = "metrics.json"
@@ -69,13 +69,18 @@ def _first_difference(a, b, where: str = "") -> str | None:
   return None if a == b else where.rstrip(".") or "(root)"
 
 
-def open_run(run_dir: str, config: Mapping, resume: bool = False) -> dict:
+def open_run(run_dir: str, config: Mapping, resume: bool = False,
+             normalize: Callable[[Mapping], Mapping] | None = None) -> dict:
   """Create a new run folder, or reopen an unfinished one made with the same config.
 
   Args:
     run_dir: the folder.
     config: the run's config as a JSON-able dict (``tsjax.config.to_dict``).
     resume: also reopen a finished run (its missing stages, if any, then run).
+    normalize: the stored config -> the form of ``config`` before they are compared
+      (``to_dict(from_dict(d))`` fills in a key added since the run was made with its
+      default, so that it is no difference); a stored config it refuses (ValueError) is
+      another config.
 
   Returns:
     The metrics so far (``{}`` for a new run).
@@ -91,6 +96,12 @@ def open_run(run_dir: str, config: Mapping, resume: bool = False) -> dict:
       raise RunError(f"{run_dir} exists and is not a run folder (no {CONFIG}); "
                      "choose another --out")
     stored = read_json(config_path)
+    if normalize is not None:
+      try:
+        stored = json.loads(json.dumps(normalize(stored)))
+      except ValueError as e:
+        raise RunError(f"{run_dir} holds a run with another config ({e}); choose another "
+                       "--out") from e
     diff = _first_difference(stored, config)
     if diff is not None:
       raise RunError(f"{run_dir} holds a run with another config (differs at {diff!r}); "

@@ -313,11 +313,7 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   pixel_m = float(np.mean(camera.metres_per_pixel(seg.shape)))
   width = _extent_along(pts, close_yaw, pixel_m * (camera.HEIGHT - top_z) / camera.HEIGHT)
   # The palm (PALM_ABOVE_GRASP over the grasp point) must clear what lies under the hand.
-  t = math.radians(close_yaw)
-  d = xy.reshape(-1, 2) - (x, y)
-  along = np.abs(d @ (math.cos(t), math.sin(t)))
-  across = np.abs(d @ (-math.sin(t), math.cos(t)))
-  under = (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
+  under = _under_hand(xy.reshape(-1, 2) - (x, y), close_yaw)
   highest = float(heights.reshape(-1)[under].max(initial=0.0))
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
@@ -326,13 +322,15 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
       or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
     return grasp, float(major)
   centre = (float(x), float(y))
-  tries = [lambda: sample_grasps(xy, heights, mask, centre, config)]
-  if config.suction:  # first for flat objects: the fingers would pinch a few mm of side
-    suck = lambda: plan_suction(xy, heights, mask, centre, close_yaw, config)
-    tries.insert(0 if top_all <= config.suction_first_below else 1, suck)
+  # Suction first for flat objects (the fingers would pinch a few mm of side), else last.
+  flat = top_all <= config.suction_first_below
   found = None
-  for plan in tries:
-    found = found or plan()
+  if config.suction and flat:
+    found = plan_suction(xy, heights, mask, centre, close_yaw, config)
+  if found is None:
+    found = sample_grasps(xy, heights, mask, centre, config)
+  if found is None and config.suction and not flat:
+    found = plan_suction(xy, heights, mask, centre, close_yaw, config)
   if found is None:
     return grasp._replace(strategy="none"), float(major)
   return found, float(major)
@@ -356,6 +354,15 @@ def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
   hi = np.where(split & (s[:, :-1] >= 0.0), s[:, :-1], np.inf).min(axis=1)
   in_gap = np.any(split & (s[:, :-1] < 0.0) & (nxt > 0.0), axis=1)
   return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
+
+
+def _under_hand(d: np.ndarray, yaw_deg: float) -> np.ndarray:
+  """[...] bool: which points ``d`` [..., 2] (table offsets from the grasp point) lie under
+  the hand's footprint when its fingers close along ``yaw_deg``."""
+  t = math.radians(yaw_deg)
+  along = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
+  across = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
+  return (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
 
 
 def _hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
@@ -536,11 +543,7 @@ def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   cand, hc, d, hh, obj = win
   disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
   seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
-  t = math.radians(yaw_deg)
-  along = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
-  across = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
-  under_hand = (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
-  highest = np.where(under_hand, hh, 0.0).max(axis=1)
+  highest = np.where(_under_hand(d, yaw_deg), hh, 0.0).max(axis=1)
   tip = hc - config.suction_press
   ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
                 - config.palm_clearance)

@@ -172,8 +172,11 @@ def quick() -> TrainConfig:
   (~8 min a network here): the planner's Ψθ (mean of 2) went from val MSE 0.039 /
   recall@0.85 0.756 / ρ 0.819 to 0.034 / 0.873 / 0.848 on the same data.
 
-  ``ensemble=2``: the planner's Ψθ and the judge are each the mean of two networks (seeds
-  differ): a search finds the states one network over-rates, and two are harder to fool.
+  ``ensemble=4, judge_ensemble=2``: the planner's Ψθ is the mean of four networks and the
+  judge the mean of two (seeds differ): a search finds the states one network over-rates,
+  and more are harder to fool. Session 5 measured four planner networks against two on 200
+  paired fresh scenarios (seeds 5-14, same judge): judged tidy 85.5 % against 79 %, better
+  in every environment. The judge stays at two: it grades, and is not searched against.
 
 
   Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap
@@ -191,7 +194,8 @@ def quick() -> TrainConfig:
       scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
                           warmup=0.05, batch=32, epochs=5),
       judge_every=2,
-      ensemble=2,
+      ensemble=4,
+      judge_ensemble=2,
   )
 
 

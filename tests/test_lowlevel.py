@@ -579,16 +579,57 @@ def test_random_pick_and_places_with_kit_objects(kind):
   assert np.mean([r.position_error for r in ok]) < 0.015
 
 
-def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
-  """Placing beside a 15 cm block: the 21 cm wide hand, closing towards the block, comes
-  down on it (the high-level planner only checks that the footprints do not overlap)."""
+def _tower_scene(arm):
   box, tower = _box(0.10, 0.05, 0.06), _box(0.04, 0.04, 0.15, category="tower")
-  scene = pybullet_arm.settle(_scene(PlacedObject(box, 0.05, -0.15, 0.0),
-                                     PlacedObject(tower, 0.0, 0.15, 0.0)))
+  return arm.settle(_scene(PlacedObject(box, 0.05, -0.15, 0.0),
+                           PlacedObject(tower, 0.0, 0.15, 0.0)))
+
+
+def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
+  """Placing beside a 15 cm block without the place check: the 21 cm long hand, closing
+  towards the block, comes down on it (the high-level planner only checks that the
+  footprints do not overlap), and place_clearance says so beforehand."""
+  scene = _tower_scene(pybullet_arm)
+  seg, depth = _observe(scene)
   # Major axis along x at the target, so the fingers close along y, towards the tower.
-  plan = lowlevel.plan_pick_place(*_observe(scene), 0, 0.0, 0.07, 0.0)
+  config = lowlevel.PlannerConfig(place_check=False)
+  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0, config)
+  assert math.isnan(plan.hand_clearance) and plan.grasp.strategy == "centroid"
+  xy, heights = lowlevel._backproject(depth)
+  assert lowlevel.place_clearance(xy, heights, seg == 2, plan) < -0.03
   _, rep = pybullet_arm.execute(scene, plan)
   assert rep.collision and not rep.success
+
+
+def test_pybullet_place_check_turns_the_hand_away_from_a_tall_neighbour(pybullet_arm):
+  """The same move with the place check: another grasp, whose hand at the place does not
+  reach over the tower, is taken, and the move goes through with the tower untouched."""
+  scene = _tower_scene(pybullet_arm)
+  seg, depth = _observe(scene)
+  plan = lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0)
+  assert plan.hand_clearance >= 0.0 and plan.grasp.strategy != "centroid"
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and not rep.collision, rep
+  assert rep.position_error < 0.02 and rep.max_displacement < 0.01
+
+
+def test_place_clearance_by_hand():
+  """A 10 x 5 x 6 cm box held across its width at (0, 0) by a grasp 3.5 cm below its
+  top (z = 0.025): the palm's underside is at 0.025 + 0.005 + 0.039 = 0.069 at release.
+  A 15 cm tower 9 cm away along the closing direction is under the hand (half length
+  10.5 cm): slack 0.069 - 0.01 - 0.15 = -0.091. Turned a quarter, it is 9 cm across the
+  hand (half width 3.5 cm) and out of the footprint: the palm's slack is 0.069 - 0.01 =
+  0.059, and the fingertips' over the table 0.03 - 0.007 - 0.004 = 0.019, the smaller."""
+  seg, depth = _synthetic([(0.0, 0.09, 0.0, 0.04, 0.04, 0.15)])
+  xy, heights = lowlevel._backproject(depth)
+  g = lowlevel.Grasp(0.0, 0.0, 0.025, 90.0, 0.05, 0.06)
+  plan = lowlevel.PlacePlan(0, g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 0.2, 0.0)
+  assert lowlevel.place_clearance(xy, heights, seg == 1, plan) == pytest.approx(-0.091)
+  turned = plan._replace(grasp=g._replace(yaw_deg=0.0))
+  assert lowlevel.place_clearance(xy, heights, seg == 1, turned) == pytest.approx(0.019)
+  # The rotation turns the hand too: grasp yaw 0 turned by 90 closes along y again.
+  assert lowlevel.place_clearance(xy, heights, seg == 1, turned._replace(rotation_deg=90.0)
+                                  ) == pytest.approx(-0.091)
 
 
 @pytest.mark.parametrize("category, start, yaw, cell", [

@@ -54,9 +54,10 @@ from tsjax.world.scene import PlacedObject, Scene
 __all__ = [
     "ExecutionReport", "Executor", "FallbackExecutor", "GRASP_STRATEGIES",
     "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
-    "TeleportExecutor", "execute_action", "image_centre", "make_executor", "make_report",
-    "pixel_to_table_at_height", "place_rotation", "plan_action", "plan_grasp",
-    "plan_pick_place", "plan_suction", "sample_grasps", "seen_at_height",
+    "TeleportExecutor", "execute_action", "image_centre", "jaw_grasps", "make_executor",
+    "make_report", "pixel_to_table_at_height", "place_clearance", "place_rotation",
+    "plan_action", "plan_grasp", "plan_pick_place", "plan_suction", "sample_grasps",
+    "seen_at_height", "suction_grasps",
 ]
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
@@ -110,6 +111,7 @@ class PlannerConfig:
   suction_flatness: float = 0.004  # heights in that disc within this of each other, metres
   suction_press: float = 0.002  # the closed fingertips go this far below the top, metres
   suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
+  place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
 
 
 class Grasp(NamedTuple):
@@ -140,6 +142,7 @@ class PlacePlan(NamedTuple):
   place_z: float  # grasp-point height at release
   travel_z: float  # grasp-point height while carrying
   support_z: float  # surface height under the target (0 = the table)
+  hand_clearance: float = math.nan  # place_clearance of this plan (NaN: not checked)
 
   @property
   def gripper_target(self) -> tuple[float, float]:
@@ -401,7 +404,16 @@ def _hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
 
 def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
                   config: PlannerConfig = PlannerConfig()) -> Grasp | None:
-  """The best feasible top-down parallel-jaw grasp of one object, checked on the height map.
+  """The best feasible top-down parallel-jaw grasp of one object (the cheapest of
+  ``jaw_grasps``), or None if no candidate is feasible."""
+  found = jaw_grasps(xy, heights, mask, centre, config)
+  return found[0] if found else None
+
+
+def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+               config: PlannerConfig = PlannerConfig()) -> list[Grasp]:
+  """Feasible top-down parallel-jaw grasps of one object, checked on the height map: the
+  cheapest for each closing direction that has one, cheapest first.
 
   Candidates: the object's surface points on a ``sample_spacing`` grid times
   ``sample_yaws`` closing directions. In a candidate's frame (u along the closing
@@ -431,14 +443,15 @@ def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
     config: planner constants.
 
   Returns:
-    The grasp (strategy "rim" or "part"), or None if no candidate is feasible.
+    Grasps (strategy "rim" or "part"), at most one per closing direction, by cost; empty
+    if no candidate is feasible.
   """
   pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
   win = _hand_windows(xy, heights, mask, config)
   if win is None:
-    return None
+    return []
   cand, _, d, hh, obj = win
-  best, best_cost = None, np.inf
+  found = []  # (cost, grasp), one per closing direction
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
     t = math.radians(yaw)
@@ -501,17 +514,15 @@ def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
             - np.minimum(top - tip, 0.03))
     cost = np.where(ok, cost, np.inf)
     i = int(np.argmin(cost))
-    if cost[i] < best_cost:
-      # A rim: the object goes on beyond exactly one finger (its wall's other side).
-      uu = u[i] - shift[i]
-      beyond = obj[i] & in_v[i] & (
-          np.abs(uu) > _finger_opening(width[i], config) / 2.0 + FINGER_THICKNESS)
-      sides = int(np.any(beyond & (uu > 0))) + int(np.any(beyond & (uu < 0)))
-      best_cost = cost[i]
-      best = Grasp(float(gx[i]), float(gy[i]), float(tip[i] + FINGERTIP_BELOW_GRASP),
-                   float(yaw), float(width[i]), float(top[i]),
-                   "rim" if sides == 1 else "part")
-  return best
+    # A rim: the object goes on beyond exactly one finger (its wall's other side).
+    uu = u[i] - shift[i]
+    beyond = obj[i] & in_v[i] & (
+        np.abs(uu) > _finger_opening(width[i], config) / 2.0 + FINGER_THICKNESS)
+    sides = int(np.any(beyond & (uu > 0))) + int(np.any(beyond & (uu < 0)))
+    found.append((float(cost[i]), k, Grasp(
+        float(gx[i]), float(gy[i]), float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw),
+        float(width[i]), float(top[i]), "rim" if sides == 1 else "part")))
+  return [g for _, _, g in sorted(found, key=lambda f: f[:2])]
 
 
 def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
@@ -537,24 +548,69 @@ def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   Returns:
     The grasp (strategy "suction", width 0), or None if no candidate is feasible.
   """
+  found = suction_grasps(xy, heights, mask, centre, (yaw_deg,), config)
+  return found[0] if found else None
+
+
+def suction_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                   yaws_deg, config: PlannerConfig = PlannerConfig()) -> list[Grasp]:
+  """``plan_suction``'s grasp for each hand yaw in ``yaws_deg`` that has one, in that
+  order (the cup is round: only the hand's footprint turns with the yaw)."""
   win = _hand_windows(xy, heights, mask, config)
   if win is None:
-    return None
+    return []
   cand, hc, d, hh, obj = win
   disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
   seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
-  highest = np.where(_under_hand(d, yaw_deg), hh, 0.0).max(axis=1)
   tip = hc - config.suction_press
-  ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
-                - config.palm_clearance)
-  if not ok.any():
-    return None
   cost = (np.hypot(cand[:, 0] - centre[0], cand[:, 1] - centre[1])
           + config.base_weight * np.hypot(cand[:, 0] - config.robot_base[0],
                                           cand[:, 1] - config.robot_base[1]))
-  i = int(np.argmin(np.where(ok, cost, np.inf)))
-  return Grasp(float(cand[i, 0]), float(cand[i, 1]), float(tip[i] + FINGERTIP_BELOW_GRASP),
-               float(yaw_deg % 180.0), 0.0, float(hc[i]), "suction")
+  found = []
+  for yaw in yaws_deg:
+    highest = np.where(_under_hand(d, yaw), hh, 0.0).max(axis=1)
+    ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
+                  - config.palm_clearance)
+    if ok.any():
+      i = int(np.argmin(np.where(ok, cost, np.inf)))
+      found.append(Grasp(float(cand[i, 0]), float(cand[i, 1]),
+                         float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw % 180.0), 0.0,
+                         float(hc[i]), "suction"))
+  return found
+
+
+def place_clearance(xy: np.ndarray, heights: np.ndarray, others: np.ndarray,
+                    plan: PlacePlan, config: PlannerConfig = PlannerConfig()) -> float:
+  """How far the hand stays clear of the other objects as it lowers ``plan``'s object
+  onto its target, beyond the clearances asked for (metres; < 0: it comes down on one).
+
+  At the release the hand is at ``gripper_target``, turned to the grasp's yaw plus the
+  rotation, with the grasp point at ``place_z``. Its palm must stand ``palm_clearance``
+  above every other object's point under the hand's footprint there; for a jaw grasp the
+  fingers, at the pre-shaped opening either side of the object's slice, must stand
+  ``finger_clearance`` above what is under them.
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    others: [H, W_] bool, the pixels of every object but the one moved.
+    plan: the pick-and-place.
+    config: planner constants.
+  """
+  tx, ty = plan.gripper_target
+  yaw = plan.grasp.yaw_deg + plan.rotation_deg
+  d, h = xy[others] - (tx, ty), heights[others]
+  palm = plan.place_z + PALM_ABOVE_GRASP - config.palm_clearance
+  slack = palm - float(h[_under_hand(d, yaw)].max(initial=0.0))
+  if plan.grasp.strategy == "suction":
+    return slack  # the fingers are closed, on the object
+  t = math.radians(yaw)
+  u = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
+  v = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
+  half = float(_finger_opening(plan.grasp.width, config)) / 2.0
+  finger = (v <= FINGER_HALF_WIDTH) & (u >= plan.grasp.width / 2.0) & (
+      u <= half + FINGER_THICKNESS)
+  tips = plan.place_z - FINGERTIP_BELOW_GRASP - config.finger_clearance
+  return min(slack, tips - float(h[finger].max(initial=0.0)))
 
 
 def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
@@ -571,6 +627,14 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   ``gripper_target`` turns the offset with the object. The support under the target is
   the height seen there if another object covers it, else the table. The object is
   carried with its bottom ``travel_clearance`` above the highest other object seen.
+
+  The high-level planner checks only the object's footprint at the target, not the
+  hand's, and a hand 21 cm long comes down beside the object. With ``place_check``, if
+  the grasp would bring the hand down on another object (``place_clearance`` < 0), the
+  other jaw grasps (``jaw_grasps``, one per closing direction, cheapest first) and then
+  suction grasps with the hand turned every ``180 / sample_yaws`` degrees are tried, and
+  the first whose hand clears the place is taken; if none does, the first grasp is kept.
+  ``hand_clearance`` records the chosen plan's ``place_clearance`` (NaN: not checked).
   """
   grasp, _ = plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
@@ -586,16 +650,39 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   support_z = float(max(heights[r, c], 0.0)) if under > 0 and under != obj_index + 1 else 0.0
   others = (seg > 0) & (seg != obj_index + 1)
   highest = float(max(heights[others].max(), 0.0)) if others.any() else 0.0
-  hang = grasp.z  # grasp point above the object's bottom (it rests on the table)
-  travel_z = max(highest, support_z) + hang + config.travel_clearance
-  travel_z = min(max(travel_z, grasp.z + config.min_lift), config.max_travel_height)
-  return PlacePlan(
-      obj=int(obj_index), grasp=grasp, center_x=cx, center_y=cy,
-      major_yaw_deg=major, target_x=float(target_x), target_y=float(target_y),
-      target_major_yaw_deg=float(target_major_yaw_deg % 180.0),
-      rotation_deg=place_rotation(major, target_major_yaw_deg),
-      place_z=support_z + hang + config.release_clearance, travel_z=float(travel_z),
-      support_z=support_z)
+
+  def with_grasp(g: Grasp) -> PlacePlan:
+    hang = g.z  # grasp point above the object's bottom (it rests on the table)
+    travel_z = max(highest, support_z) + hang + config.travel_clearance
+    travel_z = min(max(travel_z, g.z + config.min_lift), config.max_travel_height)
+    return PlacePlan(
+        obj=int(obj_index), grasp=g, center_x=cx, center_y=cy,
+        major_yaw_deg=major, target_x=float(target_x), target_y=float(target_y),
+        target_major_yaw_deg=float(target_major_yaw_deg % 180.0),
+        rotation_deg=place_rotation(major, target_major_yaw_deg),
+        place_z=support_z + hang + config.release_clearance, travel_z=float(travel_z),
+        support_z=support_z)
+
+  plan = with_grasp(grasp)
+  if not config.place_check or grasp.strategy == "none":
+    return plan
+  xy, surface = _backproject(np.asarray(obs_depth, np.float64))
+  slack = place_clearance(xy, surface, others, plan, config)
+  if slack >= 0.0:
+    return plan._replace(hand_clearance=slack)
+  mask = seg == obj_index + 1
+  centre = xy[mask].mean(axis=0)
+  yaws = [(grasp.yaw_deg + 180.0 * k / config.sample_yaws) % 180.0
+          for k in range(config.sample_yaws)]
+  alternatives = jaw_grasps(xy, surface, mask, centre, config)
+  if config.suction:
+    alternatives += suction_grasps(xy, surface, mask, centre, yaws, config)
+  for g in alternatives:
+    other = with_grasp(g)
+    other_slack = place_clearance(xy, surface, others, other, config)
+    if other_slack >= 0.0:
+      return other._replace(hand_clearance=other_slack)
+  return plan._replace(hand_clearance=slack)
 
 
 def plan_action(obs_seg: np.ndarray, obs_depth: np.ndarray, action, num_bins: int,

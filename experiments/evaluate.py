@@ -53,6 +53,9 @@ def parser() -> argparse.ArgumentParser:
                  help="score states by the planner's ensemble mean less this many standard "
                       "deviations of its members (default 0: the mean); 1 with two "
                       "members is the lower score")
+  p.add_argument("--no-place-check", dest="place_check", action="store_false",
+                 help="arms: take the first grasp even if the hand comes down on another "
+                      "object at the place (the ablation of lowlevel.PlannerConfig.place_check)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -66,7 +69,8 @@ def main(argv=None) -> int:
         methods=args.methods, simulations=args.K, batch=args.batch,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
-        root_samples=args.root_samples, pessimism=args.pessimism)
+        root_samples=args.root_samples, pessimism=args.pessimism,
+        place_check=args.place_check)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -201,3 +201,28 @@ def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
 def test_stop_threshold_below_xi_is_refused():
   with pytest.raises(agent.AgentError, match="stop_xi"):
     agent.AgentConfig(stop_xi=0.5)
+
+
+def test_action_to_plan_applies_the_place_check_switch():
+  """A 10 x 5 cm box moved beside a 15 cm tower with its major axis along x: the centroid
+  grasp closes along y, towards the tower. With the check the plan takes another grasp
+  whose hand clears the tower; without it, the plan is unchecked (NaN)."""
+  from tsjax.render import render
+  from tsjax.world.scene import Instance, Part
+
+  def box(length, width, height, category):
+    part = Part("box", (length / 2, width / 2, height / 2), (0.0, 0.0, height / 2))
+    return Instance(category, 0, (part,), 0.2, (length, width), height)
+
+  scene = Scene("office", (
+      PlacedObject(box(0.10, 0.05, 0.06, "box"), 0.05, -0.15, 0.0),
+      PlacedObject(box(0.04, 0.04, 0.15, "tower"), 0.0, 0.15, 0.0)))
+  obs = render(scene)
+  row, col = camera.table_to_pixel(0.0, 0.07)
+  cell = (int(row * camera.DEFAULT_GRID[0] / obs.seg.shape[0]),
+          int(col * camera.DEFAULT_GRID[1] / obs.seg.shape[1]))
+  action = (0, cell[0], cell[1], 0)  # bin 0: major axis along the table's x
+  checked = agent.action_to_plan(obs, action, agent.AgentConfig())
+  unchecked = agent.action_to_plan(obs, action, agent.AgentConfig(place_check=False))
+  assert np.isnan(unchecked.hand_clearance) and unchecked.grasp.strategy == "centroid"
+  assert checked.hand_clearance >= 0.0 and checked.grasp != unchecked.grasp

@@ -87,6 +87,8 @@ class AgentConfig:
   stop_on_no_gain: bool = True  # with stop_xi > ξ: a table already tidy (Ψθ >= ξ) is not
   #                               moved a last time (step max_steps) by a move whose
   #                               predicted Ψθ is no higher
+  place_check: bool = True  # the low-level planner picks a grasp whose hand clears the
+  #                           other objects at the place (``lowlevel.PlannerConfig``)
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -274,7 +276,8 @@ def to_uint8(rgb) -> np.ndarray:
 def action_to_plan(obs, action, config: AgentConfig) -> lowlevel.PlacePlan:
   """(object, row, col, bin) -> the low-level pick-and-place plan (paper §V-B)."""
   a = Action(*(int(v) for v in action))
-  return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid)
+  return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
+                              lowlevel.PlannerConfig(place_check=config.place_check))
 
 
 # ------------------------------------------------------------------------------ planning

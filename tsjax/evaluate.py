@@ -386,7 +386,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  progress: bool = True, keep_frames: bool = False,
                  networks: Networks | None = None, stop_xi: float | None = None,
                  fallback: str | None = None, clearance: int = 0,
-                 root_samples: int = 0, pessimism: float = 0.0) -> dict:
+                 root_samples: int = 0, pessimism: float = 0.0,
+                 place_check: bool = True) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -411,6 +412,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       workspace's edge (``AgentConfig``).
     root_samples: prior draws scored at each search's root (``AgentConfig``; 0: off).
     pessimism: κ of the planner's ensemble score, mean - κ·std (``Networks``; 0: the mean).
+    place_check: the arms' grasps are chosen so that the hand clears the other objects at
+      the place (``AgentConfig``; no effect on the teleport executor).
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -452,7 +455,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
                           simulations=simulations, candidates=candidates_for(simulations),
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
-                          clearance=clearance, root_samples=root_samples)
+                          clearance=clearance, root_samples=root_samples,
+                          place_check=place_check)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -472,7 +476,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples, "pessimism": pessimism,
-            "seed": seed, "xi": cfg.xi,
+            "place_check": place_check, "seed": seed, "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}

@@ -23,7 +23,7 @@ import numpy as np
 
 from tsjax import lowlevel, scenarios
 from tsjax.evaluate import write_atomic
-from tsjax.render import render
+from tsjax.render import camera, render
 
 REPORT_KEYS = ("success", "reason", "collision", "grasp_strategy", "position_error",
                "max_displacement")
@@ -34,7 +34,7 @@ def radius(obj) -> float:
   return 0.5 * math.hypot(*obj.instance.footprint)
 
 
-def draw_move(rng: np.random.Generator, scene, table=((-0.3, 0.3), (-0.4, 0.4)),
+def draw_move(rng: np.random.Generator, scene, table=(camera.TABLE_X, camera.TABLE_Y),
               tries: int = 200):
   """(object, target x, target y, target yaw) beside a random neighbour, or None."""
   objs = scene.objects
@@ -59,6 +59,8 @@ def _report(rep) -> dict:
 
 
 def summarise(records: list[dict], key: str) -> dict:
+  """Counts over the moves of one condition (``key``: "off" or "on"): moves, successes,
+  collisions, reasons, and the median place error of the successes."""
   reps = [r[key] for r in records]
   ok = [r for r in reps if r["success"]]
   reasons = {}
@@ -70,7 +72,9 @@ def summarise(records: list[dict], key: str) -> dict:
           if ok else None}
 
 
-def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool = True):
+def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool = True
+              ) -> dict:
+  """The paired study (module docstring): {"executor", "seed", "summary", "moves"}."""
   from tqdm import tqdm  # pylint: disable=import-outside-toplevel
   arm = lowlevel.make_executor(executor)
   off = lowlevel.PlannerConfig(place_check=False)
@@ -94,11 +98,9 @@ def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool 
           _, r_off = arm.execute(scene, p_off)
           changed = p_on.grasp != p_off.grasp
           r_on = arm.execute(scene, p_on)[1] if changed else r_off
-          xy, h = lowlevel._backproject(obs.depth)  # pylint: disable=protected-access
-          others = (obs.seg > 0) & (obs.seg != move[0] + 1)
           records.append({
               "env": env, "scene": i, "move": list(move), "changed": bool(changed),
-              "clearance_off": lowlevel.place_clearance(xy, h, others, p_off, off),
+              "clearance_off": float(p_off.hand_clearance),
               "clearance_on": float(p_on.hand_clearance),
               "off": _report(r_off), "on": _report(r_on)})
   finally:

@@ -204,9 +204,10 @@ def test_stop_threshold_below_xi_is_refused():
 
 
 def test_action_to_plan_applies_the_place_check_switch():
-  """A 10 x 5 cm box moved beside a 15 cm tower with its major axis along x: the centroid
-  grasp closes along y, towards the tower. With the check the plan takes another grasp
-  whose hand clears the tower; without it, the plan is unchecked (NaN)."""
+  """A 10 x 5 cm box moved to the cell nearest (0, 0.07), 5-8 cm from a 15 cm tower, its
+  major axis along x: the centroid grasp closes along y, towards the tower. With the
+  check the plan takes another grasp whose hand clears the tower; without it, it keeps
+  the centroid grasp and its hand clearance says it would hit."""
   from tsjax.render import render
   from tsjax.world.scene import Instance, Part
 
@@ -224,5 +225,5 @@ def test_action_to_plan_applies_the_place_check_switch():
   action = (0, cell[0], cell[1], 0)  # bin 0: major axis along the table's x
   checked = agent.action_to_plan(obs, action, agent.AgentConfig())
   unchecked = agent.action_to_plan(obs, action, agent.AgentConfig(place_check=False))
-  assert np.isnan(unchecked.hand_clearance) and unchecked.grasp.strategy == "centroid"
+  assert unchecked.hand_clearance < 0.0 and unchecked.grasp.strategy == "centroid"
   assert checked.hand_clearance >= 0.0 and checked.grasp != unchecked.grasp

@@ -162,7 +162,7 @@ def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbour
   seg, depth = _synthetic(tray, size)
   seg = (seg > 0).astype(np.int16)
   cfg = lowlevel.PlannerConfig()
-  xy, heights = lowlevel._backproject(depth)
+  xy, heights = lowlevel.backproject(depth)
   g = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert g.strategy == "suction"
   # The ridge's top is 3 cm wide, more than the 2.4 cm cup: the cup sits on it, at the
@@ -172,21 +172,21 @@ def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbour
   # the cup goes on the tray's flat floor, a cup radius plus a pixel beside the ridge.
   seg, depth = _synthetic([tray[0], (0.0, 0.0, 0.0, 0.16, 0.015, 0.03)], size)
   seg = (seg > 0).astype(np.int16)
-  xy, heights = lowlevel._backproject(depth)
+  xy, heights = lowlevel.backproject(depth)
   g = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert g.top_z == pytest.approx(0.02, abs=1e-3)
   assert abs(g.y) >= 0.0075 + cfg.suction_radius - mpp
   # A 20 cm tower beside a small tray: the hand cannot come down on the tray there.
   seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.09, 0.09, 0.02),
                            (0.0, 0.075, 0.0, 0.04, 0.04, 0.20)], size)
-  xy, heights = lowlevel._backproject(depth)
+  xy, heights = lowlevel.backproject(depth)
   along_y = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 90.0, cfg)
   along_x = lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert along_y is None  # the hand, 21 cm along its closing direction, meets the tower
   assert along_x is not None and along_x.strategy == "suction"
   # No flat disc at all (a 1.2 cm wide bar): no suction grasp.
   seg, depth = _synthetic([(0.0, 0.0, 0.0, 0.16, 0.012, 0.01)], size)
-  xy, heights = lowlevel._backproject(depth)
+  xy, heights = lowlevel.backproject(depth)
   assert lowlevel.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg) is None
 
 
@@ -594,9 +594,12 @@ def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
   # Major axis along x at the target, so the fingers close along y, towards the tower.
   config = lowlevel.PlannerConfig(place_check=False)
   plan = lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0, config)
-  assert math.isnan(plan.hand_clearance) and plan.grasp.strategy == "centroid"
-  xy, heights = lowlevel._backproject(depth)
-  assert lowlevel.place_clearance(xy, heights, seg == 2, plan) < -0.03
+  assert plan.grasp.strategy == "centroid" and plan.hand_clearance < -0.03
+  xy, heights = lowlevel.backproject(depth)
+  assert lowlevel.place_clearance(xy, heights, seg == 2, plan) == plan.hand_clearance
+  # grasp_mode="centroid" keeps the centroid grasp, checked or not.
+  centroid = lowlevel.PlannerConfig(grasp_mode="centroid")
+  assert lowlevel.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0, centroid).grasp == plan.grasp
   _, rep = pybullet_arm.execute(scene, plan)
   assert rep.collision and not rep.success
 
@@ -615,21 +618,55 @@ def test_pybullet_place_check_turns_the_hand_away_from_a_tall_neighbour(pybullet
 
 def test_place_clearance_by_hand():
   """A 10 x 5 x 6 cm box held across its width at (0, 0) by a grasp 3.5 cm below its
-  top (z = 0.025): the palm's underside is at 0.025 + 0.005 + 0.039 = 0.069 at release.
-  A 15 cm tower 9 cm away along the closing direction is under the hand (half length
-  10.5 cm): slack 0.069 - 0.01 - 0.15 = -0.091. Turned a quarter, it is 9 cm across the
-  hand (half width 3.5 cm) and out of the footprint: the palm's slack is 0.069 - 0.01 =
-  0.059, and the fingertips' over the table 0.03 - 0.007 - 0.004 = 0.019, the smaller."""
-  seg, depth = _synthetic([(0.0, 0.09, 0.0, 0.04, 0.04, 0.15)])
-  xy, heights = lowlevel._backproject(depth)
+  top (z = 0.025): the palm's underside is at 0.025 + 0.005 + 0.039 = 0.069 at release,
+  the fingertips at 0.03 - 0.007 = 0.023.
+  * A 15 cm tower 9 cm away along the closing direction is under the hand (half length
+    10.5 cm): slack 0.069 - 0.01 - 0.15 = -0.091.
+  * Turned a quarter, it is 9 cm across the hand (half width 3.5 cm), out of the
+    footprint: the palm's slack is 0.069 - 0.01 = 0.059, the fingertips' over the table
+    0.023 - 0.004 = 0.019, the smaller.
+  * The hand's yaw is the grasp's plus the rotation: a tower at 45 degrees, 8.5 cm away,
+    is under the hand turned by +45 and out of it turned by -45.
+  * A 3 cm block beside the object, in the fingers' band only (u from 2.5 cm to the
+    opening's half, 3.7 cm, plus a finger, 1.4 cm): 0.023 - 0.004 - 0.03 = -0.011."""
   g = lowlevel.Grasp(0.0, 0.0, 0.025, 90.0, 0.05, 0.06)
   plan = lowlevel.PlacePlan(0, g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 0.2, 0.0)
-  assert lowlevel.place_clearance(xy, heights, seg == 1, plan) == pytest.approx(-0.091)
   turned = plan._replace(grasp=g._replace(yaw_deg=0.0))
-  assert lowlevel.place_clearance(xy, heights, seg == 1, turned) == pytest.approx(0.019)
-  # The rotation turns the hand too: grasp yaw 0 turned by 90 closes along y again.
-  assert lowlevel.place_clearance(xy, heights, seg == 1, turned._replace(rotation_deg=90.0)
-                                  ) == pytest.approx(-0.091)
+
+  def slack(boxes, p):
+    seg, depth = _synthetic(boxes)
+    xy, heights = lowlevel.backproject(depth)
+    return lowlevel.place_clearance(xy, heights, seg >= 1, p)
+
+  tower = [(0.0, 0.09, 0.0, 0.04, 0.04, 0.15)]
+  assert slack(tower, plan) == pytest.approx(-0.091, abs=1e-6)
+  assert slack(tower, turned) == pytest.approx(0.019, abs=1e-6)
+  d = 0.085 / math.sqrt(2.0)
+  diagonal = [(d, d, 45.0, 0.03, 0.03, 0.15)]
+  assert slack(diagonal, turned._replace(rotation_deg=45.0)) == pytest.approx(-0.091, abs=1e-6)
+  assert slack(diagonal, turned._replace(rotation_deg=-45.0)) == pytest.approx(0.019, abs=1e-6)
+  beside = [(0.0, 0.045, 0.0, 0.03, 0.012, 0.03)]  # across y: the fingers of yaw 90
+  assert slack(beside, plan) == pytest.approx(-0.011, abs=1e-6)
+  assert slack(beside, turned) == pytest.approx(0.019, abs=1e-6)
+
+
+def test_jaw_and_suction_grasps_agree_with_the_single_grasp_samplers():
+  """jaw_grasps: one grasp per closing direction, cheapest first, the first being
+  sample_grasps'; suction_grasps over several yaws: plan_suction's grasp at each."""
+  seg, depth = _synthetic([(0.05, -0.1, 20.0, 0.05, 0.05, 0.06)])
+  xy, heights = lowlevel.backproject(depth)
+  mask = seg == 1
+  jaws = lowlevel.jaw_grasps(xy, heights, mask, (0.05, -0.1))
+  assert len(jaws) >= 2 and jaws[0] == lowlevel.sample_grasps(xy, heights, mask, (0.05, -0.1))
+  assert len({g.yaw_deg for g in jaws}) == len(jaws)
+  cost = [math.hypot(g.x - 0.05, g.y + 0.1) + 0.3 * math.hypot(g.x + 0.46, g.y)
+          - min(g.top_z - (g.z - lowlevel.FINGERTIP_BELOW_GRASP), 0.03) for g in jaws]
+  assert cost == sorted(cost)
+  yaws = (0.0, 45.0, 100.0)
+  sucked = lowlevel.suction_grasps(xy, heights, mask, (0.05, -0.1), yaws)
+  assert [g.yaw_deg for g in sucked] == list(yaws)
+  for g, y in zip(sucked, yaws):
+    assert g == lowlevel.plan_suction(xy, heights, mask, (0.05, -0.1), y)
 
 
 @pytest.mark.parametrize("category, start, yaw, cell", [

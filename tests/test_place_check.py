@@ -13,7 +13,9 @@ def test_draw_move_is_beside_a_neighbour_clear_of_the_rest_and_on_the_table():
   scene = scenarios.scenario(0, "office", 0).scene
   rng = np.random.default_rng(0)
   for _ in range(20):
-    o, x, y, yaw = place_check.draw_move(rng, scene)
+    move = place_check.draw_move(rng, scene)
+    assert move is not None
+    o, x, y, yaw = move
     r = place_check.radius(scene.objects[o])
     assert -0.3 + r <= x <= 0.3 - r and -0.4 + r <= y <= 0.4 - r
     gaps = [math.hypot(x - k.x, y - k.y) - r - place_check.radius(k)
@@ -31,9 +33,10 @@ def test_cli_pairs_each_move_and_writes_the_summary(tmp_path):
   assert summary["off"]["moves"] == summary["on"]["moves"] == len(moves) > 0
   assert summary["changed"] == sum(m["changed"] for m in moves)
   for m in moves:
-    if not m["changed"]:  # executed once, counted for both
-      assert m["on"] == m["off"]
-  assert summary["blocked_on"] <= summary["blocked_off"]
+    if m["changed"]:  # only a hand that hit something is turned, to one that clears
+      assert m["clearance_off"] < 0.0 <= m["clearance_on"]
+    else:  # executed once, counted for both
+      assert m["on"] == m["off"] and m["clearance_on"] == m["clearance_off"]
 
 
 def test_cli_refuses_zero_moves(tmp_path, capsys):

@@ -23,7 +23,11 @@ suction usually is). If that fails too (or ``PlannerConfig(suction=False)``), th
 ``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the arm executors
 try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is reported as
 ``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports such objects
-instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the old behaviour.
+instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the centroid grasp always.
+
+The high-level planner checks only the moved object's footprint at the target;
+``plan_pick_place`` also checks the hand's there (``place_clearance``) and, if it would come
+down on another object, takes another of the object's grasps whose hand clears it.
 
 The mask is back-projected with the depth image (a pixel of depth d sees a surface at
 height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
@@ -43,7 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -53,7 +57,7 @@ from tsjax.world.scene import PlacedObject, Scene
 
 __all__ = [
     "ExecutionReport", "Executor", "FallbackExecutor", "GRASP_STRATEGIES",
-    "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
+    "GRIPPER_MAX_OPENING", "Grasp", "backproject", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
     "TeleportExecutor", "execute_action", "image_centre", "jaw_grasps", "make_executor",
     "make_report", "pixel_to_table_at_height", "place_clearance", "place_rotation",
     "plan_action", "plan_grasp", "plan_pick_place", "plan_suction", "sample_grasps",
@@ -142,7 +146,7 @@ class PlacePlan(NamedTuple):
   place_z: float  # grasp-point height at release
   travel_z: float  # grasp-point height while carrying
   support_z: float  # surface height under the target (0 = the table)
-  hand_clearance: float = math.nan  # place_clearance of this plan (NaN: not checked)
+  hand_clearance: float = math.nan  # place_clearance of this plan (NaN: not computed)
 
   @property
   def gripper_target(self) -> tuple[float, float]:
@@ -240,8 +244,9 @@ def _extent_along(points: np.ndarray, yaw_deg: float, pixel_m: float) -> float:
   return float(proj.max() - proj.min() + pixel_m)
 
 
-def _backproject(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-  """Every pixel's surface point: table (x, y) [H, W_, 2] and height [H, W_]."""
+def backproject(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """Every pixel's surface point, from depth [H, W_]: table (x, y) [H, W_, 2] and height
+  above the table [H, W_] (clipped at 0)."""
   size = depth.shape
   h = np.maximum(heights_from_depth(depth), 0.0)
   rows, cols = np.indices(size)
@@ -301,11 +306,9 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
                     f"{config.grasp_mode!r}")
   seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
   mask = _check_images(seg, depth, obj_index)
-  xy, heights = _backproject(depth)
+  xy, heights = backproject(depth)
   pts, h = xy[mask], heights[mask]
-  top_all = float(np.quantile(h, config.top_quantile))
-  band = h >= top_all - max(config.top_band, 0.25 * top_all)
-  x, y = pts[band].mean(axis=0)
+  top_all, (x, y) = _top_and_centre(h, pts, config)
   near = np.sum((pts - (x, y)) ** 2, axis=1) <= config.top_radius ** 2
   top_z = float(np.quantile(h[near] if near.any() else h, config.top_quantile))
   if config.axis == "surface":
@@ -325,18 +328,32 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
       or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
     return grasp, float(major)
   centre = (float(x), float(y))
-  # Suction first for flat objects (the fingers would pinch a few mm of side), else last.
-  flat = top_all <= config.suction_first_below
   found = None
-  if config.suction and flat:
-    found = plan_suction(xy, heights, mask, centre, close_yaw, config)
-  if found is None:
-    found = sample_grasps(xy, heights, mask, centre, config)
-  if found is None and config.suction and not flat:
-    found = plan_suction(xy, heights, mask, centre, close_yaw, config)
-  if found is None:
-    return grasp._replace(strategy="none"), float(major)
-  return found, float(major)
+  for kind in _grasp_order(top_all, config):
+    if kind == "suction":
+      found = plan_suction(xy, heights, mask, centre, close_yaw, config)
+    else:
+      found = sample_grasps(xy, heights, mask, centre, config)
+    if found is not None:
+      return found, float(major)
+  return grasp._replace(strategy="none"), float(major)
+
+
+def _top_and_centre(h: np.ndarray, pts: np.ndarray, config: PlannerConfig):
+  """(the object's robust top height, the centroid (x, y) of its top band) from its
+  surface points' heights [n] and table points [n, 2]: the centre grasps are placed on
+  and sampled grasps are costed from."""
+  top_all = float(np.quantile(h, config.top_quantile))
+  band = h >= top_all - max(config.top_band, 0.25 * top_all)
+  return top_all, pts[band].mean(axis=0)
+
+
+def _grasp_order(top_all: float, config: PlannerConfig) -> tuple[str, ...]:
+  """Which samplers to try when the centroid grasp does not fit: suction first for flat
+  objects (the fingers would pinch a few mm of side), else the jaw sampler first."""
+  if not config.suction:
+    return ("jaw",)
+  return ("suction", "jaw") if top_all <= config.suction_first_below else ("jaw", "suction")
 
 
 def _finger_opening(width, config: PlannerConfig):
@@ -434,8 +451,10 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       run across them (no corners, no tangent caps of round edges), and the slice's
       outermost points stand ``min_engagement`` above the fingertips (faces, not the
       rounded top of a fruit squeezed above its equator).
-  Of the feasible ones the cheapest wins: distance from the object's centre (torque) plus
-  ``base_weight`` times the distance from the robot's base, less the engagement depth.
+  Per closing direction the cheapest feasible one is kept: distance from the object's
+  centre (torque) plus ``base_weight`` times the distance from the robot's base, less the
+  engagement depth. Grasp quality beyond these tests is not weighed: at 6 mm pixels a
+  slice up to about 30 degrees off a box's face normal can pass the antipodal test.
 
   Args:
     xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
@@ -451,7 +470,7 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   if win is None:
     return []
   cand, _, d, hh, obj = win
-  found = []  # (cost, grasp), one per closing direction
+  found = []  # (cost, yaw index, grasp), one per closing direction
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
     t = math.radians(yaw)
@@ -553,9 +572,20 @@ def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
 
 
 def suction_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
-                   yaws_deg, config: PlannerConfig = PlannerConfig()) -> list[Grasp]:
-  """``plan_suction``'s grasp for each hand yaw in ``yaws_deg`` that has one, in that
-  order (the cup is round: only the hand's footprint turns with the yaw)."""
+                   yaws_deg: Sequence[float], config: PlannerConfig = PlannerConfig()
+                   ) -> list[Grasp]:
+  """``plan_suction``'s grasp for each hand yaw that has one (the cup is round: only the
+  hand's footprint turns with the yaw).
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    yaws_deg: the hand yaws to try, degrees, in order.
+    config: planner constants.
+
+  Returns:
+    Suction grasps, in the order of their yaws; empty if none is feasible.
+  """
   win = _hand_windows(xy, heights, mask, config)
   if win is None:
     return []
@@ -590,11 +620,17 @@ def place_clearance(xy: np.ndarray, heights: np.ndarray, others: np.ndarray,
   fingers, at the pre-shaped opening either side of the object's slice, must stand
   ``finger_clearance`` above what is under them.
 
+  The opening is ``PlannerConfig.finger_margin``'s, which is the executors' pre-shape when
+  ``ArmConfig.finger_margin`` has its default (both 12 mm).
+
   Args:
     xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
     others: [H, W_] bool, the pixels of every object but the one moved.
     plan: the pick-and-place.
     config: planner constants.
+
+  Returns:
+    The smaller slack (palm, fingers) in metres; NaN only if a height is NaN.
   """
   tx, ty = plan.gripper_target
   yaw = plan.grasp.yaw_deg + plan.rotation_deg
@@ -629,60 +665,61 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   carried with its bottom ``travel_clearance`` above the highest other object seen.
 
   The high-level planner checks only the object's footprint at the target, not the
-  hand's, and a hand 21 cm long comes down beside the object. With ``place_check``, if
-  the grasp would bring the hand down on another object (``place_clearance`` < 0), the
-  other jaw grasps (``jaw_grasps``, one per closing direction, cheapest first) and then
-  suction grasps with the hand turned every ``180 / sample_yaws`` degrees are tried, and
-  the first whose hand clears the place is taken; if none does, the first grasp is kept.
-  ``hand_clearance`` records the chosen plan's ``place_clearance`` (NaN: not checked).
+  hand's, and a hand 21 cm long comes down beside the object. ``hand_clearance`` is the
+  plan's ``place_clearance`` (< 0: the hand would come down on another object). With
+  ``place_check`` (and ``grasp_mode="auto"``), if it is < 0, the object's other grasps are
+  tried in ``plan_grasp``'s order of samplers (suction first for flat objects): the jaw
+  grasps (``jaw_grasps``, one per closing direction, cheapest first) and suction with the
+  hand turned every ``180 / sample_yaws`` degrees, nearest turns first. The first whose
+  hand clears the place is taken; if none does, the first grasp is kept.
   """
   grasp, _ = plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
   size = seg.shape
   cx, cy, cz = image_centre(seg, obs_depth, obj_index)
-  major = perception.fit_ellipse(seg == obj_index + 1).major_yaw_deg
+  mask = seg == obj_index + 1
+  major = perception.fit_ellipse(mask).major_yaw_deg
   target_x, target_y = seen_at_height(target_x, target_y, cz)
-  heights = heights_from_depth(obs_depth)
+  xy, heights = backproject(np.asarray(obs_depth, np.float64))
   row, col = camera.table_to_pixel(target_x, target_y, size)
   r = int(np.clip(np.floor(row), 0, size[0] - 1))
   c = int(np.clip(np.floor(col), 0, size[1] - 1))
   under = seg[r, c]
-  support_z = float(max(heights[r, c], 0.0)) if under > 0 and under != obj_index + 1 else 0.0
-  others = (seg > 0) & (seg != obj_index + 1)
-  highest = float(max(heights[others].max(), 0.0)) if others.any() else 0.0
+  support_z = float(heights[r, c]) if under > 0 and under != obj_index + 1 else 0.0
+  others = (seg > 0) & ~mask
+  highest = float(heights[others].max()) if others.any() else 0.0
 
   def with_grasp(g: Grasp) -> PlacePlan:
     hang = g.z  # grasp point above the object's bottom (it rests on the table)
     travel_z = max(highest, support_z) + hang + config.travel_clearance
     travel_z = min(max(travel_z, g.z + config.min_lift), config.max_travel_height)
-    return PlacePlan(
+    plan = PlacePlan(
         obj=int(obj_index), grasp=g, center_x=cx, center_y=cy,
         major_yaw_deg=major, target_x=float(target_x), target_y=float(target_y),
         target_major_yaw_deg=float(target_major_yaw_deg % 180.0),
         rotation_deg=place_rotation(major, target_major_yaw_deg),
         place_z=support_z + hang + config.release_clearance, travel_z=float(travel_z),
         support_z=support_z)
+    return plan._replace(hand_clearance=place_clearance(xy, heights, others, plan, config))
 
   plan = with_grasp(grasp)
-  if not config.place_check or grasp.strategy == "none":
+  if (not config.place_check or config.grasp_mode == "centroid" or grasp.strategy == "none"
+      or plan.hand_clearance >= 0.0):
     return plan
-  xy, surface = _backproject(np.asarray(obs_depth, np.float64))
-  slack = place_clearance(xy, surface, others, plan, config)
-  if slack >= 0.0:
-    return plan._replace(hand_clearance=slack)
-  mask = seg == obj_index + 1
-  centre = xy[mask].mean(axis=0)
-  yaws = [(grasp.yaw_deg + 180.0 * k / config.sample_yaws) % 180.0
-          for k in range(config.sample_yaws)]
-  alternatives = jaw_grasps(xy, surface, mask, centre, config)
-  if config.suction:
-    alternatives += suction_grasps(xy, surface, mask, centre, yaws, config)
-  for g in alternatives:
-    other = with_grasp(g)
-    other_slack = place_clearance(xy, surface, others, other, config)
-    if other_slack >= 0.0:
-      return other._replace(hand_clearance=other_slack)
-  return plan._replace(hand_clearance=slack)
+  top_all, centre = _top_and_centre(heights[mask], xy[mask], config)
+  turns = sorted(range(config.sample_yaws),
+                 key=lambda k: abs(wrap_deg(180.0 * k / config.sample_yaws, 180.0)))
+  yaws = [(grasp.yaw_deg + 180.0 * k / config.sample_yaws) % 180.0 for k in turns]
+  for kind in _grasp_order(top_all, config):
+    if kind == "suction":
+      found = suction_grasps(xy, heights, mask, centre, yaws, config)
+    else:
+      found = jaw_grasps(xy, heights, mask, centre, config)
+    for g in found:
+      other = with_grasp(g)
+      if other.hand_clearance >= 0.0:
+        return other
+  return plan
 
 
 def plan_action(obs_seg: np.ndarray, obs_depth: np.ndarray, action, num_bins: int,

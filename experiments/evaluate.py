@@ -56,6 +56,9 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--no-place-check", dest="place_check", action="store_false",
                  help="arms: take the first grasp even if the hand comes down on another "
                       "object at the place (the ablation of lowlevel.PlannerConfig.place_check)")
+  p.add_argument("--no-grasp-retry", dest="grasp_retry", action="store_false",
+                 help="arms: plan a grasp that missed an object again for it (the ablation "
+                      "of AgentConfig.grasp_retry)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -70,7 +73,7 @@ def main(argv=None) -> int:
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
         root_samples=args.root_samples, pessimism=args.pessimism,
-        place_check=args.place_check)
+        place_check=args.place_check, grasp_retry=args.grasp_retry)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -1,6 +1,7 @@
 """The closed loop with a toy scorer whose goal is known, and the failure rules."""
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -227,3 +228,33 @@ def test_action_to_plan_applies_the_place_check_switch():
   unchecked = agent.action_to_plan(obs, action, agent.AgentConfig(place_check=False))
   assert unchecked.hand_clearance < 0.0 and unchecked.grasp.strategy == "centroid"
   assert checked.hand_clearance >= 0.0 and checked.grasp != unchecked.grasp
+
+
+class _MissingArm:
+  """An executor whose every grasp misses: the scene stays as it was."""
+
+  def __init__(self):
+    self.plans = []
+
+  def execute(self, scene, plan):
+    self.plans.append(plan)
+    report = lowlevel.ExecutionReport(False, math.nan, math.nan, math.nan, math.nan, True,
+                                      False, False, False, False, 0.0, 0.0, 0,
+                                      plan.grasp.strategy, "grasp_missed")
+    return scene, report
+
+
+@pytest.mark.parametrize("retry", [True, False])
+def test_a_missed_grasp_is_not_planned_again_for_the_same_object(retry):
+  from tsjax.render import render
+  scene = _two_object_scene()
+  obs = render(scene)
+  arm = _MissingArm()
+  e = agent.Episode("t", "office", scene)
+  e.frames.append(agent.Frame(None, 0.5, math.nan, None, None, math.nan))
+  config = agent.AgentConfig(grasp_retry=retry)
+  for _ in range(2):
+    agent._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
+  first, second = arm.plans[0].grasp, arm.plans[1].grasp
+  assert lowlevel.same_grasp(first, second) == (not retry)
+  assert e.missed[0][0] == first

@@ -720,3 +720,32 @@ def test_patches_and_robot_turn_an_object_the_same_way_round():
   # The bowl is the wide end: the half of each mask with more pixels is the same half.
   mid = int(np.argwhere(seen)[:, 0].mean())
   assert (seen[:mid].sum() > seen[mid:].sum()) == (predicted[:mid].sum() > predicted[mid:].sum())
+
+
+def test_same_grasp_compares_kind_position_and_closing_direction():
+  g = lowlevel.Grasp(0.0, 0.0, 0.03, 10.0, 0.05, 0.06, "centroid")
+  assert lowlevel.same_grasp(g, g._replace(strategy="part", x=0.008, yaw_deg=178.0))
+  assert not lowlevel.same_grasp(g, g._replace(x=0.02))  # 2 cm away
+  assert not lowlevel.same_grasp(g, g._replace(yaw_deg=40.0))  # 30 degrees turned
+  assert not lowlevel.same_grasp(g, g._replace(strategy="suction"))
+  s = g._replace(strategy="suction")
+  assert lowlevel.same_grasp(s, s._replace(yaw_deg=100.0))  # a cup is round
+
+
+def test_avoided_grasps_are_replaced_by_the_next_one():
+  """A 5 x 5 x 6 cm block: its first grasp, avoided, gives way to another grasp that is
+  not the same; avoiding that one too gives a third; with every jaw and suction grasp
+  avoided, the first is kept (there is nothing else to try)."""
+  seg, depth = _synthetic([(0.05, -0.1, 20.0, 0.05, 0.05, 0.06)])
+  plan = lowlevel.plan_pick_place(seg, depth, 0, -0.1, 0.15, 90.0)
+  second = lowlevel.plan_pick_place(seg, depth, 0, -0.1, 0.15, 90.0, avoid=[plan.grasp])
+  assert not lowlevel.same_grasp(second.grasp, plan.grasp)
+  third = lowlevel.plan_pick_place(seg, depth, 0, -0.1, 0.15, 90.0,
+                                   avoid=[plan.grasp, second.grasp])
+  assert not any(lowlevel.same_grasp(third.grasp, g) for g in (plan.grasp, second.grasp))
+  xy, heights = lowlevel.backproject(depth)
+  every = (lowlevel.jaw_grasps(xy, heights, seg == 1, (0.05, -0.1))
+           + lowlevel.suction_grasps(xy, heights, seg == 1, (0.05, -0.1),
+                                     [15.0 * k for k in range(12)]) + [plan.grasp])
+  assert lowlevel.plan_pick_place(seg, depth, 0, -0.1, 0.15, 90.0, avoid=every
+                                  ).grasp == plan.grasp

@@ -89,6 +89,8 @@ class AgentConfig:
   #                               predicted Ψθ is no higher
   place_check: bool = True  # the low-level planner picks a grasp whose hand clears the
   #                           other objects at the place (``lowlevel.PlannerConfig``)
+  grasp_retry: bool = True  # a grasp that missed an object is not planned for it again
+  #                           (``lowlevel.plan_pick_place``'s ``avoid``)
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -142,6 +144,7 @@ class Episode:
   final_score: float = float("nan")  # Ψθ of the last observation (the planner's scorer)
   judge_score: float = float("nan")  # Ψ_judge of the last observation
   pending: bool = True  # the current state has not been observed yet
+  missed: dict = dataclasses.field(default_factory=dict)  # object -> [Grasp] that missed it
 
   @property
   def success(self) -> bool:
@@ -273,11 +276,12 @@ def to_uint8(rgb) -> np.ndarray:
   return np.asarray(np.clip(np.round(np.asarray(rgb, np.float32) * 255.0), 0, 255), np.uint8)
 
 
-def action_to_plan(obs, action, config: AgentConfig) -> lowlevel.PlacePlan:
-  """(object, row, col, bin) -> the low-level pick-and-place plan (paper §V-B)."""
+def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> lowlevel.PlacePlan:
+  """(object, row, col, bin) -> the low-level pick-and-place plan (paper §V-B), avoiding
+  the grasps ``avoid`` (``lowlevel.same_grasp``)."""
   a = Action(*(int(v) for v in action))
   return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
-                              lowlevel.PlannerConfig(place_check=config.place_check))
+                              lowlevel.PlannerConfig(place_check=config.place_check), avoid)
 
 
 # ------------------------------------------------------------------------------ planning
@@ -566,12 +570,15 @@ def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi
   e.steps += 1
   e.pending = True
   try:
-    plan = action_to_plan(obs, a, config)
+    avoid = e.missed.get(a[0], ()) if config.grasp_retry else ()
+    plan = action_to_plan(obs, a, config, avoid)
   except lowlevel.PlanError:
     e.reports.append(None)
     return
   e.scene, report = executor.execute(e.scene, plan)
   e.reports.append(report)
+  if report.grasp_missed:
+    e.missed.setdefault(a[0], []).append(plan.grasp)
   broken = failures(e.scene, config.off_tolerance, config.overlap_tolerance)
   if broken.overlap or report.collision:
     e.collisions += 1

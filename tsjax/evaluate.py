@@ -387,7 +387,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  networks: Networks | None = None, stop_xi: float | None = None,
                  fallback: str | None = None, clearance: int = 0,
                  root_samples: int = 0, pessimism: float = 0.0,
-                 place_check: bool = True) -> dict:
+                 place_check: bool = True, grasp_retry: bool = True) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -414,6 +414,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     pessimism: κ of the planner's ensemble score, mean - κ·std (``Networks``; 0: the mean).
     place_check: the arms' grasps are chosen so that the hand clears the other objects at
       the place (``AgentConfig``; no effect on the teleport executor).
+    grasp_retry: a grasp that missed an object is not planned for it again
+      (``AgentConfig``; no effect on the teleport executor).
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}.
@@ -456,7 +458,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           simulations=simulations, candidates=candidates_for(simulations),
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
                           clearance=clearance, root_samples=root_samples,
-                          place_check=place_check)
+                          place_check=place_check, grasp_retry=grasp_retry)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -476,7 +478,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples, "pessimism": pessimism,
-            "place_check": place_check, "seed": seed, "xi": cfg.xi,
+            "place_check": place_check, "grasp_retry": grasp_retry, "seed": seed,
+            "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),
             "grid": list(cfg.grid), "num_bins": cfg.num_bins}

@@ -57,11 +57,11 @@ from tsjax.world.scene import PlacedObject, Scene
 
 __all__ = [
     "ExecutionReport", "Executor", "FallbackExecutor", "GRASP_STRATEGIES",
-    "GRIPPER_MAX_OPENING", "Grasp", "backproject", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
-    "TeleportExecutor", "execute_action", "image_centre", "jaw_grasps", "make_executor",
-    "make_report", "pixel_to_table_at_height", "place_clearance", "place_rotation",
-    "plan_action", "plan_grasp", "plan_pick_place", "plan_suction", "sample_grasps",
-    "seen_at_height", "suction_grasps",
+    "GRIPPER_MAX_OPENING", "Grasp", "PlacePlan", "PlanError", "PlannerConfig", "REASONS",
+    "TeleportExecutor", "backproject", "execute_action", "image_centre", "jaw_grasps",
+    "make_executor", "make_report", "pixel_to_table_at_height", "place_clearance",
+    "place_rotation", "plan_action", "plan_grasp", "plan_pick_place", "plan_suction",
+    "same_grasp", "sample_grasps", "seen_at_height", "suction_grasps",
 ]
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
@@ -116,6 +116,8 @@ class PlannerConfig:
   suction_press: float = 0.002  # the closed fingertips go this far below the top, metres
   suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
   place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
+  same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
+  same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)
 
 
 class Grasp(NamedTuple):
@@ -649,9 +651,23 @@ def place_clearance(xy: np.ndarray, heights: np.ndarray, others: np.ndarray,
   return min(slack, tips - float(h[finger].max(initial=0.0)))
 
 
+def same_grasp(a: Grasp, b: Grasp, config: PlannerConfig = PlannerConfig()) -> bool:
+  """Whether two grasps are the same in effect: both suction or both jaw grasps (a
+  "centroid", "rim" or "part" grasp: the label does not change what the fingers do),
+  grasp points within ``same_grasp_distance`` and, for jaws, closing directions within
+  ``same_grasp_yaw``."""
+  if (a.strategy == "suction") != (b.strategy == "suction"):
+    return False
+  if math.hypot(a.x - b.x, a.y - b.y) > config.same_grasp_distance:
+    return False
+  return a.strategy == "suction" or abs(float(wrap_deg(a.yaw_deg - b.yaw_deg, 180.0))
+                                        ) <= config.same_grasp_yaw
+
+
 def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
                     target_x: float, target_y: float, target_major_yaw_deg: float,
-                    config: PlannerConfig = PlannerConfig()) -> PlacePlan:
+                    config: PlannerConfig = PlannerConfig(),
+                    avoid: Sequence[Grasp] = ()) -> PlacePlan:
   """High-level action (object, place position in metres, major-axis yaw) -> PlacePlan.
 
   The plan realises what the planner predicted (``tsjax.dynamics``): the object's image
@@ -672,6 +688,12 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   grasps (``jaw_grasps``, one per closing direction, cheapest first) and suction with the
   hand turned every ``180 / sample_yaws`` degrees, nearest turns first. The first whose
   hand clears the place is taken; if none does, the first grasp is kept.
+
+  ``avoid``: grasps that failed on this object before (``same_grasp``). If the first grasp
+  is one of them, the others are tried in the same order, skipping every avoided one, and
+  the first that is not avoided (and, with ``place_check``, clears the place) is taken; if
+  there is none, the first grasp is kept. (A real robot retries a missed pick with another
+  grasp; the scene has not changed, so the same grasp would miss again.)
   """
   grasp, _ = plan_grasp(obs_seg, obs_depth, obj_index, config)
   seg = np.asarray(obs_seg)
@@ -703,8 +725,10 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
     return plan._replace(hand_clearance=place_clearance(xy, heights, others, plan, config))
 
   plan = with_grasp(grasp)
-  if (not config.place_check or config.grasp_mode == "centroid" or grasp.strategy == "none"
-      or plan.hand_clearance >= 0.0):
+  avoided = lambda g: any(same_grasp(g, a, config) for a in avoid)
+  check = config.place_check and plan.hand_clearance < 0.0
+  if (config.grasp_mode == "centroid" or grasp.strategy == "none"
+      or not (check or avoided(grasp))):
     return plan
   top_all, centre = _top_and_centre(heights[mask], xy[mask], config)
   turns = sorted(range(config.sample_yaws),
@@ -716,21 +740,25 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
     else:
       found = jaw_grasps(xy, heights, mask, centre, config)
     for g in found:
+      if avoided(g):
+        continue
       other = with_grasp(g)
-      if other.hand_clearance >= 0.0:
+      if not config.place_check or other.hand_clearance >= 0.0:
         return other
   return plan
 
 
 def plan_action(obs_seg: np.ndarray, obs_depth: np.ndarray, action, num_bins: int,
                 grid: tuple[int, int] = camera.DEFAULT_GRID,
-                config: PlannerConfig = PlannerConfig()) -> PlacePlan:
+                config: PlannerConfig = PlannerConfig(),
+                avoid: Sequence[Grasp] = ()) -> PlacePlan:
   """A grid action ``tsjax.types.Action`` (object, cell row, cell col, rotation bin) ->
   PlacePlan: the cell centre in metres and the bin's major-axis yaw via the camera."""
   size = np.asarray(obs_seg).shape
   x, y = camera.cell_to_table(int(action.row), int(action.col), size, grid)
   yaw = float(camera.bin_angle_deg(int(action.rot), num_bins))
-  return plan_pick_place(obs_seg, obs_depth, int(action.obj), float(x), float(y), yaw, config)
+  return plan_pick_place(obs_seg, obs_depth, int(action.obj), float(x), float(y), yaw, config,
+                         avoid)
 
 
 # ------------------------------------------------------------------ executor helpers

@@ -176,7 +176,9 @@ def quick() -> TrainConfig:
   judge the mean of two (seeds differ): a search finds the states one network over-rates,
   and more are harder to fool. Session 5 measured four planner networks against two on 200
   paired fresh scenarios (seeds 5-14, same judge): judged tidy 85.5 % against 79 %, better
-  in every environment. The judge stays at two: it grades, and is not searched against.
+  in every environment; session 6, on 100 more (seeds 15-19, retrained networks), 88 %
+  against 89 %. Pooled over the 300 pairs: 86.3 % against 82.3 %, 33 to 21 discordant
+  (sign test p = 0.13). The judge stays at two: it grades, and is not searched against.
 
 
   Chosen by measurement on the shared 2-core machine (load 6-12): at 96×128 data is cheap

@@ -301,16 +301,26 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   Raises:
     PlanError: if the object is not visible or the images disagree in shape.
   """
+  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
+  mask = _check_images(seg, depth, obj_index)
+  grasp, major, _, _ = _grasp_on(*backproject(depth), mask, config)
+  return grasp, major
+
+
+def _grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
+              config: PlannerConfig) -> tuple[Grasp, float, float, tuple[float, float]]:
+  """``plan_grasp`` on back-projected images (``backproject``): (grasp, major-axis yaw,
+  the object's robust top height, the top band's centroid, from which sampled grasps are
+  costed)."""
   if config.axis not in ("surface", "mask"):
     raise PlanError(f"PlannerConfig.axis must be 'surface' or 'mask', got {config.axis!r}")
   if config.grasp_mode not in ("auto", "centroid"):
     raise PlanError("PlannerConfig.grasp_mode must be 'auto' or 'centroid', got "
                     f"{config.grasp_mode!r}")
-  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
-  mask = _check_images(seg, depth, obj_index)
-  xy, heights = backproject(depth)
   pts, h = xy[mask], heights[mask]
-  top_all, (x, y) = _top_and_centre(h, pts, config)
+  top_all = float(np.quantile(h, config.top_quantile))
+  band = h >= top_all - max(config.top_band, 0.25 * top_all)
+  x, y = pts[band].mean(axis=0)
   near = np.sum((pts - (x, y)) ** 2, axis=1) <= config.top_radius ** 2
   top_z = float(np.quantile(h[near] if near.any() else h, config.top_quantile))
   if config.axis == "surface":
@@ -318,7 +328,7 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   else:
     major = perception.fit_ellipse(mask).major_yaw_deg
   close_yaw = (major + 90.0) % 180.0
-  pixel_m = float(np.mean(camera.metres_per_pixel(seg.shape)))
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
   width = _extent_along(pts, close_yaw, pixel_m * (camera.HEIGHT - top_z) / camera.HEIGHT)
   # The palm (PALM_ABOVE_GRASP over the grasp point) must clear what lies under the hand.
   under = _under_hand(xy.reshape(-1, 2) - (x, y), close_yaw)
@@ -326,28 +336,18 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
+  centre = (float(x), float(y))
   if (config.grasp_mode == "centroid"
       or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
-    return grasp, float(major)
-  centre = (float(x), float(y))
-  found = None
+    return grasp, float(major), top_all, centre
   for kind in _grasp_order(top_all, config):
     if kind == "suction":
       found = plan_suction(xy, heights, mask, centre, close_yaw, config)
     else:
       found = sample_grasps(xy, heights, mask, centre, config)
     if found is not None:
-      return found, float(major)
-  return grasp._replace(strategy="none"), float(major)
-
-
-def _top_and_centre(h: np.ndarray, pts: np.ndarray, config: PlannerConfig):
-  """(the object's robust top height, the centroid (x, y) of its top band) from its
-  surface points' heights [n] and table points [n, 2]: the centre grasps are placed on
-  and sampled grasps are costed from."""
-  top_all = float(np.quantile(h, config.top_quantile))
-  band = h >= top_all - max(config.top_band, 0.25 * top_all)
-  return top_all, pts[band].mean(axis=0)
+      return found, float(major), top_all, centre
+  return grasp._replace(strategy="none"), float(major), top_all, centre
 
 
 def _grasp_order(top_all: float, config: PlannerConfig) -> tuple[str, ...]:
@@ -378,12 +378,18 @@ def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
   return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
 
 
+def _hand_frame(d: np.ndarray, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
+  """(|along|, |across|) [...]: the distances of points ``d`` [..., 2] (table offsets from
+  the grasp point) along and across the closing direction ``yaw_deg``."""
+  t = math.radians(yaw_deg)
+  return (np.abs(d @ np.array([math.cos(t), math.sin(t)])),
+          np.abs(d @ np.array([-math.sin(t), math.cos(t)])))
+
+
 def _under_hand(d: np.ndarray, yaw_deg: float) -> np.ndarray:
   """[...] bool: which points ``d`` [..., 2] (table offsets from the grasp point) lie under
   the hand's footprint when its fingers close along ``yaw_deg``."""
-  t = math.radians(yaw_deg)
-  along = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
-  across = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
+  along, across = _hand_frame(d, yaw_deg)
   return (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
 
 
@@ -637,13 +643,11 @@ def place_clearance(xy: np.ndarray, heights: np.ndarray, others: np.ndarray,
   tx, ty = plan.gripper_target
   yaw = plan.grasp.yaw_deg + plan.rotation_deg
   d, h = xy[others] - (tx, ty), heights[others]
+  u, v = _hand_frame(d, yaw)
   palm = plan.place_z + PALM_ABOVE_GRASP - config.palm_clearance
-  slack = palm - float(h[_under_hand(d, yaw)].max(initial=0.0))
+  slack = palm - float(h[(u <= HAND_HALF_LENGTH) & (v <= HAND_HALF_WIDTH)].max(initial=0.0))
   if plan.grasp.strategy == "suction":
     return slack  # the fingers are closed, on the object
-  t = math.radians(yaw)
-  u = np.abs(d @ np.array([math.cos(t), math.sin(t)]))
-  v = np.abs(d @ np.array([-math.sin(t), math.cos(t)]))
   half = float(_finger_opening(plan.grasp.width, config)) / 2.0
   finger = (v <= FINGER_HALF_WIDTH) & (u >= plan.grasp.width / 2.0) & (
       u <= half + FINGER_THICKNESS)
@@ -695,14 +699,14 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   there is none, the first grasp is kept. (A real robot retries a missed pick with another
   grasp; the scene has not changed, so the same grasp would miss again.)
   """
-  grasp, _ = plan_grasp(obs_seg, obs_depth, obj_index, config)
-  seg = np.asarray(obs_seg)
+  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
+  mask = _check_images(seg, depth, obj_index)
+  xy, heights = backproject(depth)
+  grasp, _, top_all, centre = _grasp_on(xy, heights, mask, config)
   size = seg.shape
-  cx, cy, cz = image_centre(seg, obs_depth, obj_index)
-  mask = seg == obj_index + 1
+  cx, cy, cz = image_centre(seg, depth, obj_index)
   major = perception.fit_ellipse(mask).major_yaw_deg
   target_x, target_y = seen_at_height(target_x, target_y, cz)
-  xy, heights = backproject(np.asarray(obs_depth, np.float64))
   row, col = camera.table_to_pixel(target_x, target_y, size)
   r = int(np.clip(np.floor(row), 0, size[0] - 1))
   c = int(np.clip(np.floor(col), 0, size[1] - 1))
@@ -730,7 +734,6 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   if (config.grasp_mode == "centroid" or grasp.strategy == "none"
       or not (check or avoided(grasp))):
     return plan
-  top_all, centre = _top_and_centre(heights[mask], xy[mask], config)
   turns = sorted(range(config.sample_yaws),
                  key=lambda k: abs(wrap_deg(180.0 * k / config.sample_yaws, 180.0)))
   yaws = [(grasp.yaw_deg + 180.0 * k / config.sample_yaws) % 180.0 for k in turns]

@@ -4,7 +4,8 @@
   search.sims_per_s             simulations per second of the batched search (B trees, W leaves)
   search.batched_vs_sequential  its sims/s over the sequential reference's (one leaf, batch-1
                                 network calls), same K, same networks
-  search.batching_limit         the score network's img/s at batch B·W over img/s at batch 1
+  search.batching_limit         the score network's img/s at the search's batch (2·B·W: leaves
+                                and rollout ends) over img/s at batch 1
                                 (each over as many calls as its search makes, in one jitted
                                 loop)
   search.overhead               search wall time over the time of its network evaluations run
@@ -215,14 +216,15 @@ def run(quick: bool = False) -> dict:
   score_fn = score_network(width)
   prior = functools.partial(mcts.uniform_prior, grid=GRID)
   key = jax.random.PRNGKey(0)
-  steps = config.num_simulations // W
-  calls = steps * (2 if config.rollout_steps else 1)
+  calls = config.num_simulations // W  # one network call per step ...
+  batch = B * W * (2 if config.rollout_steps else 1)  # ... of the leaves and rollout ends
   out = {"search.B": B, "search.W": W, "search.K": config.num_simulations,
          "search.C": config.num_candidates, "search.rollout_steps": config.rollout_steps,
-         "search.width": width, "search.network_calls": calls}
+         "search.width": width, "search.network_calls": calls,
+         "search.network_batch": batch}
 
   x1 = jax.random.uniform(jax.random.PRNGKey(2), (1,) + SIZE + (3,))
-  xb = jax.random.uniform(jax.random.PRNGKey(3), (B * W,) + SIZE + (3,))
+  xb = jax.random.uniform(jax.random.PRNGKey(3), (batch,) + SIZE + (3,))
   search = jax.jit(functools.partial(mcts.search, config=config, score_fn=score_fn,
                                      prior_fn=prior))
   net = network_alone(score_fn, calls)  # the batched search's evaluations, alone
@@ -245,8 +247,9 @@ def run(quick: bool = False) -> dict:
       "network1": lambda: net1(x1),
       "reference": reference,
   }, rounds)
-  # img/s at batch B·W over img/s at batch 1, each over as many calls as its search makes.
-  out["search.batching_limit"] = _ratio(t["network1"] / calls1, t["network"] / (calls * B * W))
+  # img/s at the search's batch over img/s at batch 1, each over as many calls as its search
+  # makes.
+  out["search.batching_limit"] = _ratio(t["network1"] / calls1, t["network"] / (calls * batch))
   out["search.sims_per_s"] = B * config.num_simulations / float(np.median(t["search"]))
   out["search.overhead"] = _ratio(t["search"], t["network"])
   out["search.dynamics_share"] = _ratio(t["dynamics"], t["search"])

@@ -273,33 +273,35 @@ def _policy(fn: PolicyFn, scenes: PatchScene, poses: Array, shape) -> Array:
 
 def _rollout(keys, scenes, fp, poses, valid, rollout_fn, config):
   """The end states [B, W, N, 3] of ``rollout_steps`` moves of ``rollout_fn`` from
-  ``poses`` [B, W, N, 3]; a state without a valid action stays where it is."""
+  ``poses`` [B, W, N, 3]; a state without a valid action stays where it is.
+
+  The moves are unrolled (``rollout_steps`` is static and small): XLA on CPU runs a
+  network nested in a loop or a conditional inside the search's loop ~20 % slower than
+  one at the top of the loop's body.
+  """
   grid = config.grid
   shape = valid.shape[2:]
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid)[0], (None, None, 0)))
   sample = jax.vmap(jax.vmap(lambda k, l, v: sample_action(k, l, v, config.deterministic)))
 
-  def move(t, poses, valid):
+  for t in range(config.rollout_steps):
+    if t:
+      valid = masks(scenes, fp, poses)
     step_keys = jax.vmap(jax.vmap(lambda k: jax.random.fold_in(k, t)))(keys)
     logits = _policy(rollout_fn, scenes, poses, shape)
     action, any_valid = sample(step_keys, logits, valid)
     moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, a)))(poses, action)
-    return jnp.where(any_valid[..., None, None], moved, poses)
-
-  def move_and_mask(t, carry):
-    poses = move(t, *carry)
-    return poses, masks(scenes, fp, poses)
-
-  last = config.rollout_steps - 1
-  poses, valid = jax.lax.fori_loop(0, last, move_and_mask, (poses, valid))
-  return move(last, poses, valid)
+    poses = jnp.where(any_valid[..., None, None], moved, poses)
+  return poses
 
 
-def _evaluate(keys, scenes, lay, fp, poses, valid, lam, score_fn, rollout_fn, config):
+def _evaluate(keys, scenes, lay, fp, poses, valid, score_fn, rollout_fn, config):
   """(Ψθ of the leaves, rollout outcome z), both [B, W], for leaves poses [B, W, N, 3].
 
   With a rollout, the leaf images and the rollout-end images go through ONE network call
-  site (a two-step scan, B·W images each); λ = 0 skips the rollout and its evaluation.
+  of 2·B·W images (one call site compiles once and, at the top of the loop's body, runs
+  as fast as the network alone). The rollout runs whatever λ is, since λ is traced; a
+  search without one sets ``rollout_steps=0``.
   """
   grid = config.grid
   if config.leaf_value != "mixed":
@@ -308,19 +310,10 @@ def _evaluate(keys, scenes, lay, fp, poses, valid, lam, score_fn, rollout_fn, co
   if config.rollout_steps == 0:
     psi = _score(score_fn, lay, poses, grid)
     return psi, (psi >= config.xi).astype(jnp.float32)  # a rollout of no moves ends here
-  run = lam != 0
-  end = jax.lax.cond(run, lambda: _rollout(keys, scenes, fp, poses, valid, rollout_fn, config),
-                     lambda: poses)
-
-  def body(_, x):
-    i, q = x
-    b, w = q.shape[:2]
-    psi = jax.lax.cond((i == 0) | run, lambda: _score(score_fn, lay, q, grid),
-                       lambda: jnp.zeros((b, w), jnp.float32))
-    return None, psi
-
-  _, psi = jax.lax.scan(body, None, (jnp.arange(2), jnp.stack([poses, end])))
-  return psi[0], (psi[1] >= config.xi).astype(jnp.float32)
+  end = _rollout(keys, scenes, fp, poses, valid, rollout_fn, config)
+  w = poses.shape[1]
+  psi = _score(score_fn, lay, jnp.concatenate([poses, end], 1), grid)  # [B, 2W]
+  return psi[:, :w], (psi[:, w:] >= config.xi).astype(jnp.float32)
 
 
 def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchConfig,
@@ -334,7 +327,7 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
     params: SearchParams (c, λ), traced.
     config: SearchConfig, static.
     score_fn: Ψθ, ``(rgb [B', H, W_, 3] float32 in [0, 1], mask [B', H, W_] bool) -> [B']``;
-      called with B' = B·W images (twice per step with a rollout).
+      called with B' = B·W images (2·B·W with a rollout) once per step.
     prior_fn: tree policy, ``(scenes [B'], poses [B', N, 3]) -> logits [B', N, Hg, Wg, R]``.
     rollout_fn: rollout policy, same signature (defaults to ``prior_fn``).
 
@@ -376,8 +369,7 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
 
     valid, ws = masks(scenes, fp, poses)
     cands = draw(cand_keys, _policy(prior_fn, scenes, poses, shape), valid, ws)
-    psi, z = _evaluate(roll_keys, scenes, lay, fp, poses, valid, lam, score_fn, rollout_fn,
-                       config)
+    psi, z = _evaluate(roll_keys, scenes, lay, fp, poses, valid, score_fn, rollout_fn, config)
     value = leaf_value(psi, z, lam, config)
     return jax.vmap(lambda *a: _finish(*a, config))(trees, sel, leaf, cands, value)
 

@@ -1,5 +1,5 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
-[--scenes FILE] [--methods tsmcts,...] [--K K] [--executor teleport|panda|mujoco]
+[--scenes FILE] [--methods tsmcts,...] [--K K] [--W W] [--executor teleport|panda|mujoco]
 [--seed S] --out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Writes the results JSON of DESIGN.md to FILE.json and its Markdown table to FILE.md (both
@@ -30,6 +30,9 @@ def parser() -> argparse.ArgumentParser:
                  help="all or a comma-separated list of " + ",".join(evaluate.METHODS))
   p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS,
                  help="simulations per search (default %(default)s)")
+  p.add_argument("--W", type=int, default=1,
+                 help="leaves per tree per search step, with a virtual loss (default 1; "
+                      "must divide K): W times the images per network call")
   p.add_argument("--batch", type=int, default=evaluate.DEFAULT_BATCH,
                  help="episodes run in lockstep, one batched search per step")
   p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
@@ -73,7 +76,8 @@ def main(argv=None) -> int:
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
         root_samples=args.root_samples, pessimism=args.pessimism,
-        place_check=args.place_check, grasp_retry=args.grasp_retry)
+        place_check=args.place_check, grasp_retry=args.grasp_retry,
+        leaves_per_step=args.W)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -204,6 +204,13 @@ def test_stop_threshold_below_xi_is_refused():
     agent.AgentConfig(stop_xi=0.5)
 
 
+def test_leaves_per_step_must_divide_the_simulations_and_reach_the_search():
+  with pytest.raises(agent.AgentError, match="leaves_per_step=3"):
+    agent.AgentConfig(simulations=64, leaves_per_step=3)
+  sc = agent.search_config(agent.AgentConfig(simulations=64, leaves_per_step=4))
+  assert (sc.num_simulations, sc.leaves_per_step) == (64, 4)
+
+
 def test_action_to_plan_applies_the_place_check_switch():
   """A 10 x 5 cm box moved to the cell nearest (0, 0.07), 5-8 cm from a 15 cm tower, its
   major axis along x: the centroid grasp closes along y, towards the tower. With the

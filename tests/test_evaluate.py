@@ -128,7 +128,8 @@ def test_cli_bad_input_exit_status(tmp_path):
 def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
   for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback"),
                          ({"root_samples": 8, "simulations": 64}, "--root-samples"),
-                         ({"pessimism": -1.0}, "--pessimism")):
+                         ({"pessimism": -1.0}, "--pessimism"),
+                         ({"leaves_per_step": 3, "simulations": 64}, "--W")):
     with pytest.raises(evaluate.EvaluationError, match=needle):
       evaluate.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
 

@@ -76,6 +76,7 @@ class AgentConfig:
   renderer: str = "pybullet"
   batch: int = 8  # B episodes in lockstep
   simulations: int = 32  # K simulations per search
+  leaves_per_step: int = 1  # W leaves per tree per search step (virtual loss); W divides K
   candidates: int = 8  # C candidate actions per node (C < K, or the search cannot compare)
   clearance: int = 0  # pixels a placement keeps free from the others and the workspace's
   #                     edge (dynamics.footprints); 0: the paper's mask-level validity
@@ -95,6 +96,9 @@ class AgentConfig:
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
       raise AgentError("max_steps, batch and simulations must be >= 1")
+    if self.leaves_per_step < 1 or self.simulations % self.leaves_per_step:
+      raise AgentError(f"leaves_per_step={self.leaves_per_step} must divide "
+                       f"simulations={self.simulations}")
     if self.stop_xi is not None and not self.xi <= self.stop_xi <= 1.0:
       raise AgentError(f"stop_xi must lie in [xi={self.xi}, 1], got {self.stop_xi}")
 
@@ -355,8 +359,9 @@ def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,
 
 
 def search_config(config: AgentConfig, **overrides):
-  """The ``tsjax.mcts.SearchConfig`` of the agent (K, grid, ξ), with overrides."""
+  """The ``tsjax.mcts.SearchConfig`` of the agent (K, W, grid, ξ), with overrides."""
   return mcts.SearchConfig(**{"num_simulations": config.simulations, "grid": config.grid,
+                              "leaves_per_step": config.leaves_per_step,
                               "num_candidates": config.candidates, "xi": config.xi,
                               "clearance": config.clearance,
                               "root_samples": config.root_samples, **overrides})

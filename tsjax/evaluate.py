@@ -387,7 +387,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  networks: Networks | None = None, stop_xi: float | None = None,
                  fallback: str | None = None, clearance: int = 0,
                  root_samples: int = 0, pessimism: float = 0.0,
-                 place_check: bool = True, grasp_retry: bool = True) -> dict:
+                 place_check: bool = True, grasp_retry: bool = True,
+                 leaves_per_step: int = 1) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -399,6 +400,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     scenes_file: a scene-spec JSON file whose scenes replace the sampled ones.
     methods: "all", a comma-separated string or a sequence of method names.
     simulations: K per search; batch: episodes in lockstep; max_steps: moves per episode.
+    leaves_per_step: W leaves per tree per search step (``AgentConfig``; W divides K).
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.
     progress: tqdm bars.
@@ -429,6 +431,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"--scenarios must be >= 1, got {scenarios}")
   if simulations < 2 or batch < 1 or max_steps < 1:
     raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
+  if leaves_per_step < 1 or simulations % leaves_per_step:
+    raise EvaluationError(f"--W must be >= 1 and divide --K {simulations}, got {leaves_per_step}")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
   if clearance < 0:
@@ -456,7 +460,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
                           simulations=simulations, candidates=candidates_for(simulations),
-                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
+                          leaves_per_step=leaves_per_step, max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
                           clearance=clearance, root_samples=root_samples,
                           place_check=place_check, grasp_retry=grasp_retry)
   notes = list(nets.notes)
@@ -475,7 +479,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       runner.close()
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
-            "K": simulations, "batch": cfg.batch, "max_steps": max_steps,
+            "K": simulations, "W": leaves_per_step, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples, "pessimism": pessimism,
             "place_check": place_check, "grasp_retry": grasp_retry, "seed": seed,

@@ -549,6 +549,23 @@ def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
   assert math.degrees(math.atan2(r2[1, 1], r2[0, 1])) == pytest.approx(30.0, abs=1.0)
 
 
+@pytest.mark.parametrize("strict", [False, True])
+def test_mujoco_moves_end_within_half_a_millimetre_of_their_target(strict):
+  """A free-space move to a pre-grasp pose, tracked as the script does: with MuJoCo's
+  settle tolerance the hand ends within 0.5 mm of the IK target; with the looser tolerance
+  PyBullet's motors reach it at, MuJoCo's servos stop over a millimetre short."""
+  from tsjax.robot import motion
+  from tsjax.robot.mujoco_arm import _Sim, default_config
+  cfg = default_config() if strict else motion.ArmConfig(time_step=0.002)
+  mj = _Sim(_box_scene(), cfg)
+  target = np.array([0.05, -0.12, 0.15])
+  q = mj.ik(target, 60.0, motion.HOME_Q)
+  mj.track([motion.HOME_Q + t * (q - motion.HOME_Q) for t in np.linspace(0.1, 1.0, 10)],
+           40, 0.08, 40.0)
+  error = np.linalg.norm(mj.grasp_point() - mj._fk_jac(q)[0] + (0, 0, cfg.table_z))
+  assert (error < 5e-4) == strict, error
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["pybullet", "mujoco"])
 def test_random_pick_and_places_with_kit_objects(kind):

@@ -35,7 +35,13 @@ HAND_BODY = "panda/panda_hand"  # the fingers' parent: suction welds objects to 
 
 
 def default_config() -> ArmConfig:
-  return ArmConfig(time_step=0.002)
+  """MuJoCo's arm config: a 2 ms step, and moves that end only once every joint is within
+  0.0003 rad of its target. MuJoCo's position servos approach it more slowly than
+  PyBullet's motors: at the shared 0.003 rad the hand stopped 1-3.6 mm off the pre-grasp
+  point (PyBullet: 0.02-0.5 mm), while a 7.5 cm glass leaves 2-3 mm each side of the open
+  fingers, and fingers landed on cup and glass rims (60 random moves, seed 0: 51 went as
+  planned; with this tolerance 0.15-0.4 mm and 54, for 36 % more simulated steps)."""
+  return ArmConfig(time_step=0.002, settle_tolerance=0.0003, settle_steps=500)
 
 
 @functools.lru_cache(maxsize=1)

@@ -134,6 +134,65 @@ def test_greedy_and_random_choose_valid_actions():
   assert "uniform prior" in agent.make_planner("tsmcts", left_half_score, None, CFG).notes
 
 
+def _three_episodes():
+  return [agent.Episode(n, "coffee", _two_object_scene(y0, y1))
+          for n, y0, y1 in (("a", -0.2, -0.2), ("b", -0.1, -0.25), ("c", -0.25, -0.1))]
+
+
+def _moves(eps):
+  return [[f.action for f in e.frames] for e in eps]
+
+
+def test_pool_refills_rows_and_each_episode_is_independent_of_the_batch():
+  """run_pool on 1, 2 and 3 rows: every episode makes the same moves (its keys are its
+  own), each ends once, and with 2 rows the third episode starts in the row the first to
+  end frees, so the pool plans fewer times than lockstep chunks would, which idle until
+  their longest episode ends."""
+  small = dataclasses.replace(CFG, simulations=8, candidates=4)
+  planner = agent.make_planner("uniform_prior", left_half_score, None, small)
+  runs, plans, done = [], [], []
+  for b in (1, 2, 3):
+    cfg = dataclasses.replace(small, batch=b)
+    compiled = agent.compile_planner(planner, cfg, judge_fn=left_half_score)
+    eps, count = _three_episodes(), []
+    hooks = agent.Hooks(on_plan=lambda *a: count.append(a[1]), on_done=done.append)
+    agent.run_pool(eps, compiled, cfg, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0),
+                   hooks)
+    assert all(e.success and e.done for e in eps)
+    runs.append(_moves(eps))
+    plans.append(len(count))
+    if b == 2:
+      rows = [[e.name if e is not None else None for e in row] for row in count]
+      assert rows[0] == ["a", "b"] and any("c" in r for r in rows)
+  assert runs[0] == runs[1] == runs[2]
+  assert len(done) == 9 and sorted(e.name for e in done) == sorted("abc" * 3)
+  m = [len(f) - 1 for f in runs[0]]  # moves planned per episode: [3, 6, 3] here
+  assert plans[0] == sum(m)  # one row: one plan per move
+  # Two rows: "c" takes the row "a" frees, where lockstep chunks ((a, b), (c,)) would plan
+  # max(m_a, m_b) + m_c times.
+  assert plans[1] == max(m[0] + m[2], m[1]) < max(m[0], m[1]) + m[2]
+
+
+def test_keyed_rows_plan_each_row_by_its_own_key():
+  """plan_rows: a row's move and tree depend on its scene and key, not its row."""
+  cfg = dataclasses.replace(CFG, simulations=8, candidates=4)
+  _, ps = agent.observe(_two_object_scene(), cfg)
+  _, ps2 = agent.observe(_two_object_scene(-0.1, -0.25), cfg)
+  planner = agent.make_planner("uniform_prior", left_half_score, None, cfg)
+  plan = agent.make_plan_fn(planner, cfg, keyed_rows=True)
+  keys = jax.random.split(jax.random.PRNGKey(5), 2)
+  a, t = plan(agent.stack([ps, ps2]), keys)
+  b, u = plan(agent.stack([ps2, ps]), keys[::-1])
+  assert np.asarray(a).tolist() == np.asarray(b)[::-1].tolist()
+  np.testing.assert_array_equal(np.asarray(t.child_visits), np.asarray(u.child_visits)[::-1])
+  rand = agent.make_plan_fn(agent.make_planner("random", left_half_score, None, cfg), cfg,
+                            keyed_rows=True)
+  r1, r2 = rand(agent.stack([ps, ps2]), keys)[0], rand(agent.stack([ps2, ps]), keys[::-1])[0]
+  assert np.asarray(r1).tolist() == np.asarray(r2)[::-1].tolist()
+  with pytest.raises(agent.AgentError, match="keyed_rows"):
+    agent.make_plan_fn(planner, cfg, settings=2, keyed_rows=True)
+
+
 def test_grouped_search_keeps_each_groups_parameters():
   """A c × λ sweep's batch (settings=S) equals each group searched alone with its own
   (c, λ) and its own key: the parameters stay with their rows."""
@@ -170,7 +229,8 @@ def test_stop_threshold(stop_xi, score, step, expect):
   fixed = lambda rgb, mask: np.full((rgb.shape[0],), score, np.float32)
   compiled = agent.Compiled(plan=None, score=fixed, judge=None, predict=None)
   e = agent.Episode("x", "coffee", _two_object_scene())
-  acting = agent._observe_all([e], cfg, compiled, step)
+  e.frames = [agent.Frame(None, 0.5, 0.5, (0, 0, 0, 0), None, 0.5)] * step  # earlier steps
+  acting = agent._observe_all([e], cfg, compiled)
   state = "acting" if 0 in acting else "done"
   assert (state, e.tidy, e.failure) == expect
   assert e.success == (expect[1] and not expect[2])

@@ -323,9 +323,15 @@ def greedy_actions(prior_fn: PriorFn, scenes: PatchScene, poses: Array,
 
 def random_actions(key: Array, scenes: PatchScene, poses: Array,
                    grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
-  """[B, 4]: a uniformly random valid action per row (the ``random`` method)."""
+  """[B, 4]: a uniformly random valid action per row (the ``random`` method); row b
+  draws with ``jax.random.split(key, B)[b]``."""
+  return random_rows(jax.random.split(key, poses.shape[0]), scenes, poses, grid, clearance)
+
+
+def random_rows(keys: Array, scenes: PatchScene, poses: Array,
+                grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
+  """``random_actions`` with one key per row, ``keys`` [B]."""
   logits = uniform_prior_fn(grid, clearance)(scenes, poses)
-  keys = jax.random.split(key, logits.shape[0])
   return jax.vmap(lambda k, l: _flat_choice(l, lambda f: jax.random.categorical(k, f)))(
       keys, logits)
 
@@ -368,23 +374,28 @@ def search_config(config: AgentConfig, **overrides):
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,
-                 search_overrides: dict | None = None):
+                 search_overrides: dict | None = None, keyed_rows: bool = False):
   """A jitted ``plan(scenes [B..], key) -> (actions [B, 4] int32, tree or None)``.
 
   Search methods run ONE batched ``tsjax.mcts.search`` for all B trees. With ``settings``
   = S, the B rows are S groups of B / S trees, group s searched with the s-th entry of the
-  planner's [S]-shaped ``SearchParams`` (one vmapped call: a c × λ sweep).
+  planner's [S]-shaped ``SearchParams`` (one vmapped call: a c × λ sweep). With
+  ``keyed_rows``, ``plan(scenes, keys [B])`` takes one PRNG key per row instead, and row
+  b's move depends on its scene and ``keys[b]`` alone (``run_pool``; not with settings).
   """
   grid, gap = config.grid, config.clearance
+  if keyed_rows and settings is not None:
+    raise AgentError("make_plan_fn: keyed_rows does not combine with settings")
   if planner.method == "random":
-    return jax.jit(lambda scenes, key: (
-        random_actions(key, scenes, scenes.poses, grid, gap), None))
+    draw = random_rows if keyed_rows else random_actions
+    return jax.jit(lambda scenes, key: (draw(key, scenes, scenes.poses, grid, gap), None))
   if planner.method == "greedy_policy":
     return jax.jit(lambda scenes, key: (
         greedy_actions(planner.prior_fn, scenes, scenes.poses, grid, gap), None))
   sc = search_config(config, **(search_overrides or {}))
-  run = functools.partial(mcts.search, config=sc, score_fn=planner.score_fn,
-                          prior_fn=planner.prior_fn, rollout_fn=planner.prior_fn)
+  run = functools.partial(mcts.search_trees if keyed_rows else mcts.search, config=sc,
+                          score_fn=planner.score_fn, prior_fn=planner.prior_fn,
+                          rollout_fn=planner.prior_fn)
   if settings is None:
     def plan(scenes, key):
       out = run(scenes, key, planner.params)
@@ -433,15 +444,20 @@ class Compiled(NamedTuple):
   score: Callable  # (rgb [B,H,W,3] uint8, mask [B,H,W]) -> [B] the planner's Ψθ
   judge: Callable | None  # the same with the independent judge
   predict: Callable  # (scenes, actions) -> (rgb [B,H,W,3], Ψθ [B])
+  plan_rows: Callable | None = None  # (scenes [B..], keys [B]) -> as plan (``run_pool``)
 
 
 def compile_planner(planner: Planner, config: AgentConfig, judge_fn: ScoreFn | None = None,
                     settings: int | None = None, search_overrides: dict | None = None
                     ) -> Compiled:
+  """The jitted pieces (each compiles on its first call); ``plan_rows`` only without
+  ``settings``."""
   return Compiled(make_plan_fn(planner, config, settings, search_overrides),
                   make_batch_score(planner.score_fn),
                   None if judge_fn is None else make_batch_score(judge_fn),
-                  make_predict(planner.score_fn, config.grid))
+                  make_predict(planner.score_fn, config.grid),
+                  None if settings is not None else
+                  make_plan_fn(planner, config, None, search_overrides, keyed_rows=True))
 
 
 def _pad_rows(rows: list, b: int) -> list:
@@ -461,6 +477,7 @@ class Hooks(NamedTuple):
 
   on_plan: Callable | None = None  # (step, chunk, scenes [B..], actions [B, 4], tree) -> None
   on_step: Callable | None = None  # () -> None, once per executed move (progress bars)
+  on_done: Callable | None = None  # (episode) -> None, once per finished one (run_pool)
 
 
 def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
@@ -485,9 +502,10 @@ def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentC
   return list(episodes)
 
 
-def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled, step: int):
+def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
   """Render, perceive and score every episode whose state changed; returns
-  {episode index: (Observation, PatchScene)} of those still acting."""
+  {episode index: (Observation, PatchScene)} of those still acting. An episode's step is
+  the number of its observations before this one."""
   pending = [k for k, e in enumerate(chunk) if e.pending]
   if not pending:
     return {}
@@ -505,6 +523,7 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled, 
                           None, None, float("nan")))
     if e.done:  # ended by a failure rule: this was the final observation
       continue
+    step = len(e.frames) - 1
     if s >= config.stop:
       e.done, e.tidy = True, True
     elif step >= config.max_steps:
@@ -524,7 +543,7 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     e.pending = True
   last: dict[int, PatchScene] = {}
   for step in range(config.max_steps + 1):
-    acting = _observe_all(chunk, config, compiled, step)
+    acting = _observe_all(chunk, config, compiled)
     if not acting:
       break
     last.update({k: ps for k, (_, ps) in acting.items()})
@@ -546,6 +565,82 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
         hooks.on_step()
   for e in chunk:
     e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
+
+
+def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
+             executor: lowlevel.Executor, key: Array, hooks: Hooks = Hooks()
+             ) -> list[Episode]:
+  """Run episodes to their end on ``config.batch`` rows, each row taken by the next
+  waiting episode as soon as its own ends, so no row plans for a finished episode while
+  others wait (``run_episodes``' lockstep chunks idle until their longest episode ends).
+
+  Episode i's t-th plan uses the key ``fold_in(fold_in(key, i), t)`` in
+  ``compiled.plan_rows``: its course depends on its scene and that key, not on its row,
+  the batch or the other episodes (up to the rounding of batched network calls).
+
+  Args:
+    episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
+    compiled: ``compile_planner``'s functions, with ``plan_rows``.
+    config: the agent config; ``batch`` rows.
+    executor: ``lowlevel.TeleportExecutor()`` or a physical arm.
+    key: PRNG key.
+    hooks: optional callbacks; ``on_plan`` gets the plan count and the rows' episodes.
+
+  Returns:
+    The same episodes, finished.
+  """
+  if compiled.plan_rows is None:
+    raise AgentError("run_pool needs compile_planner(...) without settings (plan_rows)")
+  b = config.batch
+  episodes = list(episodes)
+  waiting = list(range(len(episodes)))[::-1]
+  rows: list[int | None] = [None] * b
+  row_keys = jax.jit(jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t)))
+  for e in episodes:
+    e.pending = True
+  plans = 0
+  while True:
+    acting: dict[int, tuple] = {}  # row -> (Observation, PatchScene) of its episode now
+    while True:
+      for r in range(b):
+        if rows[r] is None and waiting:
+          rows[r] = waiting.pop()
+      fresh = [r for r in range(b) if rows[r] is not None and r not in acting]
+      seen = _observe_all([episodes[rows[r]] for r in fresh], config, compiled)
+      for k, r in enumerate(fresh):
+        if k in seen:
+          acting[r] = seen[k]
+        else:  # ended: the row is free
+          episodes[rows[r]].out_of_workspace = len(off_workspace(episodes[rows[r]].scene,
+                                                                 config.off_tolerance))
+          if hooks.on_done is not None:
+            hooks.on_done(episodes[rows[r]])
+          rows[r] = None
+      if not (waiting and None in rows):
+        break
+    if not acting:
+      return episodes
+    pad = next(iter(acting.values()))[1]
+    scenes = stack([acting[r][1] if r in acting else pad for r in range(b)])
+    ids = np.array([rows[r] if r in acting else 0 for r in range(b)], np.int32)
+    steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
+                      for r in range(b)], np.int32)
+    actions, tree = compiled.plan_rows(scenes, row_keys(ids, steps))
+    pred_rgb, pred_psi = compiled.predict(scenes, actions)
+    actions, pred_rgb, pred_psi = (np.asarray(actions), np.asarray(pred_rgb),
+                                   np.asarray(pred_psi))
+    if hooks.on_plan is not None:
+      hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,
+                    actions, tree)
+    plans += 1
+    for r in acting:
+      e = episodes[rows[r]]
+      if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
+        e.done, e.tidy = True, True
+        continue
+      _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor)
+      if hooks.on_step is not None:
+        hooks.on_step()
 
 
 def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> bool:

@@ -491,21 +491,16 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
 
 
 def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress: bool = False):
-  """Fresh copies of ``episodes`` run to their end with one method; returns them."""
-  import jax  # pylint: disable=import-outside-toplevel
-
+  """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
+  (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone); returns
+  them."""
   from tsjax import agent  # pylint: disable=import-outside-toplevel
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
   compiled = agent.compile_planner(planner, cfg, nets.judge)
   eps = _copy_episodes(episodes)
   bar = _progress(len(eps), progress, method)
-  hooks = agent.Hooks(on_plan=None if bar is None else
-                      (lambda step, *_: bar.set_postfix(step=step, refresh=True)))
-  for i in range(0, len(eps), cfg.batch):
-    agent.run_episodes(eps[i:i + cfg.batch], compiled, cfg, runner,
-                       jax.random.fold_in(key, i), hooks)
-    if bar is not None:
-      bar.update(len(eps[i:i + cfg.batch]))
+  hooks = agent.Hooks(on_done=None if bar is None else (lambda _: bar.update(1)))
+  agent.run_pool(eps, compiled, cfg, runner, key, hooks)
   if bar is not None:
     bar.close()
   return eps

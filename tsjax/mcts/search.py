@@ -323,7 +323,8 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
 
   Args:
     scenes: a batch of PatchScenes [B, ...]; the root state of tree b is ``scenes.poses[b]``.
-    key: a PRNG key (consumed); tree b uses ``jax.random.split(key, B)[b]``.
+    key: a PRNG key (consumed); tree b uses ``jax.random.split(key, B)[b]``
+      (``search_trees`` takes the B keys themselves).
     params: SearchParams (c, λ), traced.
     config: SearchConfig, static.
     score_fn: Ψθ, ``(rgb [B', H, W_, 3] float32 in [0, 1], mask [B', H, W_] bool) -> [B']``;
@@ -334,6 +335,15 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
   Returns:
     SearchOutput(action [B, 4], visits [B, C] of the root's candidates, tree).
   """
+  tree_keys = jax.random.split(key, scenes.patches.shape[0])
+  return search_trees(scenes, tree_keys, params, config, score_fn, prior_fn, rollout_fn)
+
+
+def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
+                 config: SearchConfig, score_fn: ScoreFn, prior_fn: PolicyFn,
+                 rollout_fn: PolicyFn | None = None) -> SearchOutput:
+  """``search`` with one PRNG key per tree, ``tree_keys`` [B] (consumed): tree b's search
+  depends on its scene and ``tree_keys[b]`` alone, not on its row or the other trees."""
   rollout_fn = prior_fn if rollout_fn is None else rollout_fn
   b, n, r = scenes.patches.shape[:3]
   hg, wg = config.grid
@@ -346,7 +356,6 @@ def search(scenes: PatchScene, key: Array, params: SearchParams, config: SearchC
   fp = dynamics.footprints_batch(scenes, grid, clearance=config.clearance)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid), (None, None, 0)))
   draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))
-  tree_keys = jax.random.split(key, b)
 
   # The root: its candidates, and no value of its own (only edges carry values).
   root_poses = scenes.poses[:, None]

@@ -140,3 +140,22 @@ def test_untidy_errors_and_determinism():
   tiny = Scene("dining", tidy.objects, (-0.05, 0.05), (-0.05, 0.05))
   with pytest.raises(arrange.ArrangeError, match="no object"):
     arrange.untidy(np.random.default_rng(0), tiny, T=2, max_tries=5)
+
+
+def test_instance_draws_do_not_depend_on_the_hash_seed():
+  """A template repeating two categories (coffee_028: two coasters, two cups) draws the
+  same instances in processes with different PYTHONHASHSEEDs: the draws must not follow a
+  set's order of strings (they did, and one seed gave a different dataset per process)."""
+  import os
+  import subprocess
+  import sys
+  code = ("import numpy as np; from tsjax.world import arrange, templates; "
+          "t = next(t for t in templates.templates_for('coffee') if t.id == 'coffee_028'); "
+          "print([(i.category, i.instance_id) for s in range(20) for i in "
+          "arrange._draw_instances(np.random.default_rng(s), t, 'train')])")
+  root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  outs = {subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                         text=True, check=True,
+                         env={**os.environ, "PYTHONHASHSEED": str(seed)}).stdout
+          for seed in range(4)}
+  assert len(outs) == 1, outs

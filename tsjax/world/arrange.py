@@ -193,7 +193,9 @@ def _draw_instances(rng: np.random.Generator, template: Template, split: str):
     except objects.ObjectKitError:  # a category with no instance in this split
       insts.append(objects.sample_instance(rng, cat, "any"))
   # swap instances within a category: the slots of one category take them in a random order
-  for cat in set(template.categories):
+  # (categories in order of first appearance: a set's order of strings changes with
+  # PYTHONHASHSEED, and so would the draws)
+  for cat in dict.fromkeys(template.categories):
     idx = [k for k, c in enumerate(template.categories) if c == cat]
     if len(idx) > 1:
       order = rng.permutation(len(idx))

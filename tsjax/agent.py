@@ -1,11 +1,13 @@
 """The closed loop: observe -> plan -> execute -> re-observe (paper §V, §VI-B, Fig. 8).
 
-B episodes advance in lockstep. At each step every unfinished episode is rendered,
-perceived (``tsjax.perception.observe``) and scored; one batched planning call chooses an
-action for all of them (finished rows are masked), and each action is turned into a
-pick-and-place by the low-level planner (``tsjax.lowlevel.plan_action``: the cell centre
-and the bin's major-axis yaw through ``tsjax.render.camera``) and executed (teleport or
-the PyBullet Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
+B episodes advance together on B rows: ``run_pool`` gives a row to the next waiting
+episode as soon as its own ends (the evaluation's way), ``run_episodes`` runs lockstep
+chunks (the sweeps', whose rows carry per-group search parameters). At each step every
+unfinished episode is rendered, perceived (``tsjax.perception.observe``) and scored; one
+batched planning call chooses an action for all of them (idle rows are ignored), and
+each action is turned into a pick-and-place by the low-level planner
+(``tsjax.lowlevel.plan_action``: the cell centre and the bin's major-axis yaw through
+``tsjax.render.camera``) and executed (teleport or a simulated Panda). An episode ends when the planner's scorer gives Ψθ ≥ ξ (success if
 nothing failed; ``AgentConfig.stop_xi`` can ask for more before it stops), when a failure
 rule fires (an object off the workspace, objects overlapping), or after ``max_steps``
 moves. With ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) is not moved a last time

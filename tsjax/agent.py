@@ -10,8 +10,9 @@ each action is turned into a pick-and-place by the low-level planner
 ``tsjax.render.camera``) and executed (teleport or a simulated Panda). An episode ends
 when the planner's scorer gives Ψθ ≥ ξ (success if nothing failed; ``AgentConfig.stop_xi``
 can ask for more before it stops), when a failure rule fires (an object off the
-workspace, objects overlapping), or after ``max_steps`` moves. With ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) is not moved a last time
-by a move predicted to score no higher than the table does (``no_gain``).
+workspace, objects overlapping), or after ``max_steps`` moves. With ``stop_xi`` above ξ,
+a table already tidy (Ψθ ≥ ξ) is not moved a last time by a move predicted to score no
+higher than the table does (``no_gain``).
 
 Planner kinds (the evaluation's methods):
   ``tsmcts``          TSMCTS: scorer + IQL policy as prior and rollout (paper §V-C).

@@ -34,7 +34,8 @@ def parser() -> argparse.ArgumentParser:
                  help="leaves per tree per search step, with a virtual loss (default 1; "
                       "must divide K): W times the images per network call")
   p.add_argument("--batch", type=int, default=evaluate.DEFAULT_BATCH,
-                 help="episodes run in lockstep, one batched search per step")
+                 help="rows of the batched search: episodes planned together, a finished "
+                      "one's row taken by the next (default %(default)s)")
   p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
   p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS,
                  help="teleport (exact placement) or panda (PyBullet arm with physics)")

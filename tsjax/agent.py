@@ -63,8 +63,9 @@ class AgentError(ValueError):
 class AgentConfig:
   """The closed loop's knobs; integers that set shapes are static.
 
-  ``batch`` episodes run in lockstep (one batched search per step); fewer episodes are
-  padded with masked rows so every call has the same shape (one compilation).
+  ``batch`` rows plan together (one batched search per step; ``run_pool`` refills a row
+  when its episode ends); idle rows are padded so every call has the same shape (one
+  compilation).
   """
 
   max_steps: int = 10  # paper §VI-B

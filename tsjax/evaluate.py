@@ -399,7 +399,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     scenarios: sampled scenarios per environment (ignored with ``scenes_file``).
     scenes_file: a scene-spec JSON file whose scenes replace the sampled ones.
     methods: "all", a comma-separated string or a sequence of method names.
-    simulations: K per search; batch: episodes in lockstep; max_steps: moves per episode.
+    simulations: K per search; batch: rows of the batched search (``agent.run_pool``);
+      max_steps: moves per episode.
     leaves_per_step: W leaves per tree per search step (``AgentConfig``; W divides K).
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.

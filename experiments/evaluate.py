@@ -63,6 +63,9 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--no-grasp-retry", dest="grasp_retry", action="store_false",
                  help="arms: plan a grasp that missed an object again for it (the ablation "
                       "of AgentConfig.grasp_retry)")
+  p.add_argument("--no-noop", dest="allow_noop", action="store_false",
+                 help="the searches may not play a move that leaves its object where it is "
+                      "(same cell and rotation bin)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -78,7 +81,7 @@ def main(argv=None) -> int:
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
         root_samples=args.root_samples, pessimism=args.pessimism,
         place_check=args.place_check, grasp_retry=args.grasp_retry,
-        leaves_per_step=args.W)
+        leaves_per_step=args.W, allow_noop=args.allow_noop)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

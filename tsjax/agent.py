@@ -96,6 +96,8 @@ class AgentConfig:
   #                           other objects at the place (``lowlevel.PlannerConfig``)
   grasp_retry: bool = True  # a grasp that missed an object is not planned for it again
   #                           (``lowlevel.plan_pick_place``'s ``avoid``)
+  allow_noop: bool = True  # the search may play a move that leaves its object where it is
+  #                          (``tsjax.mcts.SearchConfig.allow_noop``)
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -374,7 +376,8 @@ def search_config(config: AgentConfig, **overrides):
                               "leaves_per_step": config.leaves_per_step,
                               "num_candidates": config.candidates, "xi": config.xi,
                               "clearance": config.clearance,
-                              "root_samples": config.root_samples, **overrides})
+                              "root_samples": config.root_samples,
+                              "allow_noop": config.allow_noop, **overrides})
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,

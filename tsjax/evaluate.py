@@ -388,7 +388,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  fallback: str | None = None, clearance: int = 0,
                  root_samples: int = 0, pessimism: float = 0.0,
                  place_check: bool = True, grasp_retry: bool = True,
-                 leaves_per_step: int = 1) -> dict:
+                 leaves_per_step: int = 1, allow_noop: bool = True) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -402,6 +402,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     simulations: K per search; batch: rows of the batched search (``agent.run_pool``);
       max_steps: moves per episode.
     leaves_per_step: W leaves per tree per search step (``AgentConfig``; W divides K).
+    allow_noop: the searches may play a move that leaves its object where it is
+      (``AgentConfig``; False masks those moves).
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.
     progress: tqdm bars.
@@ -461,7 +463,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
                           simulations=simulations, candidates=candidates_for(simulations),
-                          leaves_per_step=leaves_per_step, max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
+                          leaves_per_step=leaves_per_step, allow_noop=allow_noop,
+                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
                           clearance=clearance, root_samples=root_samples,
                           place_check=place_check, grasp_retry=grasp_retry)
   notes = list(nets.notes)
@@ -483,7 +486,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "K": simulations, "W": leaves_per_step, "batch": cfg.batch, "max_steps": max_steps,
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples, "pessimism": pessimism,
-            "place_check": place_check, "grasp_retry": grasp_retry, "seed": seed,
+            "place_check": place_check, "grasp_retry": grasp_retry,
+            "allow_noop": allow_noop, "seed": seed,
             "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),

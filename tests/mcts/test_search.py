@@ -11,7 +11,7 @@ import pytest
 from tsjax import dynamics, mcts
 from tsjax.mcts import tree as tree_lib
 from tsjax.mcts.reference import reference_search
-from tsjax.mcts.search import _Candidates, rank_candidates
+from tsjax.mcts.search import _Candidates, action_masks, rank_candidates
 from tsjax.types import ROOT, PatchScene
 
 SIZE, GRID, P = (32, 48), (6, 8), 12
@@ -298,3 +298,24 @@ def test_bad_config_is_a_clear_error():
   with pytest.raises(mcts.SearchConfigError, match="final_move"):
     mcts.search(stack([scene]), jax.random.PRNGKey(0), PARAMS,
                 mcts.SearchConfig(final_move="best", grid=GRID), counting_score, uniform)
+
+
+def test_no_noop_masks_exactly_each_objects_own_pose_and_the_tree_never_plays_one():
+  scene = make_scene(6)
+  fp = dynamics.footprints(scene, GRID)
+  keep, _ = action_masks(scene, fp, scene.poses, GRID)
+  drop, _ = action_masks(scene, fp, scene.poses, GRID, allow_noop=False)
+  keep, drop = np.asarray(keep), np.asarray(drop)
+  own = np.zeros_like(keep)
+  for n, (i, j, r) in enumerate(np.asarray(scene.poses)):
+    own[n, i, j, r] = True
+  assert keep[own].any() and not drop[own].any()  # own poses that were valid are not now
+  np.testing.assert_array_equal(drop, keep & ~own)
+  config = dataclasses.replace(RANDOM, allow_noop=False)
+  out = jitted(config, counting_score, uniform)(stack([scene, scene]), jax.random.PRNGKey(3),
+                                                PARAMS)
+  t = jax.tree.map(np.asarray, out.tree)
+  for b in range(2):
+    for node in np.nonzero(t.child_valid[b].any(-1))[0]:
+      for a, ok in zip(t.child_action[b, node], t.child_valid[b, node]):
+        assert not ok or tuple(t.poses[b, node, a[0]]) != tuple(a[1:]), (node, a)

@@ -54,7 +54,7 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
     one = jax.tree.map(lambda x: x[None], scene)
     rgb, mask = dynamics.paint(lay, poses, grid=grid)
     psi = score_fn(rgb[None], mask[None])[0].astype(jnp.float32)
-    valid, ws = action_masks(scene, fp, poses, grid)
+    valid, ws = action_masks(scene, fp, poses, grid, config.allow_noop)
     logits = prior_fn(one, poses[None])[0].astype(jnp.float32)
     allowed = ws if config.terminal_on_collision else valid
     keys = jax.random.split(key, 2)
@@ -69,7 +69,7 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
         a, any_valid = sample_action(jax.random.fold_in(keys[1], t), lg, v,
                                      config.deterministic)
         q = jnp.where(any_valid, dynamics.apply(scene, q, a), q)
-        return q, action_masks(scene, fp, q, grid)[0]
+        return q, action_masks(scene, fp, q, grid, config.allow_noop)[0]
 
       q, _ = jax.lax.fori_loop(0, config.rollout_steps, move, (poses, valid))
       rgb_end, mask_end = dynamics.paint(lay, q, grid=grid)

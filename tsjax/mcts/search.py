@@ -70,6 +70,8 @@ class SearchConfig:
       the prior, their successor states scored by Ψθ in one network call, and the C best
       become the root's candidates (best first). A weak prior's C draws often miss every
       useful move; S draws scored by the network that defines the goal rarely do.
+    allow_noop: a move may put an object back where it is (same cell and bin); False
+      masks such moves everywhere in the tree and in the rollouts.
   """
 
   num_simulations: int = 64
@@ -85,6 +87,7 @@ class SearchConfig:
   grid: tuple[int, int] = camera.DEFAULT_GRID
   clearance: int = 0
   root_samples: int = 0
+  allow_noop: bool = True
 
 
 class SearchParams(NamedTuple):
@@ -141,10 +144,17 @@ def decode_action(index: Array, shape: tuple[int, int, int, int]) -> Array:
 
 
 def action_masks(scene: PatchScene, fp: dynamics.Footprints, poses: Array,
-                 grid: tuple[int, int]) -> tuple[Array, Array]:
-  """(valid, in_workspace), both [N, Hg, Wg, R] bool, of one state."""
+                 grid: tuple[int, int], allow_noop: bool = True) -> tuple[Array, Array]:
+  """(valid, in_workspace), both [N, Hg, Wg, R] bool, of one state; without
+  ``allow_noop`` an object's move to its own pose (cell and bin) is not valid."""
   ws = dynamics.in_workspace(scene, fp)
-  return ws & ~dynamics.collisions(scene, poses, fp, grid), ws
+  valid = ws & ~dynamics.collisions(scene, poses, fp, grid)
+  if not allow_noop:
+    n, hg, wg, r = valid.shape
+    at = jnp.zeros_like(valid).at[jnp.arange(n), poses[:, 0], poses[:, 1], poses[:, 2]].set(
+        True)
+    valid = valid & ~at
+  return valid, ws
 
 
 def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
@@ -281,7 +291,8 @@ def _rollout(keys, scenes, fp, poses, valid, rollout_fn, config):
   """
   grid = config.grid
   shape = valid.shape[2:]
-  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid)[0], (None, None, 0)))
+  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop)[0],
+                            (None, None, 0)))
   sample = jax.vmap(jax.vmap(lambda k, l, v: sample_action(k, l, v, config.deterministic)))
 
   for t in range(config.rollout_steps):
@@ -354,7 +365,8 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
 
   lay = jax.vmap(dynamics.layers)(scenes)
   fp = dynamics.footprints_batch(scenes, grid, clearance=config.clearance)
-  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid), (None, None, 0)))
+  masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop),
+                            (None, None, 0)))
   draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))
 
   # The root: its candidates, and no value of its own (only edges carry values).

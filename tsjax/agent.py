@@ -557,19 +557,10 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     rows = [last.get(k, next(iter(last.values()))) for k in range(len(chunk))]
     scenes = stack(_pad_rows(rows, config.batch))
     actions, tree = compiled.plan(scenes, jax.random.fold_in(key, step))
-    pred_rgb, pred_psi = compiled.predict(scenes, actions)
-    actions, pred_rgb, pred_psi = (np.asarray(actions), np.asarray(pred_rgb),
-                                   np.asarray(pred_psi))
+    predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
-      hooks.on_plan(step, chunk, scenes, actions, tree)
-    for k in acting:
-      if no_gain(chunk[k].final_score, float(pred_psi[k]), chunk[k].steps, config):
-        chunk[k].done, chunk[k].tidy = True, True
-        continue
-      _execute(chunk[k], acting[k][0], actions[k], pred_rgb[k], float(pred_psi[k]), config,
-               executor)
-      if hooks.on_step is not None:
-        hooks.on_step()
+      hooks.on_plan(step, chunk, scenes, predicted[0], tree)
+    _act({k: chunk[k] for k in acting}, acting, *predicted, config, executor, hooks)
   for e in chunk:
     e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
 
@@ -602,7 +593,6 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
   episodes = list(episodes)
   waiting = list(range(len(episodes)))[::-1]
   rows: list[int | None] = [None] * b
-  row_keys = jax.jit(jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t)))
   for e in episodes:
     e.pending = True
   plans = 0
@@ -632,22 +622,38 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     ids = np.array([rows[r] if r in acting else 0 for r in range(b)], np.int32)
     steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
                       for r in range(b)], np.int32)
-    actions, tree = compiled.plan_rows(scenes, row_keys(ids, steps))
-    pred_rgb, pred_psi = compiled.predict(scenes, actions)
-    actions, pred_rgb, pred_psi = (np.asarray(actions), np.asarray(pred_rgb),
-                                   np.asarray(pred_psi))
+    actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids, steps))
+    predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,
-                    actions, tree)
+                    predicted[0], tree)
     plans += 1
-    for r in acting:
-      e = episodes[rows[r]]
-      if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
-        e.done, e.tidy = True, True
-        continue
-      _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor)
-      if hooks.on_step is not None:
-        hooks.on_step()
+    _act({r: episodes[rows[r]] for r in acting}, acting, *predicted, config, executor, hooks)
+
+
+@jax.jit
+def _episode_keys(key: Array, ids: Array, steps: Array) -> Array:
+  """[B] keys: ``fold_in(fold_in(key, ids[b]), steps[b])``, episode ids[b]'s plan steps[b]."""
+  return jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t))(ids, steps)
+
+
+def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):
+  """(actions [B, 4], predicted rgb [B, H, W, 3], predicted Ψθ [B]) as numpy arrays."""
+  pred_rgb, pred_psi = compiled.predict(scenes, actions)
+  return np.asarray(actions), np.asarray(pred_rgb), np.asarray(pred_psi)
+
+
+def _act(episodes: dict[int, Episode], acting: dict[int, tuple], actions: np.ndarray,
+         pred_rgb: np.ndarray, pred_psi: np.ndarray, config: AgentConfig,
+         executor: lowlevel.Executor, hooks: Hooks) -> None:
+  """Each acting row's episode plays its row's move, or stops (``no_gain``)."""
+  for r, e in episodes.items():
+    if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
+      e.done, e.tidy = True, True
+      continue
+    _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor)
+    if hooks.on_step is not None:
+      hooks.on_step()
 
 
 def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> bool:

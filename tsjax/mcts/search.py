@@ -150,7 +150,7 @@ def action_masks(scene: PatchScene, fp: dynamics.Footprints, poses: Array,
   ws = dynamics.in_workspace(scene, fp)
   valid = ws & ~dynamics.collisions(scene, poses, fp, grid)
   if not allow_noop:
-    n, hg, wg, r = valid.shape
+    n = valid.shape[0]
     at = jnp.zeros_like(valid).at[jnp.arange(n), poses[:, 0], poses[:, 1], poses[:, 2]].set(
         True)
     valid = valid & ~at

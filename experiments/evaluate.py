@@ -1,6 +1,6 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
 [--scenes FILE] [--methods tsmcts,...] [--K K] [--W W] [--executor teleport|panda|mujoco]
-[--seed S] --out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
+[--final-move visits|value|max] [--c C] [--lam L] [--seed S] --out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Writes the results JSON of DESIGN.md to FILE.json and its Markdown table to FILE.md (both
 atomically, only once every episode is done) and prints the table. Bad input (an unknown
@@ -66,6 +66,13 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--no-noop", dest="allow_noop", action="store_false",
                  help="the searches may not play a move that leaves its object where it is "
                       "(same cell and rotation bin)")
+  p.add_argument("--final-move", default="visits", choices=evaluate.FINAL_MOVES,
+                 help="the move played from each searched tree: visits (the paper: the "
+                      "most visited root candidate), value (best mean value) or max (the "
+                      "first move towards the best state the tree holds)")
+  p.add_argument("--c", type=float, default=1.0, help="UCT exploration constant (Eq. 6)")
+  p.add_argument("--lam", type=float, default=0.3,
+                 help="λ, weight of the rollout outcome in a leaf's value (Eq. 7)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -81,7 +88,8 @@ def main(argv=None) -> int:
         stop_xi=args.stop_xi, fallback=args.fallback, clearance=args.clearance,
         root_samples=args.root_samples, pessimism=args.pessimism,
         place_check=args.place_check, grasp_retry=args.grasp_retry,
-        leaves_per_step=args.W, allow_noop=args.allow_noop)
+        leaves_per_step=args.W, allow_noop=args.allow_noop, final_move=args.final_move,
+        c=args.c, lam=args.lam)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

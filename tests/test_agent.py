@@ -271,6 +271,13 @@ def test_leaves_per_step_must_divide_the_simulations_and_reach_the_search():
   assert (sc.num_simulations, sc.leaves_per_step) == (64, 4)
 
 
+def test_final_move_is_checked_and_reaches_the_search():
+  with pytest.raises(agent.AgentError, match="final_move='best'"):
+    agent.AgentConfig(final_move="best")
+  assert agent.search_config(agent.AgentConfig(final_move="max")).final_move == "max"
+  assert agent.search_config(agent.AgentConfig()).final_move == "visits"
+
+
 def test_action_to_plan_applies_the_place_check_switch():
   """A 10 x 5 cm box moved to the cell nearest (0, 0.07), 5-8 cm from a 15 cm tower, its
   major axis along x: the centroid grasp closes along y, towards the tower. With the

@@ -81,6 +81,7 @@ def test_names_agree_with_the_agent():
   assert evaluate.ENVIRONMENTS == scenarios.ENVIRONMENTS
   assert evaluate.SUCCESS_THRESHOLD == agent.AgentConfig().xi
   assert evaluate.MAX_STEPS == agent.AgentConfig().max_steps
+  assert evaluate.FINAL_MOVES == agent.mcts.FINAL_MOVES
 
 
 def test_parse_list():
@@ -129,7 +130,9 @@ def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
   for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback"),
                          ({"root_samples": 8, "simulations": 64}, "--root-samples"),
                          ({"pessimism": -1.0}, "--pessimism"),
-                         ({"leaves_per_step": 3, "simulations": 64}, "--W")):
+                         ({"leaves_per_step": 3, "simulations": 64}, "--W"),
+                         ({"final_move": "best"}, "--final-move"), ({"c": -1.0}, "--c"),
+                         ({"lam": 1.5}, "--lam")):
     with pytest.raises(evaluate.EvaluationError, match=needle):
       evaluate.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
 

@@ -98,6 +98,8 @@ class AgentConfig:
   #                           (``lowlevel.plan_pick_place``'s ``avoid``)
   allow_noop: bool = True  # the search may play a move that leaves its object where it is
   #                          (``tsjax.mcts.SearchConfig.allow_noop``)
+  final_move: str = "visits"  # the move played from a searched tree: "visits" (the paper),
+  #                             "value" or "max" (``tsjax.mcts.SearchConfig.final_move``)
 
   def __post_init__(self):
     if self.max_steps < 1 or self.batch < 1 or self.simulations < 1:
@@ -107,6 +109,8 @@ class AgentConfig:
                        f"simulations={self.simulations}")
     if self.stop_xi is not None and not self.xi <= self.stop_xi <= 1.0:
       raise AgentError(f"stop_xi must lie in [xi={self.xi}, 1], got {self.stop_xi}")
+    if self.final_move not in mcts.FINAL_MOVES:
+      raise AgentError(f"final_move={self.final_move!r} is not one of {mcts.FINAL_MOVES}")
 
   @property
   def stop(self) -> float:
@@ -377,7 +381,8 @@ def search_config(config: AgentConfig, **overrides):
                               "num_candidates": config.candidates, "xi": config.xi,
                               "clearance": config.clearance,
                               "root_samples": config.root_samples,
-                              "allow_noop": config.allow_noop, **overrides})
+                              "allow_noop": config.allow_noop,
+                              "final_move": config.final_move, **overrides})
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,

@@ -249,6 +249,7 @@ DEFAULT_SCENARIOS = 4  # per environment on this 2-core CPU (see the module docs
 DEFAULT_SIMULATIONS = 32
 DEFAULT_BATCH = 8
 EXECUTORS = ("teleport", "panda", "mujoco")
+FINAL_MOVES = ("visits", "value", "max")  # tsjax.mcts.FINAL_MOVES, here without importing JAX
 _EXECUTOR_KIND = {"teleport": "teleport", "panda": "pybullet", "mujoco": "mujoco"}
 CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
                "judge": "judge.ckpt", "policy": "policy.ckpt"}
@@ -388,7 +389,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  fallback: str | None = None, clearance: int = 0,
                  root_samples: int = 0, pessimism: float = 0.0,
                  place_check: bool = True, grasp_retry: bool = True,
-                 leaves_per_step: int = 1, allow_noop: bool = True) -> dict:
+                 leaves_per_step: int = 1, allow_noop: bool = True,
+                 final_move: str = "visits", c: float = 1.0, lam: float = 0.3) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -404,6 +406,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     leaves_per_step: W leaves per tree per search step (``AgentConfig``; W divides K).
     allow_noop: the searches may play a move that leaves its object where it is
       (``AgentConfig``; False masks those moves).
+    final_move: the move played from each searched tree: "visits" (the paper), "value"
+      or "max" (``AgentConfig``).
+    c, lam: the search's UCT constant (Eq. 6) and rollout weight λ (Eq. 7).
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.
     progress: tqdm bars.
@@ -443,6 +448,11 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   if not pessimism >= 0:
     raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
   check_search_options((simulations,), root_samples, stop_xi)
+  if final_move not in FINAL_MOVES:
+    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
+                          f"got {final_move!r}")
+  if not c >= 0 or not 0.0 <= lam <= 1.0:
+    raise EvaluationError(f"need --c >= 0 and --lam in [0, 1], got c={c:g}, lam={lam:g}")
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
   if not os.path.isdir(run_dir):
@@ -466,7 +476,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           leaves_per_step=leaves_per_step, allow_noop=allow_noop,
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
                           clearance=clearance, root_samples=root_samples,
-                          place_check=place_check, grasp_retry=grasp_retry)
+                          place_check=place_check, grasp_retry=grasp_retry,
+                          final_move=final_move)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -476,7 +487,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     for method in method_list:
       # Each method's key is fixed by its name, not by the other methods in the command.
       eps = run_method(nets, method, episodes, cfg, runner,
-                       jax.random.fold_in(key, METHODS.index(method)), progress)
+                       jax.random.fold_in(key, METHODS.index(method)), progress, (c, lam))
       records += [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):
@@ -487,7 +498,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "executor": executor, "fallback": fallback, "clearance": clearance,
             "root_samples": root_samples, "pessimism": pessimism,
             "place_check": place_check, "grasp_retry": grasp_retry,
-            "allow_noop": allow_noop, "seed": seed,
+            "allow_noop": allow_noop, "final_move": final_move, "c": c, "lam": lam,
+            "seed": seed,
             "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size),
@@ -495,12 +507,14 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   return results(records, notes=notes, config=config)
 
 
-def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress: bool = False):
+def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress: bool = False,
+               c_lam: tuple[float, float] = (1.0, 0.3)):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
-  (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone); returns
-  them."""
-  from tsjax import agent  # pylint: disable=import-outside-toplevel
-  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
+  (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
+  searches with UCT constant and λ ``c_lam``; returns them."""
+  from tsjax import agent, mcts  # pylint: disable=import-outside-toplevel
+  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg,
+                               mcts.SearchParams(*c_lam))
   compiled = agent.compile_planner(planner, cfg, nets.judge)
   eps = _copy_episodes(episodes)
   bar = _progress(len(eps), progress, method)

@@ -285,6 +285,45 @@ def test_root_move_by_visits_or_mean_value():
   np.testing.assert_array_equal(np.asarray(move(t, "value")), [actions[0], [mcts.NO_ACTION] * 4])
 
 
+def test_root_move_max_follows_the_best_state_in_a_subtree():
+  """Root candidates 0 and 1 lead to nodes 1 and 2; node 2's child (node 3) holds the best
+  leaf value in the tree, so "max" plays candidate 1 although candidate 0 is more visited
+  and has the better mean."""
+  t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 5, 2))(
+      np.zeros((1, 2, 3), np.int32)))
+  t.child_action[0, ROOT] = [[0, 1, 1, 0], [1, 2, 2, 1]]
+  t.child_valid[0, ROOT] = True
+  t.child_index[0, ROOT] = [1, 2]
+  t.child_visits[0, ROOT] = [3, 2]
+  t.child_value_sum[0, ROOT] = [2.4, 1.0]
+  t.parent[0, 1:4] = [ROOT, ROOT, 2]
+  t.child_index[0, 2, 0] = 3
+  t.expanded[0, :4] = True
+  t.value[0, :5] = [0.0, 0.8, 0.3, 0.9, 5.0]  # slot 4 was never made: it counts for nothing
+  np.testing.assert_allclose(np.asarray(jax.jit(mcts.subtree_max)(t))[0, :4], [0.9, 0.8, 0.9, 0.9])
+  move = jax.jit(mcts.root_move, static_argnums=1)
+  np.testing.assert_array_equal(np.asarray(move(t, "visits"))[0], [0, 1, 1, 0])
+  np.testing.assert_array_equal(np.asarray(move(t, "value"))[0], [0, 1, 1, 0])
+  np.testing.assert_array_equal(np.asarray(move(t, "max"))[0], [1, 2, 2, 1])
+
+
+def test_max_final_move_matches_sequential_reference():
+  config = dataclasses.replace(DET, final_move="max")
+  scenes = [make_scene(1), make_scene(2, valid=[True, False, True])]
+  out = jitted(config, counting_score, hashed_prior)(stack(scenes), jax.random.PRNGKey(0),
+                                                     PARAMS)
+  best = np.asarray(mcts.subtree_max(out.tree))
+  for b, scene in enumerate(scenes):
+    ref = reference_search(scene, jax.random.PRNGKey(1), PARAMS, config, counting_score,
+                           hashed_prior)
+    np.testing.assert_array_equal(np.asarray(out.action[b]), ref.action)
+    t = jax.tree.map(lambda x: np.asarray(x[b]), out.tree)
+    # The root's subtree is the whole tree, and the move leads into the subtree holding it.
+    np.testing.assert_allclose(best[b, ROOT], t.value[1:][t.parent[1:] >= 0].max(), rtol=1e-6)
+    played = np.nonzero((t.child_action[ROOT] == np.asarray(out.action[b])).all(-1))[0][0]
+    assert best[b, t.child_index[ROOT, played]] == best[b, ROOT]
+
+
 def test_bad_config_is_a_clear_error():
   scene = make_scene(0)
   with pytest.raises(mcts.SearchConfigError, match="leaves_per_step"):

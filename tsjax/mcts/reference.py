@@ -204,11 +204,23 @@ def reference_search(scene: PatchScene, key, params: SearchParams, config: Searc
   else:
     if config.final_move == "visits":
       pick = int(np.argmax(np.where(ok, visits, -1)))
+    elif config.final_move == "max":
+      pick = int(np.argmax(np.where(ok & (t["child_index"][ROOT] >= 0),
+                                    [_subtree_max(t, int(i)) for i in t["child_index"][ROOT]],
+                                    -np.inf)))
     else:
       mean = t["child_value_sum"][ROOT] / np.maximum(visits, 1)
       pick = int(np.argmax(np.where(ok & (visits > 0), mean, -np.inf)))
     action = t["child_action"][ROOT, pick].copy()
   return ReferenceOutput(action, visits, t, evaluations)
+
+
+def _subtree_max(t: dict, node: int) -> float:
+  """The highest leaf value in ``node``'s subtree (-inf for a node never made)."""
+  if node < 0:
+    return -np.inf
+  kids = [int(i) for i in t["child_index"][node] if i >= 0]
+  return max([float(t["value"][node])] + [_subtree_max(t, i) for i in kids])
 
 
 def _one_leaf(config: SearchConfig) -> SearchConfig:

@@ -11,7 +11,8 @@ One simulation step, for all B trees together:
      the prior's softmax over their valid actions (Gumbel top-k).
   3. Backup: the value is added to Q(s, a) of every edge on each path.
 K simulations are K / W such steps in a ``lax.fori_loop``. The move played is the root's
-most visited candidate (or, as an option, the one of best mean value).
+most visited candidate (or, as options, the one of best mean value, or the one whose
+subtree holds the best state the search found).
 
 ``c`` and ``λ`` are traced (``SearchParams``), so a sweep over them is one vmapped call;
 every shape is fixed by the static ``SearchConfig``. Nothing here is jitted: jit ``search``
@@ -35,7 +36,7 @@ from tsjax.types import ROOT, Array, PatchScene
 ScoreFn = Callable[[Array, Array], Array]  # (rgb [B,H,W_,3] in [0,1], mask [B,H,W_]) -> [B]
 PolicyFn = Callable[[PatchScene, Array], Array]  # (scenes [B], poses [B,N,3]) -> [B,N,Hg,Wg,R]
 
-FINAL_MOVES = ("visits", "value")
+FINAL_MOVES = ("visits", "value", "max")
 LEAF_VALUES = ("mixed", "score", "binary")
 
 
@@ -54,8 +55,10 @@ class SearchConfig:
     rollout_steps: T_rollout moves of ``rollout_fn`` before z is read (0: z from the leaf).
     max_depth: nodes at this depth are not expanded further.
     xi: the tidiness threshold ξ of z (and of ``leaf_value="binary"``).
-    final_move: "visits" (the paper: most visited root candidate) or "value" (best mean
-      value, the published code's choice).
+    final_move: "visits" (the paper: most visited root candidate), "value" (best mean
+      value, the published code's choice) or "max" (the candidate whose subtree holds the
+      node of highest leaf value: the first move towards the best state found; see
+      ``subtree_max``).
     leaf_value: "mixed" ((1 - λ)Ψ + λz, Eq. 7), "score" (Ψ alone, the published code's
       no-rollout reward) or "binary" (1 iff Ψ >= ξ).
     terminal_on_collision: the published code's rule: overlapping moves stay candidates and
@@ -412,10 +415,30 @@ def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config) -> _Can
   return jax.vmap(lambda cd, p: rank_candidates(cd, p, config.num_candidates))(cands, psi)
 
 
+def subtree_max(trees: Tree) -> Array:
+  """[B, M] the highest leaf value in each node's subtree (the node included); -inf for
+  unused slots. A node is made after its parent (a higher index), so one pass from the
+  last slot to the first carries every node's best up to its parent."""
+  m = trees.num_nodes
+  made = trees.parent != tree_lib.NO_PARENT
+  made = made.at[:, ROOT].set(True)
+  best = jnp.where(made & trees.expanded, trees.value, -jnp.inf)
+
+  def one(best, parent):
+    def body(k, best):
+      i = m - 1 - k
+      p = parent[i]
+      return best.at[jnp.where(p >= 0, p, m)].max(best[i], mode="drop")
+    return jax.lax.fori_loop(0, m - 1, body, best)
+
+  return jax.vmap(one)(best, trees.parent)
+
+
 def root_move(trees: Tree, final_move: str = "visits") -> Array:
   """The move to play from searched trees [B, ...]: the root's most visited valid
-  candidate ("visits", the paper) or the one of best mean value among those visited
-  ("value", the published code); the earliest candidate among equals; NO_ACTION where the
+  candidate ("visits", the paper), the one of best mean value among those visited
+  ("value", the published code), or the one whose subtree holds the highest leaf value
+  ("max", ``subtree_max``); the earliest candidate among equals; NO_ACTION where the
   root has no valid candidate.
 
   Returns:
@@ -428,6 +451,10 @@ def root_move(trees: Tree, final_move: str = "visits") -> Array:
   elif final_move == "value":
     mean = trees.child_value_sum[:, ROOT] / jnp.maximum(visits, 1)
     pick = jnp.argmax(jnp.where(ok & (visits > 0), mean, -jnp.inf), -1)
+  elif final_move == "max":
+    child = trees.child_index[:, ROOT]  # [B, C]
+    best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
+    pick = jnp.argmax(jnp.where(ok & (child >= 0), best, -jnp.inf), -1)
   else:
     raise SearchConfigError(f"final_move={final_move!r} is not one of {FINAL_MOVES}")
   action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]

@@ -1,6 +1,6 @@
 """``python -m experiments.sweep --run RUN --c 0.5,1,2 --lam 0,0.3,1 --K 16,64
 [--scenarios N] [--env E] [--method tsmcts] [--stop-xi X] [--root-samples S]
---out FILE.json``: batched planning sweeps.
+[--clearance PX] [--final-move visits|value|max] --out FILE.json``: batched planning sweeps.
 
 For each K, every (c, λ) setting tidies the same scenarios, all settings × scenarios as
 one batch of episodes: one vmapped search call per planning step, c and λ per tree.
@@ -35,6 +35,10 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--root-samples", type=int, default=0,
                  help="prior draws scored at each search's root (default 0: off)")
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--clearance", type=int, default=0,
+                 help="pixels every placement keeps free (as experiments.evaluate; default 0)")
+  p.add_argument("--final-move", default="visits", choices=evaluate.FINAL_MOVES,
+                 help="the move played from each searched tree (as experiments.evaluate)")
   p.add_argument("--out", required=True)
   return p
 
@@ -48,7 +52,8 @@ def main(argv=None) -> int:
     res = evaluate.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,
                              method=args.method, max_steps=args.max_steps,
                              executor=args.executor, seed=args.seed, progress=True,
-                             stop_xi=args.stop_xi, root_samples=args.root_samples)
+                             stop_xi=args.stop_xi, root_samples=args.root_samples,
+                             clearance=args.clearance, final_move=args.final_move)
   except evaluate.input_errors() as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2

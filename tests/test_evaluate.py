@@ -176,8 +176,10 @@ def test_tidy_and_sweep_end_to_end(tmp_path):
   res_path = tmp_path / "sweep.json"
   assert sweep.main(["--run", run, "--c", "0.5,2", "--lam", "0,1", "--K", "4",
                      "--env", "office", "--scenarios", "1", "--max-steps", "1",
-                     "--root-samples", "6", "--out", str(res_path)]) == 0
+                     "--root-samples", "6", "--clearance", "1", "--final-move", "max",
+                     "--out", str(res_path)]) == 0
   res = json.loads(res_path.read_text())
+  assert (res["config"]["clearance"], res["config"]["final_move"]) == (1, "max")
   assert [(r["c"], r["lam"]) for r in res["settings"]] == [(0.5, 0), (0.5, 1), (2, 0), (2, 1)]
   assert (tmp_path / "sweep_K4.png").exists()
 
@@ -205,4 +207,6 @@ def test_tidy_and_sweep_refuse_bad_input(tmp_path, capsys):
   assert "--root-samples" in capsys.readouterr().err
   assert sweep.main(["--run", str(run), "--stop-xi", "1.5", "--out", str(res)]) == 2
   assert "--stop-xi" in capsys.readouterr().err
+  assert sweep.main(["--run", str(run), "--clearance", "-1", "--out", str(res)]) == 2
+  assert "--clearance" in capsys.readouterr().err
   assert not res.exists()

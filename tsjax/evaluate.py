@@ -760,13 +760,15 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
               ks: Sequence[int], envs: str | Sequence[str] = "all", scenarios: int = 2,
               method: str = "tsmcts", max_steps: int = MAX_STEPS, executor: str = "teleport",
               seed: int = 0, progress: bool = True, networks: Networks | None = None,
-              stop_xi: float | None = None, root_samples: int = 0) -> dict:
+              stop_xi: float | None = None, root_samples: int = 0, clearance: int = 0,
+              final_move: str = "visits") -> dict:
   """Batched planning sweep over c × λ (paper Eq. 6-7), one K at a time.
 
   For each K every (c, λ) setting runs the same scenarios, all S·E episodes as ONE batch:
   one vmapped ``tsjax.mcts.search`` call per planning step, setting s searching its E
-  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). ``stop_xi`` and
-  ``root_samples`` are ``evaluate_run``'s, the same for every setting.
+  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). ``stop_xi``,
+  ``root_samples``, ``clearance`` and ``final_move`` are ``evaluate_run``'s, the same for
+  every setting.
 
   Returns:
     {"settings": [{"K", "c", "lam", "episodes", "success_rate", "success_ci",
@@ -786,6 +788,11 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
   check_search_options(ks, root_samples, stop_xi)
+  if clearance < 0:
+    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
+  if final_move not in FINAL_MOVES:
+    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
+                          f"got {final_move!r}")
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")
@@ -804,7 +811,8 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
     for k in ks:
       cfg = nets.agent_config(max_steps=max_steps, batch=s * len(base), simulations=k,
                               candidates=candidates_for(k), max_objects=n_obj,
-                              keep_frames=False, stop_xi=stop_xi, root_samples=root_samples)
+                              keep_frames=False, stop_xi=stop_xi, root_samples=root_samples,
+                              clearance=clearance, final_move=final_move)
       planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg, params)
       compiled = agent.compile_planner(planner, cfg, nets.judge, settings=s)
       eps = [e for _ in grid for e in _copy_episodes(base)]
@@ -823,7 +831,8 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
       runner.close()
   config = {"run": os.fspath(run_dir), "method": method, "envs": list(env_list),
             "scenarios": scenarios, "max_steps": max_steps, "executor": executor,
-            "seed": seed, "stop_xi": stop_xi, "root_samples": root_samples}
+            "seed": seed, "stop_xi": stop_xi, "root_samples": root_samples,
+            "clearance": clearance, "final_move": final_move}
   return {"settings": rows, "grid": {"c": list(cs), "lam": list(lams), "K": list(ks)},
           "notes": list(nets.notes), "config": config}
 

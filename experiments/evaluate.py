@@ -73,6 +73,10 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--c", type=float, default=1.0, help="UCT exploration constant (Eq. 6)")
   p.add_argument("--lam", type=float, default=0.3,
                  help="λ, weight of the rollout outcome in a leaf's value (Eq. 7)")
+  p.add_argument("--depth-axis", action="store_true",
+                 help="each object's rotation axis is the ellipse of its footprint (its mask "
+                      "back-projected with depth), for the patches and the arm alike: no "
+                      "perspective skew of tall objects (default: the mask's ellipse)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -89,7 +93,7 @@ def main(argv=None) -> int:
         root_samples=args.root_samples, pessimism=args.pessimism,
         place_check=args.place_check, grasp_retry=args.grasp_retry,
         leaves_per_step=args.W, allow_noop=args.allow_noop, final_move=args.final_move,
-        c=args.c, lam=args.lam)
+        c=args.c, lam=args.lam, depth_axis=args.depth_axis)
   except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

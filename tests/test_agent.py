@@ -278,6 +278,28 @@ def test_final_move_is_checked_and_reaches_the_search():
   assert agent.search_config(agent.AgentConfig()).final_move == "visits"
 
 
+def test_depth_axis_reaches_the_patches_and_the_arm_alike():
+  """With ``depth_axis`` the perceived patches and the low-level plan both take a tall
+  object's axis from its footprint; without, both from its mask (they must agree, or the
+  arm turns the object other than the search predicted)."""
+  from tsjax import perception
+  from tsjax.world import physics
+  laptop = objects.instances("laptop")[0]
+  scene = physics.settle(Scene("office", (PlacedObject(laptop, -0.15, -0.25, 0.0),)))
+  for depth_axis in (False, True):
+    config = agent.AgentConfig(max_objects=2, depth_axis=depth_axis)
+    obs, ps = agent.observe(scene, config)
+    mask = obs.seg == 1
+    e = perception.fit_ellipse(mask, obs.depth if depth_axis else None)
+    patches, _ = perception.object_patches(obs.rgb, mask, config.num_bins,
+                                           ps.patches.shape[2], obs.depth if depth_axis else None)
+    np.testing.assert_array_equal(np.asarray(ps.patches[0]), patches)
+    plan = agent.action_to_plan(obs, (0, 6, 8, 0), config)
+    assert plan.major_yaw_deg == pytest.approx(e.major_yaw_deg)
+  turn = perception.fit_ellipse(mask).major_yaw_deg - e.major_yaw_deg
+  assert abs(float(lowlevel.wrap_deg(turn, 180.0))) > 10.0  # the two axes differ here
+
+
 def test_action_to_plan_applies_the_place_check_switch():
   """A 10 x 5 cm box moved to the cell nearest (0, 0.07), 5-8 cm from a 15 cm tower, its
   major axis along x: the centroid grasp closes along y, towards the tower. With the

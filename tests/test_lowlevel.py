@@ -285,6 +285,25 @@ def test_teleport_places_exactly():
   assert not (rep.collision or rep.grasp_missed or rep.dropped or rep.ik_failed)
 
 
+@pytest.mark.parametrize("depth_axis", [False, True])
+def test_depth_axis_turns_a_tall_object_onto_the_bin(depth_axis):
+  """A laptop off the optical axis, turned to bin 0 (major axis along table x) at a cell
+  near the middle: from its footprint's axis (``depth_axis``) the move leaves the body
+  within 3° of x; from its mask's, the raised screen's skew stays in the turn."""
+  from tsjax import render
+  from tsjax.world import objects, physics
+  inst = objects.instances("laptop")[0]
+  scene = physics.settle(Scene("office", (PlacedObject(inst, -0.15, -0.25, 0.0),)))
+  obs = render.render(scene, camera.DEFAULT_SIZE, "pybullet")
+  config = lowlevel.PlannerConfig(depth_axis=depth_axis)
+  plan = lowlevel.plan_action(obs.seg, obs.depth, Action(0, 6, 8, 0), 2, camera.DEFAULT_GRID,
+                              config)
+  new, rep = lowlevel.TeleportExecutor().execute(scene, plan)
+  off = abs(float(lowlevel.wrap_deg(lowlevel.object_yaw(new.objects[0]), 180.0)))
+  off = min(off, 180.0 - off)
+  assert (off < 3.0) if depth_axis else (off > 10.0), off
+
+
 def test_report_flags_a_displaced_neighbour():
   box = _box(0.12, 0.05, 0.06)
   before = _scene(PlacedObject(box, 0.1, -0.1, 0.0), PlacedObject(box, -0.1, 0.2, 0.0))

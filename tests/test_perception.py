@@ -93,6 +93,49 @@ def test_tiny_mask_falls_back():
   assert e.major >= e.minor
 
 
+def _axis_error(yaw_deg: float, body_yaw_deg: float) -> float:
+  """Degrees between an ellipse's major axis and the nearest body axis (mod 90)."""
+  d = (yaw_deg - body_yaw_deg) % 90.0
+  return min(d, 90.0 - d)
+
+
+def _render_alone(category, x, y, yaw):
+  from tsjax import render
+  from tsjax.render import camera
+  from tsjax.world import objects, physics
+  from tsjax.world.scene import PlacedObject, Scene
+  inst = objects.instances(category)[0]
+  scene = physics.settle(Scene("office", (PlacedObject(inst, x, y, yaw),)))
+  return render.render(scene, camera.DEFAULT_SIZE, "pybullet")
+
+
+def test_depth_footprint_removes_the_perspective_skew_of_a_tall_object():
+  """A laptop (raised screen) and a mug off the optical axis: the camera sees their sides,
+  which turns the mask's ellipse by 10-25°; the footprint's is within 3° of the body."""
+  for category, x, y in (("laptop", -0.15, -0.25), ("laptop", 0.15, -0.25), ("mug", -0.15, 0.25)):
+    obs = _render_alone(category, x, y, 0.0)
+    mask = obs.seg == 1
+    plain = _axis_error(perception.fit_ellipse(mask).major_yaw_deg, 0.0)
+    e = perception.fit_ellipse(mask, obs.depth)
+    assert plain > 10.0, (category, plain)
+    assert _axis_error(e.major_yaw_deg, 0.0) < 3.0, (category, e.major_yaw_deg)
+    assert e.center == perception.mask_center(mask)  # patches are still cut at the centroid
+
+
+def test_depth_footprint_keeps_a_flat_object_on_its_axis():
+  """A book (a few cm thick) and a knife: the footprint's axis stays on the body axis,
+  and its length is the mask's to a few per cent."""
+  for category, x, y, yaw in (("book", 0.15, 0.25, 0.0), ("book", -0.2, 0.1, 30.0),
+                              ("knife", -0.15, -0.25, 60.0)):
+    obs = _render_alone(category, x, y, yaw)
+    mask = obs.seg == 1
+    plain, deep = perception.fit_ellipse(mask), perception.fit_ellipse(mask, obs.depth)
+    assert _axis_error(deep.major_yaw_deg, yaw) < 1.0, (category, deep.major_yaw_deg)
+    assert deep.major == pytest.approx(plain.major, rel=0.05)
+  with pytest.raises(ValueError, match="depth"):
+    perception.fit_ellipse(mask, obs.depth[:-1])
+
+
 # --- observe: observation -> PatchScene ---------------------------------------------------
 
 

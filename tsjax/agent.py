@@ -98,6 +98,9 @@ class AgentConfig:
   #                           (``lowlevel.plan_pick_place``'s ``avoid``)
   allow_noop: bool = True  # the search may play a move that leaves its object where it is
   #                          (``tsjax.mcts.SearchConfig.allow_noop``)
+  depth_axis: bool = False  # each object's rotation axis is its footprint's ellipse (mask
+  #                           back-projected with depth: no perspective skew of tall
+  #                           objects), for the patches and the arm alike; else the mask's
   final_move: str = "visits"  # the move played from a searched tree: "visits" (the paper),
   #                             "value" or "max" (``tsjax.mcts.SearchConfig.final_move``)
 
@@ -277,7 +280,8 @@ def observe(scene: Scene, config: AgentConfig):
   """Render ``scene`` and perceive it: (Observation, PatchScene)."""
   obs = render.render(scene, config.size, config.renderer)
   ps = perception.observe(obs.rgb, obs.seg, config.max_objects, config.num_bins,
-                          config.patch, config.grid)
+                          config.patch, config.grid,
+                          depth=obs.depth if config.depth_axis else None)
   return obs, ps
 
 
@@ -295,7 +299,8 @@ def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> lowlevel.Place
   the grasps ``avoid`` (``lowlevel.same_grasp``)."""
   a = Action(*(int(v) for v in action))
   return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
-                              lowlevel.PlannerConfig(place_check=config.place_check), avoid)
+                              lowlevel.PlannerConfig(place_check=config.place_check,
+                                                     depth_axis=config.depth_axis), avoid)
 
 
 # ------------------------------------------------------------------------------ planning

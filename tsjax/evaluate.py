@@ -390,7 +390,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  root_samples: int = 0, pessimism: float = 0.0,
                  place_check: bool = True, grasp_retry: bool = True,
                  leaves_per_step: int = 1, allow_noop: bool = True,
-                 final_move: str = "visits", c: float = 1.0, lam: float = 0.3) -> dict:
+                 final_move: str = "visits", c: float = 1.0, lam: float = 0.3,
+                 depth_axis: bool = False) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -409,6 +410,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     final_move: the move played from each searched tree: "visits" (the paper), "value"
       or "max" (``AgentConfig``).
     c, lam: the search's UCT constant (Eq. 6) and rollout weight λ (Eq. 7).
+    depth_axis: each object's rotation axis is its footprint's ellipse, from depth
+      (``AgentConfig``); else its mask's.
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.
     progress: tqdm bars.
@@ -477,7 +480,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
                           clearance=clearance, root_samples=root_samples,
                           place_check=place_check, grasp_retry=grasp_retry,
-                          final_move=final_move)
+                          final_move=final_move, depth_axis=depth_axis)
   notes = list(nets.notes)
   records = []
   kind = _EXECUTOR_KIND[executor]
@@ -499,6 +502,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "root_samples": root_samples, "pessimism": pessimism,
             "place_check": place_check, "grasp_retry": grasp_retry,
             "allow_noop": allow_noop, "final_move": final_move, "c": c, "lam": lam,
+            "depth_axis": depth_axis,
             "seed": seed,
             "xi": cfg.xi,
             "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,

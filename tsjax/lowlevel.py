@@ -116,6 +116,9 @@ class PlannerConfig:
   suction_press: float = 0.002  # the closed fingertips go this far below the top, metres
   suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
   place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
+  depth_axis: bool = False  # the rotation axis φ is the footprint's ellipse (the mask
+  #                           back-projected with depth, ``perception.footprint``), as the
+  #                           planner's patches (``AgentConfig.depth_axis``); else the mask's
   same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
   same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)
 
@@ -677,8 +680,9 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   The plan realises what the planner predicted (``tsjax.dynamics``): the object's image
   centre (``image_centre``) goes where the camera sees the target, i.e. to
   ``seen_at_height(target, z)``, and the object turns about it by
-  ``place_rotation(φ, target yaw)`` with φ the major axis of the mask's ellipse, the axis
-  the planner's patches were rotated from (paper §V-B, Fig. 4). The grasp is
+  ``place_rotation(φ, target yaw)`` with φ the major axis of the mask's ellipse (of its
+  footprint with ``config.depth_axis``), the axis the planner's patches were rotated from
+  (paper §V-B, Fig. 4). The grasp is
   ``plan_grasp``'s; it is usually off that centre (a cup's rim centre, a handle) and
   ``gripper_target`` turns the offset with the object. The support under the target is
   the height seen there if another object covers it, else the table. The object is
@@ -705,7 +709,7 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   grasp, _, top_all, centre = _grasp_on(xy, heights, mask, config)
   size = seg.shape
   cx, cy, cz = image_centre(seg, depth, obj_index)
-  major = perception.fit_ellipse(mask).major_yaw_deg
+  major = perception.fit_ellipse(mask, depth if config.depth_axis else None).major_yaw_deg
   target_x, target_y = seen_at_height(target_x, target_y, cz)
   row, col = camera.table_to_pixel(target_x, target_y, size)
   r = int(np.clip(np.floor(row), 0, size[0] - 1))

@@ -1,7 +1,10 @@
 """Perception: object masks -> ellipse fits (OpenCV) -> base angles (paper §V-B).
 
 The ellipse fit gives each object its default rotation axis: rotation bins are measured
-from the major axis (see ``tsjax.render.camera.bin_angle_deg``).
+from the major axis (see ``tsjax.render.camera.bin_angle_deg``). With a depth image the
+axis is fitted to the object's footprint (``footprint``: the mask back-projected onto the
+table), not to the mask: off the optical axis the camera sees a tall object's side, which
+skews its mask's ellipse by up to 25° (a laptop's screen) or more (a mug).
 """
 
 from __future__ import annotations
@@ -36,22 +39,50 @@ def crop_origin(center: tuple[float, float], patch: int) -> tuple[int, int]:
   return int(np.round(center[0] - mid)), int(np.round(center[1] - mid))
 
 
+def _moments(points: np.ndarray) -> tuple[float, float, float]:
+  """(major, minor, image angle) of the second moments of pixel points [n, 2] = (col, row),
+  each a unit square (variance 1/12 along each axis); see ``moment_ellipse``."""
+  cov = np.cov(points, rowvar=False, bias=True) if len(points) > 1 else np.zeros((2, 2))
+  vals, vecs = np.linalg.eigh(cov + np.eye(2) / 12.0)
+  angle = math.degrees(math.atan2(vecs[1, -1], vecs[0, -1]))
+  return 4.0 * math.sqrt(vals[-1]), 4.0 * math.sqrt(vals[0]), angle
+
+
 def moment_ellipse(mask: np.ndarray) -> tuple[float, float, float]:
   """(major, minor, image angle) of the ellipse with a non-empty mask's second moments:
   full axis lengths 4·sqrt(eigenvalue) of the pixel covariance (a pixel counts as a unit
   square, variance 1/12 along each axis), the angle of the major axis in degrees from +col
   towards +row (OpenCV's convention)."""
   rows, cols = np.nonzero(mask)
-  pts = np.stack([cols, rows], axis=1).astype(np.float64)
-  cov = np.cov(pts, rowvar=False, bias=True) if len(pts) > 1 else np.zeros((2, 2))
-  vals, vecs = np.linalg.eigh(cov + np.eye(2) / 12.0)
-  angle = math.degrees(math.atan2(vecs[1, -1], vecs[0, -1]))
-  return 4.0 * math.sqrt(vals[-1]), 4.0 * math.sqrt(vals[0]), angle
+  return _moments(np.stack([cols, rows], axis=1).astype(np.float64))
 
 
-def fit_ellipse(mask: np.ndarray) -> Ellipse:
+def to_footprint(points: np.ndarray, depth: np.ndarray) -> np.ndarray:
+  """Pixel points [n, 2] = (col, row) of a depth image [H, W] (pixel k spans [k, k + 1))
+  -> where the camera would see the table point under each: [n, 2] continuous (col, row).
+
+  A top-down pinhole camera shows a point at height z further from the optical axis by
+  ``camera.HEIGHT / (camera.HEIGHT - z)``; this undoes it, so a box's visible side falls
+  onto its edge and a laptop's raised screen onto its footprint, an orthographic top view
+  in the image's own pixel grid. A flat object only shrinks uniformly (by under 1 % at
+  1 cm), which leaves its ellipse's angle as it was.
+  """
+  size = depth.shape
+  cols, rows = points[:, 0], points[:, 1]
+  d = depth[np.clip(rows.astype(int), 0, size[0] - 1), np.clip(cols.astype(int), 0, size[1] - 1)]
+  x, y = camera.pixel_to_table(rows + 0.5, cols + 0.5, size)
+  s = np.clip(d, 0.0, camera.HEIGHT) / camera.HEIGHT  # (HEIGHT - z) / HEIGHT
+  r, c = camera.table_to_pixel(x * s, y * s, size)
+  return np.stack([c - 0.5, r - 0.5], axis=1)
+
+
+def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
   """Least-squares ellipse fit of one object's boolean mask [H, W] (cv2.fitEllipse on the
-  largest contour, paper §V-B).
+  largest contour, paper §V-B). With ``depth`` [H, W] (metres from the camera) the contour
+  and the pixels are first carried onto the object's footprint (``to_footprint``), so the
+  axes and the angle are the footprint's: off the optical axis the camera sees a tall
+  object's side, which skews its mask's ellipse (a laptop's by up to 25°); the centre
+  stays the mask's centroid, where the patches are cut and pasted.
 
   A mask too small for a fit (a contour of < 5 points), or one so thin that the fit
   degenerates (a knife seen edge-on: OpenCV can return axes of 1 and 0 pixels at an
@@ -60,19 +91,26 @@ def fit_ellipse(mask: np.ndarray) -> Ellipse:
   moments' major axis.
 
   Raises:
-    ValueError: if the mask is empty.
+    ValueError: if the mask is empty, or ``depth`` is not the mask's shape.
   """
   mask = np.asarray(mask, bool)
   if not mask.any():
     raise ValueError("fit_ellipse: the mask is empty")
+  if depth is not None and np.shape(depth) != mask.shape:
+    raise ValueError(f"fit_ellipse: depth {np.shape(depth)} and mask {mask.shape} differ")
   center = mask_center(mask)
-  moments = moment_ellipse(mask)
-  major, minor, major_img = moments
+  rows, cols = np.nonzero(mask)
+  pixels = np.stack([cols, rows], axis=1).astype(np.float64)
   contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
                                  cv2.CHAIN_APPROX_NONE)
-  contour = max(contours, key=cv2.contourArea)
+  contour = max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.float64)
+  if depth is not None:
+    depth = np.asarray(depth, np.float64)
+    pixels, contour = to_footprint(pixels, depth), to_footprint(contour, depth)
+  moments = _moments(pixels)
+  major, minor, major_img = moments
   if len(contour) >= 5:
-    (_, _), (d1, d2), angle = cv2.fitEllipse(contour)
+    (_, _), (d1, d2), angle = cv2.fitEllipse(contour.astype(np.float32))
     # OpenCV's angle rotates the first axis (length d1) from +col towards +row.
     fit = (d1, d2, angle) if d1 >= d2 else (d2, d1, angle + 90.0)
     if all(map(math.isfinite, fit)) and fit[1] >= 1.0 and fit[0] >= 0.5 * moments[0]:
@@ -157,7 +195,8 @@ def _warp_nearest(src: np.ndarray, m: np.ndarray, patch: int) -> np.ndarray:
   return out
 
 
-def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int):
+def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int,
+                   depth: np.ndarray | None = None):
   """Pre-rotated RGBA patches of one object (paper §V-C, Fig. 4).
 
   The crop is centred at the mask centroid; in bin r the object is rotated about that
@@ -172,11 +211,13 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int)
   kept half its pixels; a pen could leave no footprint at all). The crop is shifted by whole pixels (the centroid lands within half a
   pixel of the patch centre), so a bin that needs no rotation copies the object exactly.
 
+  ``depth``: the axis is the footprint's (``fit_ellipse``).
+
   Returns:
     (patches [R, P, P, 4] float32 RGBA in [0, 1] (RGB not premultiplied),
      Ellipse of the mask).
   """
-  e = fit_ellipse(mask)
+  e = fit_ellipse(mask, depth)
   alpha = mask.astype(np.float32)
   src = np.concatenate([rgb.astype(np.float32) / 255.0 * alpha[..., None], alpha[..., None]],
                        axis=-1)
@@ -226,7 +267,8 @@ def observed_patch(rgb: np.ndarray, mask: np.ndarray, patch: int):
 
 def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int = 2,
                   patch: int | None = None, grid: tuple[int, int] = camera.DEFAULT_GRID,
-                  table=None, fill: str = "inpaint", as_observed: bool = True):
+                  table=None, fill: str = "inpaint", as_observed: bool = True,
+                  depth=None):
   """Observation (image + one boolean mask per object) -> PatchScene (paper §V-C).
 
   Objects start ``AS_OBSERVED``: the root state's composite is the observation itself,
@@ -245,6 +287,8 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
     table: optional [H, W_] bool table pixels (for ``fill="median"``).
     fill: how the background is filled where objects were ("inpaint" | "median").
     as_observed: start every object ``AS_OBSERVED`` (else at ``rotation_bin``).
+    depth: optional [H, W_] depth (metres from the camera): each object's rotation axis is
+      then its footprint's (``fit_ellipse``), else its mask's.
 
   Returns:
     PatchScene with background [H, W_, 3], patches [N, R, P, P, 4], valid [N], poses
@@ -266,6 +310,10 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
   if masks.ndim != 3 or masks.shape[1:] != (h, w):
     raise ObservationError(f"observe: masks must be [N, {h}, {w}], got {masks.shape}")
   masks = masks.astype(bool)
+  if depth is not None:
+    depth = np.asarray(depth)
+    if depth.shape != (h, w):
+      raise ObservationError(f"observe: depth must be [{h}, {w}], got {depth.shape}")
   n_obs = masks.shape[0]
   n = n_obs if num_objects_max is None else int(num_objects_max)
   if n_obs > n:
@@ -291,7 +339,7 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
   for i in range(n_obs):
     if not masks[i].any():
       continue
-    patches[i], e = object_patches(rgb, masks[i], num_bins, p)
+    patches[i], e = object_patches(rgb, masks[i], num_bins, p, depth)
     observed[i], origin[i] = observed_patch(rgb, masks[i], p)
     x, y = camera.pixel_to_table(e.center[0], e.center[1], (h, w))
     row, col = camera.table_to_cell(x, y, (h, w), grid)
@@ -306,8 +354,8 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
 
 def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None = None,
             grid: tuple[int, int] = camera.DEFAULT_GRID, fill: str = "inpaint",
-            as_observed: bool = True):
-  """Observation (image + segmentation) -> PatchScene; see ``observe_masks``.
+            as_observed: bool = True, depth=None):
+  """Observation (image + segmentation [+ depth]) -> PatchScene; see ``observe_masks``.
 
   Args:
     rgb: [H, W_, 3] uint8.
@@ -330,4 +378,4 @@ def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None
         f"num_objects_max={num_objects_max}")
   masks = seg[None] == (np.arange(num_objects_max) + 1)[:, None, None]
   return observe_masks(rgb, masks, num_objects_max, num_bins, patch, grid,
-                       table=seg == TABLE_ID, fill=fill, as_observed=as_observed)
+                       table=seg == TABLE_ID, fill=fill, as_observed=as_observed, depth=depth)

@@ -515,11 +515,14 @@ def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress
                c_lam: tuple[float, float] = (1.0, 0.3)):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
   (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
-  searches with UCT constant and λ ``c_lam``; returns them."""
+  searches with UCT constant and λ ``c_lam`` (λ = 0: no rollouts); returns them."""
   from tsjax import agent, mcts  # pylint: disable=import-outside-toplevel
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg,
                                mcts.SearchParams(*c_lam))
-  compiled = agent.compile_planner(planner, cfg, nets.judge)
+  # With λ = 0 a rollout's outcome has no weight: skip it (half the images per step).
+  compiled = agent.compile_planner(planner, cfg, nets.judge,
+                                   search_overrides={"rollout_steps": 0} if c_lam[1] == 0
+                                   else None)
   eps = _copy_episodes(episodes)
   bar = _progress(len(eps), progress, method)
   hooks = agent.Hooks(on_done=None if bar is None else (lambda _: bar.update(1)))

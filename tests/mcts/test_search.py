@@ -285,6 +285,24 @@ def test_root_move_by_visits_or_mean_value():
   np.testing.assert_array_equal(np.asarray(move(t, "value")), [actions[0], [mcts.NO_ACTION] * 4])
 
 
+def test_with_lambda_zero_the_rollout_changes_nothing():
+  """λ = 0 gives z no weight, so a search without rollouts (``rollout_steps=0``, half the
+  images per step) builds the same tree (exact scores: the same to the last bit)."""
+  scenes = stack([make_scene(1), make_scene(2)])
+  params = mcts.SearchParams(c=0.3, lam=0.0)
+  with_rollout = jitted(RANDOM, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4),
+                                                              params)
+  without = jitted(dataclasses.replace(RANDOM, rollout_steps=0), counting_score,
+                   hashed_prior)(scenes, jax.random.PRNGKey(4), params)
+  for a, b in zip(jax.tree.leaves(with_rollout), jax.tree.leaves(without)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  weighted = mcts.SearchParams(c=0.3, lam=0.3)  # with a weight, the rollout does count
+  a = jitted(RANDOM, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4), weighted)
+  b = jitted(dataclasses.replace(RANDOM, rollout_steps=0), counting_score,
+             hashed_prior)(scenes, jax.random.PRNGKey(4), weighted)
+  assert not np.array_equal(np.asarray(a.tree.value), np.asarray(b.tree.value))
+
+
 def test_root_move_max_follows_the_best_state_in_a_subtree():
   """Root candidates 0 and 1 lead to nodes 1 and 2; node 2's child (node 3) holds the best
   leaf value in the tree, so "max" plays candidate 1 although candidate 0 is more visited

@@ -287,19 +287,21 @@ def test_root_move_by_visits_or_mean_value():
 
 def test_with_lambda_zero_the_rollout_changes_nothing():
   """λ = 0 gives z no weight, so a search without rollouts (``rollout_steps=0``, half the
-  images per step) builds the same tree (exact scores: the same to the last bit)."""
+  images per step) builds the same tree (exact scores: the same to the last bit). ξ sits
+  inside counting_score's range, so z does vary: with λ = 0.3 the trees differ."""
   scenes = stack([make_scene(1), make_scene(2)])
-  params = mcts.SearchParams(c=0.3, lam=0.0)
-  with_rollout = jitted(RANDOM, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4),
-                                                              params)
-  without = jitted(dataclasses.replace(RANDOM, rollout_steps=0), counting_score,
-                   hashed_prior)(scenes, jax.random.PRNGKey(4), params)
-  for a, b in zip(jax.tree.leaves(with_rollout), jax.tree.leaves(without)):
-    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-  weighted = mcts.SearchParams(c=0.3, lam=0.3)  # with a weight, the rollout does count
-  a = jitted(RANDOM, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4), weighted)
-  b = jitted(dataclasses.replace(RANDOM, rollout_steps=0), counting_score,
-             hashed_prior)(scenes, jax.random.PRNGKey(4), weighted)
+  rolled = dataclasses.replace(RANDOM, xi=0.115)
+  unrolled = dataclasses.replace(rolled, rollout_steps=0)
+
+  def both(lam):
+    params = mcts.SearchParams(c=0.3, lam=lam)
+    return (jitted(rolled, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4), params),
+            jitted(unrolled, counting_score, hashed_prior)(scenes, jax.random.PRNGKey(4), params))
+
+  a, b = both(0.0)
+  for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+  a, b = both(0.3)
   assert not np.array_equal(np.asarray(a.tree.value), np.asarray(b.tree.value))
 
 

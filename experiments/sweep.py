@@ -1,6 +1,6 @@
 """``python -m experiments.sweep --run RUN --c 0.5,1,2 --lam 0,0.3,1 --K 16,64
 [--scenarios N] [--env E] [--method tsmcts] [--stop-xi X] [--root-samples S]
-[--clearance PX] [--final-move visits|value|max] --out FILE.json``: batched planning sweeps.
+[--clearance PX] [--final-move visits|value|max] [--depth-axis] --out FILE.json``: batched planning sweeps.
 
 For each K, every (c, λ) setting tidies the same scenarios, all settings × scenarios as
 one batch of episodes: one vmapped search call per planning step, c and λ per tree.
@@ -39,6 +39,8 @@ def parser() -> argparse.ArgumentParser:
                  help="pixels every placement keeps free (as experiments.evaluate; default 0)")
   p.add_argument("--final-move", default="visits", choices=evaluate.FINAL_MOVES,
                  help="the move played from each searched tree (as experiments.evaluate)")
+  p.add_argument("--depth-axis", action="store_true",
+                 help="rotation axes from the objects' footprints (as experiments.evaluate)")
   p.add_argument("--out", required=True)
   return p
 
@@ -53,7 +55,8 @@ def main(argv=None) -> int:
                              method=args.method, max_steps=args.max_steps,
                              executor=args.executor, seed=args.seed, progress=True,
                              stop_xi=args.stop_xi, root_samples=args.root_samples,
-                             clearance=args.clearance, final_move=args.final_move)
+                             clearance=args.clearance, final_move=args.final_move,
+                             depth_axis=args.depth_axis)
   except evaluate.input_errors() as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2

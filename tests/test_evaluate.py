@@ -177,9 +177,10 @@ def test_tidy_and_sweep_end_to_end(tmp_path):
   assert sweep.main(["--run", run, "--c", "0.5,2", "--lam", "0,1", "--K", "4",
                      "--env", "office", "--scenarios", "1", "--max-steps", "1",
                      "--root-samples", "6", "--clearance", "1", "--final-move", "max",
-                     "--out", str(res_path)]) == 0
+                     "--depth-axis", "--out", str(res_path)]) == 0
   res = json.loads(res_path.read_text())
   assert (res["config"]["clearance"], res["config"]["final_move"]) == (1, "max")
+  assert res["config"]["depth_axis"] is True
   assert [(r["c"], r["lam"]) for r in res["settings"]] == [(0.5, 0), (0.5, 1), (2, 0), (2, 1)]
   assert (tmp_path / "sweep_K4.png").exists()
 

@@ -768,14 +768,14 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
               method: str = "tsmcts", max_steps: int = MAX_STEPS, executor: str = "teleport",
               seed: int = 0, progress: bool = True, networks: Networks | None = None,
               stop_xi: float | None = None, root_samples: int = 0, clearance: int = 0,
-              final_move: str = "visits") -> dict:
+              final_move: str = "visits", depth_axis: bool = False) -> dict:
   """Batched planning sweep over c × λ (paper Eq. 6-7), one K at a time.
 
   For each K every (c, λ) setting runs the same scenarios, all S·E episodes as ONE batch:
   one vmapped ``tsjax.mcts.search`` call per planning step, setting s searching its E
   trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). ``stop_xi``,
-  ``root_samples``, ``clearance`` and ``final_move`` are ``evaluate_run``'s, the same for
-  every setting.
+  ``root_samples``, ``clearance``, ``final_move`` and ``depth_axis`` are
+  ``evaluate_run``'s, the same for every setting.
 
   Returns:
     {"settings": [{"K", "c", "lam", "episodes", "success_rate", "success_ci",
@@ -819,7 +819,8 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
       cfg = nets.agent_config(max_steps=max_steps, batch=s * len(base), simulations=k,
                               candidates=candidates_for(k), max_objects=n_obj,
                               keep_frames=False, stop_xi=stop_xi, root_samples=root_samples,
-                              clearance=clearance, final_move=final_move)
+                              clearance=clearance, final_move=final_move,
+                              depth_axis=depth_axis)
       planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg, params)
       compiled = agent.compile_planner(planner, cfg, nets.judge, settings=s)
       eps = [e for _ in grid for e in _copy_episodes(base)]
@@ -839,7 +840,7 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
   config = {"run": os.fspath(run_dir), "method": method, "envs": list(env_list),
             "scenarios": scenarios, "max_steps": max_steps, "executor": executor,
             "seed": seed, "stop_xi": stop_xi, "root_samples": root_samples,
-            "clearance": clearance, "final_move": final_move}
+            "clearance": clearance, "final_move": final_move, "depth_axis": depth_axis}
   return {"settings": rows, "grid": {"c": list(cs), "lam": list(lams), "K": list(ks)},
           "notes": list(nets.notes), "config": config}
 

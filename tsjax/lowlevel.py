@@ -117,7 +117,7 @@ class PlannerConfig:
   suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
   place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
   depth_axis: bool = False  # the rotation axis φ is the footprint's ellipse (the mask
-  #                           back-projected with depth, ``perception.footprint``), as the
+  #                           back-projected with depth, ``perception.to_footprint``), as the
   #                           planner's patches (``AgentConfig.depth_axis``); else the mask's
   same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
   same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)
@@ -207,12 +207,7 @@ def heights_from_depth(depth: np.ndarray) -> np.ndarray:
   return camera.HEIGHT - np.asarray(depth, np.float64)
 
 
-def pixel_to_table_at_height(row, col, z, size: tuple[int, int]):
-  """Continuous pixel (row, col) of a point at height ``z`` -> its table (x, y): the
-  inverse of ``camera.project`` for a known height."""
-  x0, y0 = camera.pixel_to_table(row, col, size)
-  s = (camera.HEIGHT - np.asarray(z)) / camera.HEIGHT
-  return x0 * s, y0 * s
+pixel_to_table_at_height = camera.pixel_to_table_at_height  # the camera model's, re-exported
 
 
 def image_centre(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int

@@ -2,8 +2,8 @@
 
 The ellipse fit gives each object its default rotation axis: rotation bins are measured
 from the major axis (see ``tsjax.render.camera.bin_angle_deg``). With a depth image the
-axis is fitted to the object's footprint (``footprint``: the mask back-projected onto the
-table), not to the mask: off the optical axis the camera sees a tall object's side, which
+axis is fitted to the object's footprint (``to_footprint``: the mask back-projected onto
+the table), not to the mask: off the optical axis the camera sees a tall object's side, which
 skews its mask's ellipse by up to 25° (a laptop's screen) or more (a mug).
 """
 
@@ -70,9 +70,9 @@ def to_footprint(points: np.ndarray, depth: np.ndarray) -> np.ndarray:
   size = depth.shape
   cols, rows = points[:, 0], points[:, 1]
   d = depth[np.clip(rows.astype(int), 0, size[0] - 1), np.clip(cols.astype(int), 0, size[1] - 1)]
-  x, y = camera.pixel_to_table(rows + 0.5, cols + 0.5, size)
-  s = np.clip(d, 0.0, camera.HEIGHT) / camera.HEIGHT  # (HEIGHT - z) / HEIGHT
-  r, c = camera.table_to_pixel(x * s, y * s, size)
+  z = camera.HEIGHT - np.clip(d, 0.0, camera.HEIGHT)  # height above the table, in [0, HEIGHT]
+  x, y = camera.pixel_to_table_at_height(rows + 0.5, cols + 0.5, z, size)
+  r, c = camera.table_to_pixel(x, y, size)
   return np.stack([c - 0.5, r - 0.5], axis=1)
 
 

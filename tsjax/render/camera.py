@@ -66,6 +66,14 @@ def project(x, y, z, size: tuple[int, int] = DEFAULT_SIZE):
   return table_to_pixel(np.asarray(x) * s, np.asarray(y) * s, size)
 
 
+def pixel_to_table_at_height(row, col, z, size: tuple[int, int] = DEFAULT_SIZE):
+  """Continuous pixel (row, col) of a point at height ``z`` -> its table (x, y): the
+  inverse of ``project`` for a known height."""
+  x0, y0 = pixel_to_table(row, col, size)
+  s = (HEIGHT - np.asarray(z)) / HEIGHT
+  return x0 * s, y0 * s
+
+
 def metres_per_pixel(size: tuple[int, int] = DEFAULT_SIZE) -> tuple[float, float]:
   """(metres per row, metres per column) on the table plane."""
   h, w = size

@@ -1,6 +1,7 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
 [--scenes FILE] [--methods tsmcts,...] [--K K] [--W W] [--executor teleport|panda|mujoco]
-[--final-move visits|value|max] [--c C] [--lam L] [--seed S] --out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
+[--final-move visits|value|max] [--c C] [--lam L] [--depth-axis] [--seed S] --out FILE.json``:
+closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Writes the results JSON of DESIGN.md to FILE.json and its Markdown table to FILE.md (both
 atomically, only once every episode is done) and prints the table. Bad input (an unknown

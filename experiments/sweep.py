@@ -1,6 +1,7 @@
 """``python -m experiments.sweep --run RUN --c 0.5,1,2 --lam 0,0.3,1 --K 16,64
 [--scenarios N] [--env E] [--method tsmcts] [--stop-xi X] [--root-samples S]
-[--clearance PX] [--final-move visits|value|max] [--depth-axis] --out FILE.json``: batched planning sweeps.
+[--clearance PX] [--final-move visits|value|max] [--depth-axis] --out FILE.json``: batched
+planning sweeps.
 
 For each K, every (c, λ) setting tidies the same scenarios, all settings × scenarios as
 one batch of episodes: one vmapped search call per planning step, c and λ per tree.

@@ -1,6 +1,7 @@
 """The closed loop with a toy scorer whose goal is known, and the failure rules."""
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -191,6 +192,22 @@ def test_keyed_rows_plan_each_row_by_its_own_key():
   assert np.asarray(r1).tolist() == np.asarray(r2)[::-1].tolist()
   with pytest.raises(agent.AgentError, match="keyed_rows"):
     agent.make_plan_fn(planner, cfg, settings=2, keyed_rows=True)
+
+
+def test_a_planner_with_lambda_zero_searches_without_rollouts():
+  """λ = 0 (one setting): the plan traces no rollout policy calls, only the root's and the
+  expansions'; with λ = 0.3 it traces the two rollout moves' as well."""
+  from tsjax import mcts
+  cfg = dataclasses.replace(CFG, simulations=4, candidates=2)
+  _, ps = agent.observe(_two_object_scene(), cfg)
+  uniform = functools.partial(mcts.uniform_prior, grid=cfg.grid)
+  for lam, traced in ((0.0, 2), (0.3, 4)):
+    calls = []
+    prior = lambda scenes, poses: (calls.append(1), uniform(scenes, poses))[1]
+    planner = agent.make_planner("tsmcts", left_half_score, prior, cfg,
+                                 mcts.SearchParams(c=1.0, lam=lam))
+    agent.make_plan_fn(planner, cfg)(agent.stack([ps]), jax.random.PRNGKey(0))
+    assert len(calls) == traced, (lam, len(calls))
 
 
 def test_grouped_search_keeps_each_groups_parameters():

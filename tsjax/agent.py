@@ -399,6 +399,7 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   planner's [S]-shaped ``SearchParams`` (one vmapped call: a c × λ sweep). With
   ``keyed_rows``, ``plan(scenes, keys [B])`` takes one PRNG key per row instead, and row
   b's move depends on its scene and ``keys[b]`` alone (``run_pool``; not with settings).
+  A planner whose λ is 0 (one setting) searches without rollouts.
   """
   grid, gap = config.grid, config.clearance
   if keyed_rows and settings is not None:
@@ -409,7 +410,11 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   if planner.method == "greedy_policy":
     return jax.jit(lambda scenes, key: (
         greedy_actions(planner.prior_fn, scenes, scenes.poses, grid, gap), None))
-  sc = search_config(config, **(search_overrides or {}))
+  overrides = dict(search_overrides or {})
+  if settings is None and np.ndim(planner.params.lam) == 0 and float(planner.params.lam) == 0:
+    # λ = 0 gives the rollout's outcome no weight: skip it (half the images per step).
+    overrides.setdefault("rollout_steps", 0)
+  sc = search_config(config, **overrides)
   run = functools.partial(mcts.search_trees if keyed_rows else mcts.search, config=sc,
                           score_fn=planner.score_fn, prior_fn=planner.prior_fn,
                           rollout_fn=planner.prior_fn)

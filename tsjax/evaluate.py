@@ -91,15 +91,22 @@ def candidates_for(simulations: int) -> int:
   return min(8, simulations // 2)
 
 
-def check_search_options(ks: Sequence[int], root_samples: int, stop_xi: float | None) -> None:
-  """``--root-samples`` (0, or more than the candidates per node of every K) and
-  ``--stop-xi`` (in [ξ, 1]); raises EvaluationError naming the flag."""
+def check_search_options(ks: Sequence[int], root_samples: int, stop_xi: float | None,
+                         clearance: int = 0, final_move: str = "visits") -> None:
+  """``--root-samples`` (0, or more than the candidates per node of every K),
+  ``--stop-xi`` (in [ξ, 1]), ``--clearance`` (>= 0) and ``--final-move`` (one of
+  ``FINAL_MOVES``); raises EvaluationError naming the flag."""
   if root_samples and any(root_samples <= candidates_for(k) for k in ks):
     c = max(candidates_for(k) for k in ks)
     raise EvaluationError(f"--root-samples must be 0 or more than the {c} candidates per "
                           f"node, got {root_samples}")
   if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
     raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
+  if clearance < 0:
+    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
+  if final_move not in FINAL_MOVES:
+    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
+                          f"got {final_move!r}")
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -446,14 +453,9 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"--W must be >= 1 and divide --K {simulations}, got {leaves_per_step}")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
-  if clearance < 0:
-    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
   if not pessimism >= 0:
     raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
-  check_search_options((simulations,), root_samples, stop_xi)
-  if final_move not in FINAL_MOVES:
-    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
-                          f"got {final_move!r}")
+  check_search_options((simulations,), root_samples, stop_xi, clearance, final_move)
   if not c >= 0 or not 0.0 <= lam <= 1.0:
     raise EvaluationError(f"need --c >= 0 and --lam in [0, 1], got c={c:g}, lam={lam:g}")
   if fallback not in (None, "teleport"):
@@ -515,14 +517,12 @@ def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress
                c_lam: tuple[float, float] = (1.0, 0.3)):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
   (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
-  searches with UCT constant and λ ``c_lam`` (λ = 0: no rollouts); returns them."""
+  searches with UCT constant and λ ``c_lam`` (λ = 0: no rollouts, ``agent.make_plan_fn``);
+  returns them."""
   from tsjax import agent, mcts  # pylint: disable=import-outside-toplevel
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg,
                                mcts.SearchParams(*c_lam))
-  # With λ = 0 a rollout's outcome has no weight: skip it (half the images per step).
-  compiled = agent.compile_planner(planner, cfg, nets.judge,
-                                   search_overrides={"rollout_steps": 0} if c_lam[1] == 0
-                                   else None)
+  compiled = agent.compile_planner(planner, cfg, nets.judge)
   eps = _copy_episodes(episodes)
   bar = _progress(len(eps), progress, method)
   hooks = agent.Hooks(on_done=None if bar is None else (lambda _: bar.update(1)))
@@ -794,12 +794,7 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
     raise EvaluationError("sweep: need --scenarios >= 1 and every K >= 2")
   if executor not in EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
-  check_search_options(ks, root_samples, stop_xi)
-  if clearance < 0:
-    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
-  if final_move not in FINAL_MOVES:
-    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
-                          f"got {final_move!r}")
+  check_search_options(ks, root_samples, stop_xi, clearance, final_move)
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")

@@ -301,8 +301,8 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
   arm turns the object other than the search predicted)."""
   from tsjax import perception
   from tsjax.world import physics
-  laptop = objects.instances("laptop")[0]
-  scene = physics.settle(Scene("office", (PlacedObject(laptop, -0.15, -0.25, 0.0),)))
+  mug = objects.instances("mug")[0]  # its mask's axis is 22° off its footprint's there
+  scene = physics.settle(Scene("office", (PlacedObject(mug, -0.15, 0.25, 0.0),)))
   for depth_axis in (False, True):
     config = agent.AgentConfig(max_objects=2, depth_axis=depth_axis)
     obs, ps = agent.observe(scene, config)

@@ -293,7 +293,7 @@ def test_depth_axis_turns_a_tall_object_onto_the_bin(depth_axis):
   from tsjax import render
   from tsjax.world import objects, physics
   inst = objects.instances("laptop")[0]
-  scene = physics.settle(Scene("office", (PlacedObject(inst, -0.15, -0.25, 0.0),)))
+  scene = physics.settle(Scene("office", (PlacedObject(inst, -0.15, 0.0, 0.0),)))
   obs = render.render(scene, camera.DEFAULT_SIZE, "pybullet")
   config = lowlevel.PlannerConfig(depth_axis=depth_axis)
   plan = lowlevel.plan_action(obs.seg, obs.depth, Action(0, 6, 8, 0), 2, camera.DEFAULT_GRID,

@@ -26,6 +26,25 @@ def test_fit_ellipse_recovers_major_axis(yaw):
   assert abs(e.center[0] - 48) < 1.5 and abs(e.center[1] - 64) < 1.5
 
 
+@pytest.mark.parametrize("yaw", [10.0, 25.0, 40.0, 70.0])
+def test_a_square_gets_one_of_its_sides(yaw):
+  """A square's ellipse is a circle and its fitted angle is noise (a square coaster's came
+  out up to 45° off its sides); the minimum-area rectangle's is a side, so bins 0 and 1
+  square it with the table."""
+  e = perception.fit_ellipse(_rect_mask((48, 64), 24, 24, yaw))
+  assert e.minor >= perception.ISOTROPIC * e.major
+  assert abs((e.major_yaw_deg - yaw + 45.0) % 90.0 - 45.0) < 3.0
+
+
+def test_an_oblong_keeps_its_ellipse_axis():
+  """Below ``ISOTROPIC`` the ellipse decides: a 20 × 16 rectangle points along its long side,
+  not along whichever side the rectangle fit lists first."""
+  for yaw in (15.0, 60.0, 120.0):
+    e = perception.fit_ellipse(_rect_mask((48, 64), 20, 16, yaw))
+    assert e.minor < perception.ISOTROPIC * e.major
+    assert abs((e.major_yaw_deg - yaw + 90.0) % 180.0 - 90.0) < 4.0
+
+
 @pytest.mark.parametrize("yaw", [0.0, 90.0])
 @pytest.mark.parametrize("width", [1, 2])
 def test_thin_masks_keep_their_axis(yaw, width):
@@ -109,13 +128,22 @@ def _render_alone(category, x, y, yaw):
   return render.render(scene, camera.DEFAULT_SIZE, "pybullet")
 
 
+def _mask_ellipse_yaw(mask):
+  """Table yaw of OpenCV's ellipse of the mask's largest contour, nothing else."""
+  from tsjax.render import camera
+  contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                 cv2.CHAIN_APPROX_NONE)
+  (_, _), (d1, d2), angle = cv2.fitEllipse(max(contours, key=cv2.contourArea))
+  return float(camera.image_angle_to_yaw(angle if d1 >= d2 else angle + 90.0))
+
+
 def test_depth_footprint_removes_the_perspective_skew_of_a_tall_object():
   """A laptop (raised screen) and a mug off the optical axis: the camera sees their sides,
   which turns the mask's ellipse by 10-25°; the footprint's is within 3° of the body."""
   for category, x, y in (("laptop", -0.15, -0.25), ("laptop", 0.15, -0.25), ("mug", -0.15, 0.25)):
     obs = _render_alone(category, x, y, 0.0)
     mask = obs.seg == 1
-    plain = _axis_error(perception.fit_ellipse(mask).major_yaw_deg, 0.0)
+    plain = _axis_error(_mask_ellipse_yaw(mask), 0.0)
     e = perception.fit_ellipse(mask, obs.depth)
     assert plain > 10.0, (category, plain)
     assert _axis_error(e.major_yaw_deg, 0.0) < 3.0, (category, e.major_yaw_deg)

@@ -76,6 +76,17 @@ def to_footprint(points: np.ndarray, depth: np.ndarray) -> np.ndarray:
   return np.stack([c - 0.5, r - 0.5], axis=1)
 
 
+ISOTROPIC = 0.9  # minor / major at which an ellipse's angle says nothing (squares, discs)
+
+
+def _rect_angle(contour: np.ndarray) -> float:
+  """Image angle (degrees, from +col towards +row) of the longer side of the minimum-area
+  rectangle around contour points [n, 2] = (col, row) (cv2.minAreaRect); for a square,
+  one of its sides."""
+  (_, _), (w, h), angle = cv2.minAreaRect(contour.astype(np.float32))
+  return float(angle) if w >= h else float(angle) + 90.0
+
+
 def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
   """Least-squares ellipse fit of one object's boolean mask [H, W] (cv2.fitEllipse on the
   largest contour, paper §V-B). With ``depth`` [H, W] (metres from the camera) the contour
@@ -89,6 +100,11 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
   arbitrary angle), gets the ellipse of its second moments (``moment_ellipse``) instead:
   the fit is used only when finite, at least a pixel across, and no shorter than half the
   moments' major axis.
+
+  An ellipse with minor ≥ ``ISOTROPIC``·major has no meaningful angle: a square coaster's
+  came out anywhere in 0–45° of its sides, so "bin 0" never squared it with the table.
+  There the angle is that of the minimum-area rectangle's longer side (``_rect_angle``),
+  which for a square is one of its sides and for a disc is as arbitrary as before.
 
   Raises:
     ValueError: if the mask is empty, or ``depth`` is not the mask's shape.
@@ -115,6 +131,8 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
     fit = (d1, d2, angle) if d1 >= d2 else (d2, d1, angle + 90.0)
     if all(map(math.isfinite, fit)) and fit[1] >= 1.0 and fit[0] >= 0.5 * moments[0]:
       major, minor, major_img = fit
+  if minor >= ISOTROPIC * major and len(contour) >= 3:
+    major_img = _rect_angle(contour)
   yaw = float(camera.image_angle_to_yaw(major_img)) % 180.0
   return Ellipse(center, float(major), float(minor), yaw)
 

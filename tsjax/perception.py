@@ -4,7 +4,9 @@ The ellipse fit gives each object its default rotation axis: rotation bins are m
 from the major axis (see ``tsjax.render.camera.bin_angle_deg``). With a depth image the
 axis is fitted to the object's footprint (``to_footprint``: the mask back-projected onto
 the table), not to the mask: off the optical axis the camera sees a tall object's side, which
-skews its mask's ellipse by up to 25° (a laptop's screen) or more (a mug).
+skews its mask's ellipse by up to 25° (a laptop's screen) or more (a mug). A footprint
+about as wide as long (a square coaster) takes its minimum-area rectangle's side instead of
+its ellipse's angle, which is noise there (``ISOTROPIC``).
 """
 
 from __future__ import annotations

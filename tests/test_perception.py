@@ -1,3 +1,5 @@
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -128,22 +130,17 @@ def _render_alone(category, x, y, yaw):
   return render.render(scene, camera.DEFAULT_SIZE, "pybullet")
 
 
-def _mask_ellipse_yaw(mask):
-  """Table yaw of OpenCV's ellipse of the mask's largest contour, nothing else."""
-  from tsjax.render import camera
-  contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                 cv2.CHAIN_APPROX_NONE)
-  (_, _), (d1, d2), angle = cv2.fitEllipse(max(contours, key=cv2.contourArea))
-  return float(camera.image_angle_to_yaw(angle if d1 >= d2 else angle + 90.0))
-
-
-def test_depth_footprint_removes_the_perspective_skew_of_a_tall_object():
+def test_depth_footprint_removes_the_perspective_skew_of_a_tall_object(monkeypatch):
   """A laptop (raised screen) and a mug off the optical axis: the camera sees their sides,
-  which turns the mask's ellipse by 10-25°; the footprint's is within 3° of the body."""
+  which turns the mask's ellipse by 10-25°; the footprint's is within 3° of the body. (The
+  laptop's mask is near-isotropic there, so ``plain`` is the ellipse's angle with the
+  rectangle rule switched off.)"""
   for category, x, y in (("laptop", -0.15, -0.25), ("laptop", 0.15, -0.25), ("mug", -0.15, 0.25)):
     obs = _render_alone(category, x, y, 0.0)
     mask = obs.seg == 1
-    plain = _axis_error(_mask_ellipse_yaw(mask), 0.0)
+    with monkeypatch.context() as m:
+      m.setattr(perception, "ISOTROPIC", math.inf)
+      plain = _axis_error(perception.fit_ellipse(mask).major_yaw_deg, 0.0)
     e = perception.fit_ellipse(mask, obs.depth)
     assert plain > 10.0, (category, plain)
     assert _axis_error(e.major_yaw_deg, 0.0) < 3.0, (category, e.major_yaw_deg)

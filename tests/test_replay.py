@@ -1,0 +1,78 @@
+"""A fixed short closed-loop evaluation replays to the same actions and scores.
+
+The fixture ``fixtures/replay.json`` was recorded with ``python -m tests.test_replay``
+(tiny networks at their initial weights, fixed scenes and keys). Any change to perception,
+the dynamics, the search, the planners, the low-level planner or the teleport executor that
+alters behaviour changes a move or a score here; a change that only moves code does not.
+"""
+
+import json
+import os
+import sys
+
+import pytest
+
+from tsjax import evaluate
+
+FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures", "replay.json")
+RENDERERS = ("pybullet", "mujoco")  # the teleport executor under both renderers: no arm
+SEED = 3
+
+
+def replay(run_dir: str) -> dict:
+  """Every method on one coffee and one office scene, 3 moves, K = 8, per renderer."""
+  import jax
+  nets = evaluate.Networks(run_dir)
+  episodes = evaluate.sampled_episodes(("coffee", "office"), 1, SEED)
+  from tsjax import lowlevel
+  out = {}
+  for renderer in RENDERERS:
+    cfg = nets.agent_config(max_steps=3, batch=2, simulations=8,
+                            candidates=evaluate.candidates_for(8),
+                            max_objects=max(len(e.scene.objects) for e in episodes),
+                            keep_frames=False, renderer=renderer)
+    runner = lowlevel.make_executor("teleport")
+    key = jax.random.PRNGKey(SEED)
+    records = []
+    for i, method in enumerate(nets.methods(evaluate.METHODS)):
+      eps = evaluate.run_method(nets, method, episodes, cfg, runner,
+                                jax.random.fold_in(key, i))
+      records += [e.record(method, cfg.xi) for e in eps]
+    out[renderer] = records
+  return out
+
+
+def _run(tmp):
+  return replay(evaluate.untrained_run(os.path.join(tmp, "run"), "tiny"))
+
+
+def test_replay_matches_the_recording(tmp_path):
+  with open(FIXTURE) as f:
+    want = json.load(f)
+  got = json.loads(json.dumps(_run(str(tmp_path))))
+  assert list(got) == list(want)
+  for renderer in want:
+    assert len(got[renderer]) == len(want[renderer])
+    for g, w in zip(got[renderer], want[renderer]):
+      where = f"{renderer} {w['method']} {w['scene']}"
+      assert [t["action"] for t in g["trace"]] == [t["action"] for t in w["trace"]], where
+      for gt, wt in zip(g["trace"], w["trace"]):
+        for k in ("score", "judge", "predicted"):
+          assert (gt[k] is None) == (wt[k] is None), where
+          if wt[k] is not None:
+            assert gt[k] == pytest.approx(wt[k], abs=2e-4), where
+      for k in ("success", "judge_success", "steps", "failure", "collisions"):
+        assert g[k] == w[k], (where, k)
+      for go, wo in zip(g["final_objects"], w["final_objects"]):
+        assert go["category"] == wo["category"], where
+        for k in ("x", "y", "yaw"):
+          assert go[k] == pytest.approx(wo[k], abs=1e-3), (where, k)
+
+
+if __name__ == "__main__":  # record the fixture: python -m tests.test_replay
+  import tempfile
+  with tempfile.TemporaryDirectory() as tmp:
+    res = _run(tmp)
+  with open(FIXTURE, "w") as f:
+    json.dump(res, f, indent=1)
+  print(f"wrote {FIXTURE}", file=sys.stderr)

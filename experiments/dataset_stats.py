@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 
+from tsjax import names
 from tsjax.data import ttu
 
 
@@ -37,7 +38,7 @@ def compute(data_dir: str) -> dict:
     }
 
   envs = {}
-  for k, env in enumerate(ttu.ENVIRONMENTS):
+  for k, env in enumerate(names.BASE_ENVIRONMENTS):
     keep = lab["environment"] == k
     if keep.any():
       envs[env] = row(keep, {env})

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from tsjax import names
 from tsjax import evaluate
 
 
@@ -22,13 +23,13 @@ def parser() -> argparse.ArgumentParser:
                               description=__doc__.split("\n\n")[0])
   p.add_argument("--run", required=True, help="run folder of experiments.train")
   p.add_argument("--env", default="all",
-                 help="all or a comma-separated list of " + ",".join(evaluate.ENVIRONMENTS))
+                 help="all or a comma-separated list of " + ",".join(names.ENVIRONMENTS))
   p.add_argument("--scenarios", type=int, default=evaluate.DEFAULT_SCENARIOS,
                  help="sampled scenarios per environment (default %(default)s)")
   p.add_argument("--scenes", default=None,
                  help="a scene-spec JSON file to run instead of sampled scenarios")
   p.add_argument("--methods", default="all",
-                 help="all or a comma-separated list of " + ",".join(evaluate.METHODS))
+                 help="all or a comma-separated list of " + ",".join(names.METHODS))
   p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS,
                  help="simulations per search (default %(default)s)")
   p.add_argument("--W", type=int, default=1,
@@ -37,8 +38,8 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--batch", type=int, default=evaluate.DEFAULT_BATCH,
                  help="rows of the batched search: episodes planned together, a finished "
                       "one's row taken by the next (default %(default)s)")
-  p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
-  p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS,
+  p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
+  p.add_argument("--executor", default="teleport", choices=names.EXECUTORS,
                  help="teleport (exact placement) or panda (PyBullet arm with physics)")
   p.add_argument("--fallback", default=None, choices=("teleport",),
                  help="with an arm: teleport the objects it finds no grasp for, neither "
@@ -67,7 +68,7 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--no-noop", dest="allow_noop", action="store_false",
                  help="the searches may not play a move that leaves its object where it is "
                       "(same cell and rotation bin)")
-  p.add_argument("--final-move", default="visits", choices=evaluate.FINAL_MOVES,
+  p.add_argument("--final-move", default="visits", choices=names.FINAL_MOVES,
                  help="the move played from each searched tree: visits (the paper: the "
                       "most visited root candidate), value (best mean value) or max (the "
                       "first move towards the best state the tree holds)")

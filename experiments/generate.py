@@ -14,6 +14,7 @@ import os
 import sys
 import time
 
+from tsjax import names
 from tsjax.data import ttu
 
 
@@ -33,7 +34,7 @@ def _size(text: str) -> tuple[int, int]:
 def parse_args(argv=None) -> argparse.Namespace:
   p = _Parser(prog="experiments.generate", description=__doc__.splitlines()[0])
   p.add_argument("--out", required=True, help="dataset folder")
-  p.add_argument("--env", default="all", choices=("all",) + ttu.ENVIRONMENTS)
+  p.add_argument("--env", default="all", choices=("all",) + names.BASE_ENVIRONMENTS)
   p.add_argument("--trajectories", type=int, default=ttu.DEFAULT_TRAJECTORIES)
   p.add_argument("--renderer", default="pybullet", choices=ttu.RENDERERS)
   p.add_argument("--seed", type=int, default=0)

@@ -21,9 +21,11 @@ import sys
 
 import numpy as np
 
+from tsjax import names
 from tsjax import lowlevel, scenarios
 from tsjax.evaluate import write_atomic
-from tsjax.render import camera, render
+from tsjax import camera
+from tsjax.render import render
 
 REPORT_KEYS = ("success", "reason", "collision", "grasp_strategy", "position_error",
                "max_displacement")
@@ -81,10 +83,10 @@ def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool 
   on = lowlevel.PlannerConfig()
   rng = np.random.default_rng(seed)
   records = []
-  bar = tqdm(total=len(scenarios.ENVIRONMENTS) * scenes * moves, desc="moves",
+  bar = tqdm(total=len(names.ENVIRONMENTS) * scenes * moves, desc="moves",
              disable=not progress)
   try:
-    for env in scenarios.ENVIRONMENTS:
+    for env in names.ENVIRONMENTS:
       for i in range(scenes):
         scene = arm.settle(scenarios.scenario(seed, env, i).scene)
         for _ in range(moves):

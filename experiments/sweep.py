@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 
+from tsjax import names
 from tsjax import evaluate
 
 
@@ -29,8 +30,8 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--scenarios", type=int, default=1, help="scenarios per environment")
   p.add_argument("--env", default="all")
   p.add_argument("--method", default="tsmcts")
-  p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
-  p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS)
+  p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
+  p.add_argument("--executor", default="teleport", choices=names.EXECUTORS)
   p.add_argument("--stop-xi", type=float, default=None,
                  help="stop an episode once its scorer gives this (default: xi = 0.85)")
   p.add_argument("--root-samples", type=int, default=0,
@@ -38,7 +39,7 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--clearance", type=int, default=0,
                  help="pixels every placement keeps free (as experiments.evaluate; default 0)")
-  p.add_argument("--final-move", default="visits", choices=evaluate.FINAL_MOVES,
+  p.add_argument("--final-move", default="visits", choices=names.FINAL_MOVES,
                  help="the move played from each searched tree (as experiments.evaluate)")
   p.add_argument("--depth-axis", action="store_true",
                  help="rotation axes from the objects' footprints (as experiments.evaluate)")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from tsjax import names
 from tsjax import evaluate
 
 
@@ -23,10 +24,10 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--scene", required=True, help="a scene-spec JSON file")
   p.add_argument("--index", type=int, default=0, help="which scene of the file")
   p.add_argument("--out", required=True, help="output folder")
-  p.add_argument("--method", default="tsmcts", choices=evaluate.METHODS)
+  p.add_argument("--method", default="tsmcts", choices=names.METHODS)
   p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS)
-  p.add_argument("--max-steps", type=int, default=evaluate.MAX_STEPS)
-  p.add_argument("--executor", default="teleport", choices=evaluate.EXECUTORS)
+  p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
+  p.add_argument("--executor", default="teleport", choices=names.EXECUTORS)
   p.add_argument("--seed", type=int, default=0)
   return p
 

@@ -34,6 +34,7 @@ import numpy as np
 
 import jax
 
+from tsjax import names
 from tsjax import config as config_lib  # noqa: E402
 from tsjax import run as run_lib  # noqa: E402
 from tsjax import scorer  # noqa: E402
@@ -106,7 +107,7 @@ class Context:
     """[F] the environment name of every frame of ``part`` (in ``frames``' order)."""
     traj = self.trajectories()
     env = traj.environment[self.part(part)]
-    return np.repeat(np.asarray(ttu.ENVIRONMENTS)[env], self.num_frames)
+    return np.repeat(np.asarray(names.BASE_ENVIRONMENTS)[env], self.num_frames)
 
   def part(self, name: str) -> np.ndarray:
     """[n] bool: the trajectories of part ``name`` ("main", "judge" or "val")."""
@@ -195,7 +196,7 @@ def data_stage(ctx: Context) -> dict:
   traj = ctx.trajectories()
   masks = {p: ctx.part(p) for p in ("main", "judge", "val")}
   parts = {p: int(mask.sum()) for p, mask in masks.items()}
-  parts_by_env = {ttu.ENVIRONMENTS[int(e)]: {
+  parts_by_env = {names.BASE_ENVIRONMENTS[int(e)]: {
       p: int((masks[p] & (traj.environment == e)).sum()) for p in ("main", "judge")}
       for e in np.unique(traj.environment)}
   return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],

@@ -9,8 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from tsjax import geometry
 from tsjax import agent, lowlevel
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.world import objects
 from tsjax.world.scene import PlacedObject, Scene
 
@@ -314,7 +315,7 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
     plan = agent.action_to_plan(obs, (0, 6, 8, 0), config)
     assert plan.major_yaw_deg == pytest.approx(e.major_yaw_deg)
   turn = perception.fit_ellipse(mask).major_yaw_deg - e.major_yaw_deg
-  assert abs(float(lowlevel.wrap_deg(turn, 180.0))) > 10.0  # the two axes differ here
+  assert abs(float(geometry.wrap_deg(turn, 180.0))) > 10.0  # the two axes differ here
 
 
 def test_action_to_plan_applies_the_place_check_switch():

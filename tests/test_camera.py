@@ -1,6 +1,6 @@
 import numpy as np
 
-from tsjax.render import camera
+from tsjax import camera
 
 
 def test_table_pixel_round_trip():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tsjax import dynamics
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.types import AS_OBSERVED, PatchScene
 
 SIZE = (32, 48)

@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from tsjax import names
 from tsjax import evaluate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -75,21 +76,16 @@ def test_markdown_table_and_files(tmp_path):
   assert sorted(os.listdir(tmp_path)) == ["res.json", "res.md"]
 
 
-def test_names_agree_with_the_agent():
-  from tsjax import agent, scenarios
-  assert evaluate.METHODS == agent.METHODS
-  assert evaluate.ENVIRONMENTS == scenarios.ENVIRONMENTS
-  assert evaluate.SUCCESS_THRESHOLD == agent.AgentConfig().xi
-  assert evaluate.MAX_STEPS == agent.AgentConfig().max_steps
-  assert evaluate.FINAL_MOVES == agent.mcts.FINAL_MOVES
-
+def test_names_import_no_jax():
+  code = "import sys, tsjax.names; sys.exit('jax' in sys.modules)"
+  assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
 
 def test_parse_list():
-  assert evaluate.parse_list("all", evaluate.METHODS, "method") == evaluate.METHODS
-  assert evaluate.parse_list("random, tsmcts", evaluate.METHODS, "method") == (
+  assert evaluate.parse_list("all", names.METHODS, "method") == names.METHODS
+  assert evaluate.parse_list("random, tsmcts", names.METHODS, "method") == (
       "random", "tsmcts")
   with pytest.raises(evaluate.EvaluationError, match="unknown method 'mcts'"):
-    evaluate.parse_list("tsmcts,mcts", evaluate.METHODS, "method")
+    evaluate.parse_list("tsmcts,mcts", names.METHODS, "method")
 
 
 def test_cli_bad_scene_file(tmp_path, capsys):

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from tsjax import geometry
 from tsjax import lowlevel
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.types import Action
 from tsjax.world.scene import Instance, Part, PlacedObject, Scene
 
@@ -55,7 +56,7 @@ def test_place_rotation_takes_the_shorter_way(current, target, expected):
   assert r == pytest.approx(expected, abs=1e-9)
   assert -90.0 < r <= 90.0
   # Turning the axis by r lands on the target axis (mod 180).
-  assert lowlevel.wrap_deg(current + r - target, 180.0) == pytest.approx(0.0, abs=1e-9)
+  assert geometry.wrap_deg(current + r - target, 180.0) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_back_projection_inverts_the_camera():
@@ -65,12 +66,6 @@ def test_back_projection_inverts_the_camera():
   # At the table plane it is the camera's own inverse.
   assert lowlevel.pixel_to_table_at_height(10.0, 20.0, 0.0, SIZE) == pytest.approx(
       camera.pixel_to_table(10.0, 20.0, SIZE))
-
-
-def test_yaw_quaternion_helpers():
-  q = lowlevel.quat_mul(lowlevel.quat_from_yaw(30.0), lowlevel.quat_from_yaw(50.0))
-  assert lowlevel.yaw_from_quat(q) == pytest.approx(80.0)
-  assert lowlevel.yaw_from_quat(lowlevel.quat_from_yaw(-170.0)) == pytest.approx(-170.0)
 
 
 # --------------------------------------------------------------------------- grasp plan
@@ -83,9 +78,9 @@ def test_grasp_on_synthetic_box(yaw):
   g, major = lowlevel.plan_grasp(seg, depth, 0)
   mpp = camera.metres_per_pixel(SIZE)[0]
   assert (g.x, g.y) == pytest.approx((x0, y0), abs=mpp)  # the centroid
-  assert lowlevel.wrap_deg(major - yaw, 180.0) == pytest.approx(0.0, abs=2.0)
+  assert geometry.wrap_deg(major - yaw, 180.0) == pytest.approx(0.0, abs=2.0)
   # The fingers close across the minor axis; the width is the box's width.
-  assert lowlevel.wrap_deg(g.yaw_deg - (yaw + 90.0), 180.0) == pytest.approx(0.0, abs=2.0)
+  assert geometry.wrap_deg(g.yaw_deg - (yaw + 90.0), 180.0) == pytest.approx(0.0, abs=2.0)
   assert g.width == pytest.approx(width, abs=2 * mpp)
   assert g.top_z == pytest.approx(h, abs=1e-4)
   # A flat-topped box alone: grasp_depth below the top, but the palm (0.039 above the
@@ -299,7 +294,7 @@ def test_depth_axis_turns_a_tall_object_onto_the_bin(depth_axis):
   plan = lowlevel.plan_action(obs.seg, obs.depth, Action(0, 6, 8, 0), 2, camera.DEFAULT_GRID,
                               config)
   new, rep = lowlevel.TeleportExecutor().execute(scene, plan)
-  off = abs(float(lowlevel.wrap_deg(lowlevel.object_yaw(new.objects[0]), 180.0)))
+  off = abs(float(geometry.wrap_deg(geometry.object_yaw(new.objects[0]), 180.0)))
   off = min(off, 180.0 - off)
   assert (off < 3.0) if depth_axis else (off > 10.0), off
 

@@ -122,7 +122,7 @@ def _axis_error(yaw_deg: float, body_yaw_deg: float) -> float:
 
 def _render_alone(category, x, y, yaw):
   from tsjax import render
-  from tsjax.render import camera
+  from tsjax import camera
   from tsjax.world import objects, physics
   from tsjax.world.scene import PlacedObject, Scene
   inst = objects.instances(category)[0]
@@ -180,7 +180,7 @@ def test_observe_poses_patches_and_background():
   import jax
 
   from tsjax import dynamics
-  from tsjax.render import camera
+  from tsjax import camera
 
   # Object 0 centred on cell (4, 6)'s centre (36, 52) (cv2 box centre 35.5, 51.5), long
   # side along table x (yaw 0);

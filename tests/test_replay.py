@@ -12,6 +12,7 @@ import sys
 
 import pytest
 
+from tsjax import names
 from tsjax import evaluate
 
 FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures", "replay.json")
@@ -34,7 +35,7 @@ def replay(run_dir: str) -> dict:
     runner = lowlevel.make_executor("teleport")
     key = jax.random.PRNGKey(SEED)
     records = []
-    for i, method in enumerate(nets.methods(evaluate.METHODS)):
+    for i, method in enumerate(nets.methods(names.METHODS)):
       eps = evaluate.run_method(nets, method, episodes, cfg, runner,
                                 jax.random.fold_in(key, i))
       records += [e.record(method, cfg.xi) for e in eps]

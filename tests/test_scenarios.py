@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tsjax import names
 from tsjax import scenarios
 from tsjax.world import objects, physics, templates
 
@@ -22,7 +23,7 @@ def test_deterministic_and_independent_of_order():
   assert _poses(scenarios.scenario(3, "dining", 6, cfg).scene) != _poses(a.scene)
 
 
-@pytest.mark.parametrize("env", scenarios.ENVIRONMENTS)
+@pytest.mark.parametrize("env", names.ENVIRONMENTS)
 def test_valid_settled_scenes(env):
   cfg = scenarios.ScenarioConfig()
   for sc in scenarios.scenarios(0, env, 2, cfg):

@@ -7,7 +7,7 @@ unfinished episode is rendered, perceived (``tsjax.perception.observe``) and sco
 batched planning call chooses an action for all of them (idle rows are ignored), and
 each action is turned into a pick-and-place by the low-level planner
 (``tsjax.lowlevel.plan_action``: the cell centre and the bin's major-axis yaw through
-``tsjax.render.camera``) and executed (teleport or a simulated Panda). An episode ends
+``tsjax.camera``) and executed (teleport or a simulated Panda). An episode ends
 when the planner's scorer gives Ψθ ≥ ξ (success if nothing failed; ``AgentConfig.stop_xi``
 can ask for more before it stops), when a failure rule fires (an object off the
 workspace, objects overlapping), or after ``max_steps`` moves. With ``stop_xi`` above ξ,
@@ -37,16 +37,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import dynamics, lowlevel, mcts, perception, render
-from tsjax.render import camera
+from tsjax import names
+from tsjax import dynamics, geometry, lowlevel, mcts, perception, render
+from tsjax import camera
 from tsjax.types import Action, Array, PatchScene
 from tsjax.world import physics
-from tsjax.world.objects import part_points, quat_to_matrix
+from tsjax.world.objects import part_points
 from tsjax.world.scene import Scene
 
-METHODS = ("tsmcts", "tsmcts_binary", "uniform_prior", "greedy_policy", "random")
-SEARCH_METHODS = ("tsmcts", "tsmcts_binary", "uniform_prior")
-POLICY_METHODS = ("tsmcts", "tsmcts_binary", "greedy_policy")
 MASKED = -1e30  # logit of an invalid action
 # Episode endings that leave the final state gradable by the judge (no state rule broken).
 STATE_OK = ("", "step_limit", "no_valid_action")
@@ -68,8 +66,8 @@ class AgentConfig:
   compilation).
   """
 
-  max_steps: int = 10  # paper §VI-B
-  xi: float = 0.85  # tidiness threshold ξ (paper §VI-A): success, and z of the rollouts
+  max_steps: int = names.MAX_STEPS  # paper §VI-B
+  xi: float = names.XI  # tidiness threshold ξ (paper §VI-A): success, and z of the rollouts
   stop_xi: float | None = None  # stop once Ψθ >= this (None: ξ, the paper); a higher bar
   #                               keeps tidying a table that is only just tidy
   size: tuple[int, int] = camera.DEFAULT_SIZE  # (H, W) rendered images
@@ -112,8 +110,8 @@ class AgentConfig:
                        f"simulations={self.simulations}")
     if self.stop_xi is not None and not self.xi <= self.stop_xi <= 1.0:
       raise AgentError(f"stop_xi must lie in [xi={self.xi}, 1], got {self.stop_xi}")
-    if self.final_move not in mcts.FINAL_MOVES:
-      raise AgentError(f"final_move={self.final_move!r} is not one of {mcts.FINAL_MOVES}")
+    if self.final_move not in names.FINAL_MOVES:
+      raise AgentError(f"final_move={self.final_move!r} is not one of {names.FINAL_MOVES}")
 
   @property
   def stop(self) -> float:
@@ -124,7 +122,7 @@ class AgentConfig:
 class Planner(NamedTuple):
   """What one method queries: its own scorer, an optional policy, and how it plans."""
 
-  method: str  # one of METHODS
+  method: str  # one of names.METHODS
   score_fn: ScoreFn  # the planner's own scorer Ψθ (decides when the table is tidy)
   prior_fn: PriorFn  # the tree and rollout policy: IQL logits, or uniform over valid actions
   params: Any = None  # search parameters (``tsjax.mcts`` SearchParams), per tree or shared
@@ -188,7 +186,7 @@ class Episode:
         "out_of_workspace": int(self.out_of_workspace),
         "final_objects": [{"category": o.instance.category, "x": round(float(o.x), 4),
                            "y": round(float(o.y), 4),
-                           "yaw": round(float(lowlevel.object_yaw(o)), 2)}
+                           "yaw": round(float(geometry.object_yaw(o)), 2)}
                           for o in self.scene.objects],
         "failure": self.failure,
         "trace": [{"score": _round(f.observed_score), "judge": _round(f.judge_score),
@@ -238,9 +236,9 @@ STACKED_Z = 0.01  # metres: a body origin this far above the table rests on some
 def body_points(obj) -> np.ndarray:
   """[K, 3] points whose convex hull bounds a placed object, in the table frame (the
   parts' hull points of ``tsjax.world.objects`` at the object's full pose)."""
-  quat = obj.quat if obj.quat is not None else lowlevel.quat_from_yaw(obj.yaw)
+  quat = obj.quat if obj.quat is not None else geometry.quat_from_yaw(obj.yaw)
   pts = np.concatenate([part_points(p) for p in obj.instance.parts])
-  return pts @ quat_to_matrix(quat).T + np.array([obj.x, obj.y, obj.z])
+  return pts @ geometry.quat_to_matrix(quat).T + np.array([obj.x, obj.y, obj.z])
 
 
 def off_workspace(scene: Scene, tolerance: float = 0.0) -> list[int]:
@@ -356,7 +354,7 @@ def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,
   """The planner of one method.
 
   Args:
-    method: one of ``METHODS``.
+    method: one of ``names.METHODS``.
     score_fn: the method's own scorer (the binary one for ``tsmcts_binary``).
     policy_fn: the IQL policy's ``prior_fn`` (``tsjax.iql.make_prior_fn``), or None when
       there is no policy: the IQL methods then fall back to the uniform prior (and say so
@@ -368,10 +366,10 @@ def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,
   Raises:
     AgentError: unknown method.
   """
-  if method not in METHODS:
-    raise AgentError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+  if method not in names.METHODS:
+    raise AgentError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
   prior = policy_fn
-  if method in POLICY_METHODS and policy_fn is None:
+  if method in names.POLICY_METHODS and policy_fn is None:
     notes = (notes + "; " if notes else "") + f"{method}: no policy, uniform prior"
   if method == "uniform_prior" or prior is None:
     prior = functools.partial(mcts.uniform_prior, grid=config.grid)

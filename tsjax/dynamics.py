@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.types import AS_OBSERVED, Array, PatchScene
 
 ALPHA_ON = 0.5  # a patch pixel belongs to the object's footprint above this alpha

@@ -37,12 +37,12 @@ import os
 from collections.abc import Iterable, Sequence
 from typing import Any, NamedTuple
 
-# The same names as tsjax.agent.METHODS / tsjax.scenarios.ENVIRONMENTS, kept here so that
+from tsjax import names
+from tsjax.eval.errors import EvaluationError
+from tsjax.eval.metrics import wilson_ci
+
+# The same names as tsjax.names.METHODS / tsjax.names.ENVIRONMENTS, kept here so that
 # the CLIs check their arguments without importing JAX or the simulators.
-METHODS = ("tsmcts", "tsmcts_binary", "uniform_prior", "greedy_policy", "random")
-ENVIRONMENTS = ("coffee", "dining", "office", "bathroom", "mixed")
-SUCCESS_THRESHOLD = 0.85  # ξ, the paper's tidiness threshold (§VI-A)
-MAX_STEPS = 10  # the paper's step limit per episode (§VI-B)
 
 EPISODE_KEYS = ("method", "env", "scene", "success", "judge_success", "final_score",
                 "judge_score", "steps", "collisions", "out_of_workspace", "final_objects")
@@ -52,37 +52,7 @@ OBJECT_KEYS = ("category", "x", "y", "yaw")
 EPISODE_EXTRA_KEYS = ("failure", "trace")  # optional: what ended it, the per-step scores
 
 
-class EvaluationError(ValueError):
-  """Bad evaluation input (unknown method or environment, bad counts); one-line message."""
-
-
 # ----------------------------------------------------------------------------- metrics
-
-
-def wilson_ci(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-  """Wilson score interval for a binomial proportion.
-
-  With p̂ = k/n: centre (p̂ + z²/2n) / (1 + z²/n), half width
-  z·sqrt(p̂(1-p̂)/n + z²/4n²) / (1 + z²/n). For n = 0 the interval is [0, 1].
-
-  Args:
-    successes: k, the number of successes (0 ≤ k ≤ n).
-    n: the number of trials.
-    z: the normal quantile (1.96 for 95 %).
-
-  Returns:
-    (lo, hi), clipped to [0, 1].
-  """
-  if n < 0 or not 0 <= successes <= max(n, 0):
-    raise EvaluationError(f"wilson_ci: need 0 <= successes <= n, got {successes}/{n}")
-  if n == 0:
-    return 0.0, 1.0
-  p = successes / n
-  z2 = z * z
-  denom = 1.0 + z2 / n
-  centre = (p + z2 / (2 * n)) / denom
-  half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-  return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def candidates_for(simulations: int) -> int:
@@ -95,17 +65,17 @@ def check_search_options(ks: Sequence[int], root_samples: int, stop_xi: float | 
                          clearance: int = 0, final_move: str = "visits") -> None:
   """``--root-samples`` (0, or more than the candidates per node of every K),
   ``--stop-xi`` (in [ξ, 1]), ``--clearance`` (>= 0) and ``--final-move`` (one of
-  ``FINAL_MOVES``); raises EvaluationError naming the flag."""
+  ``names.FINAL_MOVES``); raises EvaluationError naming the flag."""
   if root_samples and any(root_samples <= candidates_for(k) for k in ks):
     c = max(candidates_for(k) for k in ks)
     raise EvaluationError(f"--root-samples must be 0 or more than the {c} candidates per "
                           f"node, got {root_samples}")
-  if stop_xi is not None and not SUCCESS_THRESHOLD <= stop_xi <= 1.0:
-    raise EvaluationError(f"--stop-xi must lie in [{SUCCESS_THRESHOLD}, 1], got {stop_xi}")
+  if stop_xi is not None and not names.XI <= stop_xi <= 1.0:
+    raise EvaluationError(f"--stop-xi must lie in [{names.XI}, 1], got {stop_xi}")
   if clearance < 0:
     raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
-  if final_move not in FINAL_MOVES:
-    raise EvaluationError(f"--final-move must be one of {', '.join(FINAL_MOVES)}, "
+  if final_move not in names.FINAL_MOVES:
+    raise EvaluationError(f"--final-move must be one of {', '.join(names.FINAL_MOVES)}, "
                           f"got {final_move!r}")
 
 
@@ -255,8 +225,6 @@ def parse_list(text: str | None, known: Sequence[str], what: str,
 DEFAULT_SCENARIOS = 4  # per environment on this 2-core CPU (see the module docstring)
 DEFAULT_SIMULATIONS = 32
 DEFAULT_BATCH = 8
-EXECUTORS = ("teleport", "panda", "mujoco")
-FINAL_MOVES = ("visits", "value", "max")  # tsjax.mcts.FINAL_MOVES, here without importing JAX
 _EXECUTOR_KIND = {"teleport": "teleport", "panda": "pybullet", "mujoco": "mujoco"}
 CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
                "judge": "judge.ckpt", "policy": "policy.ckpt"}
@@ -354,7 +322,7 @@ class Networks:
 
   def agent_config(self, **kwargs):
     from tsjax import agent  # pylint: disable=import-outside-toplevel
-    from tsjax.render import camera  # pylint: disable=import-outside-toplevel
+    from tsjax import camera  # pylint: disable=import-outside-toplevel
     return agent.AgentConfig(size=self.size, grid=self.grid or camera.DEFAULT_GRID,
                              num_bins=self.num_bins or 2, **kwargs)
 
@@ -390,7 +358,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  scenarios: int = DEFAULT_SCENARIOS,
                  scenes_file: str | None = None, methods: str | Sequence[str] = "all",
                  simulations: int = DEFAULT_SIMULATIONS, batch: int = DEFAULT_BATCH,
-                 max_steps: int = MAX_STEPS, executor: str = "teleport", seed: int = 0,
+                 max_steps: int = names.MAX_STEPS, executor: str = "teleport", seed: int = 0,
                  progress: bool = True, keep_frames: bool = False,
                  networks: Networks | None = None, stop_xi: float | None = None,
                  fallback: str | None = None, clearance: int = 0,
@@ -443,16 +411,16 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   Raises:
     The types of ``input_errors()`` on bad input, before any episode runs.
   """
-  env_list = _names(envs, ENVIRONMENTS, "environment")
-  method_list = _names(methods, METHODS, "method")
+  env_list = _names(envs, names.ENVIRONMENTS, "environment")
+  method_list = _names(methods, names.METHODS, "method")
   if scenarios < 1:
     raise EvaluationError(f"--scenarios must be >= 1, got {scenarios}")
   if simulations < 2 or batch < 1 or max_steps < 1:
     raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
   if leaves_per_step < 1 or simulations % leaves_per_step:
     raise EvaluationError(f"--W must be >= 1 and divide --K {simulations}, got {leaves_per_step}")
-  if executor not in EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if executor not in names.EXECUTORS:
+    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
   if not pessimism >= 0:
     raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
   check_search_options((simulations,), root_samples, stop_xi, clearance, final_move)
@@ -492,7 +460,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     for method in method_list:
       # Each method's key is fixed by its name, not by the other methods in the command.
       eps = run_method(nets, method, episodes, cfg, runner,
-                       jax.random.fold_in(key, METHODS.index(method)), progress, (c, lam))
+                       jax.random.fold_in(key, names.METHODS.index(method)), progress, (c, lam))
       records += [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):
@@ -533,7 +501,7 @@ def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress
 
 
 def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
-               simulations: int = DEFAULT_SIMULATIONS, max_steps: int = MAX_STEPS,
+               simulations: int = DEFAULT_SIMULATIONS, max_steps: int = names.MAX_STEPS,
                executor: str = "teleport", seed: int = 0, index: int = 0,
                networks: Networks | None = None):
   """One episode on scene ``index`` of a scene-spec file, with every frame kept
@@ -544,10 +512,10 @@ def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
   """
   import jax  # pylint: disable=import-outside-toplevel
   from tsjax import lowlevel  # pylint: disable=import-outside-toplevel
-  if method not in METHODS:
-    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
-  if executor not in EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if method not in names.METHODS:
+    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
+  if executor not in names.EXECUTORS:
+    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
                           "python -m experiments.train)")
@@ -645,7 +613,7 @@ def _title(kind: str, t: int, score: float, judge: float | None = None) -> str:
   return s
 
 
-def episode_figure(episode, xi: float = SUCCESS_THRESHOLD):
+def episode_figure(episode, xi: float = names.XI):
   """The paper's Fig. 8 for one episode: predicted states ŝ_t (top row, the planner's
   composite of the chosen move) over observed states s_t (bottom row), with scores."""
   import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
@@ -684,7 +652,7 @@ def _step_figure(image, title: str):
   return fig
 
 
-def save_episode(episode, out_dir: str, method: str, xi: float = SUCCESS_THRESHOLD,
+def save_episode(episode, out_dir: str, method: str, xi: float = names.XI,
                  fps: float = 1.0) -> list[str]:
   """Writes one episode's pictures and record into ``out_dir`` (each file atomically):
   ``step_TT_observed.png`` / ``step_TT_predicted.png`` (titles with the scores),
@@ -765,7 +733,7 @@ def parse_ints(text: str, what: str, minimum: int = 1) -> tuple[int, ...]:
 
 def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
               ks: Sequence[int], envs: str | Sequence[str] = "all", scenarios: int = 2,
-              method: str = "tsmcts", max_steps: int = MAX_STEPS, executor: str = "teleport",
+              method: str = "tsmcts", max_steps: int = names.MAX_STEPS, executor: str = "teleport",
               seed: int = 0, progress: bool = True, networks: Networks | None = None,
               stop_xi: float | None = None, root_samples: int = 0, clearance: int = 0,
               final_move: str = "visits", depth_axis: bool = False) -> dict:
@@ -786,14 +754,14 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
 
   from tsjax import agent, lowlevel, mcts  # pylint: disable=import-outside-toplevel
-  env_list = _names(envs, ENVIRONMENTS, "environment")
+  env_list = _names(envs, names.ENVIRONMENTS, "environment")
   if method not in ("tsmcts", "tsmcts_binary", "uniform_prior"):
     raise EvaluationError(f"sweep: {method!r} does not search (use tsmcts, tsmcts_binary "
                           "or uniform_prior)")
   if scenarios < 1 or any(k < 2 for k in ks):
     raise EvaluationError("sweep: need --scenarios >= 1 and every K >= 2")
-  if executor not in EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+  if executor not in names.EXECUTORS:
+    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
   check_search_options(ks, root_samples, stop_xi, clearance, final_move)
   if not os.path.isdir(run_dir):
     raise EvaluationError(f"{run_dir}: no such run folder (make one with "
@@ -900,7 +868,7 @@ def plan_once(nets: Networks, scene, method: str = "tsmcts",
   import jax  # pylint: disable=import-outside-toplevel
 
   from tsjax import agent  # pylint: disable=import-outside-toplevel
-  if method not in agent.SEARCH_METHODS:
+  if method not in names.SEARCH_METHODS:
     raise EvaluationError(f"plan_once: {method!r} does not search")
   cfg = nets.agent_config(batch=1, simulations=simulations,
                           candidates=candidates_for(simulations),
@@ -918,7 +886,7 @@ def draw_actions(ax, rgb, poses, actions, probs=None, size=None, grid=None):
   cell to the target cell, labelled with the object, the bin and the probability."""
   import numpy as np  # pylint: disable=import-outside-toplevel
 
-  from tsjax.render import camera  # pylint: disable=import-outside-toplevel
+  from tsjax import camera  # pylint: disable=import-outside-toplevel
   size = size or rgb.shape[:2]
   grid = grid or camera.DEFAULT_GRID
   ax.imshow(rgb)

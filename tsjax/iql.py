@@ -41,7 +41,7 @@ import numpy as np
 
 from tsjax import dynamics, losses, perception
 from tsjax.nn import checkpoint, layers, optim, resnet
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.scorer import IMAGENET_MEAN, IMAGENET_STD
 from tsjax.types import Array, PatchScene
 

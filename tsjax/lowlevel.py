@@ -31,7 +31,7 @@ down on another object, takes another of the object's grasps whose hand clears i
 
 The mask is back-projected with the depth image (a pixel of depth d sees a surface at
 height ``camera.HEIGHT - d``; every pixel <-> metre conversion goes through
-``tsjax.render.camera``), which removes the perspective of tall objects seen off the
+``tsjax.camera``), which removes the perspective of tall objects seen off the
 optical axis: the grasp's centroid is that of the object's top band and its axis the
 principal axis of the visible surface. What is carried to the target is another point, the
 one the planner moved (``image_centre``): the mask centroid, seen from the object's mean
@@ -52,7 +52,9 @@ from typing import NamedTuple, Protocol, Sequence
 import numpy as np
 
 from tsjax import perception
-from tsjax.render import camera
+from tsjax.geometry import (object_yaw, quat_from_yaw, quat_mul, quat_to_matrix, wrap_deg,
+                            yaw_from_quat)
+from tsjax import camera
 from tsjax.world.scene import PlacedObject, Scene
 
 __all__ = [
@@ -187,12 +189,6 @@ class ExecutionReport(NamedTuple):
 class Executor(Protocol):
   def execute(self, scene: Scene, plan: PlacePlan) -> tuple[Scene, ExecutionReport]:
     ...
-
-
-def wrap_deg(angle, period: float = 360.0):
-  """Wrap degrees into (-period/2, period/2]."""
-  half = period / 2.0
-  return half - (half - np.asarray(angle, float)) % period
 
 
 def place_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
@@ -766,34 +762,9 @@ def plan_action(obs_seg: np.ndarray, obs_depth: np.ndarray, action, num_bins: in
 # ------------------------------------------------------------------ executor helpers
 
 
-def yaw_from_quat(quat) -> float:
-  """Yaw (degrees) of the body x axis projected on the table, from (x, y, z, w)."""
-  qx, qy, qz, qw = quat
-  return math.degrees(math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
-
-
-def quat_from_yaw(yaw_deg: float) -> tuple[float, float, float, float]:
-  h = math.radians(yaw_deg) / 2.0
-  return (0.0, 0.0, math.sin(h), math.cos(h))
-
-
-def quat_mul(a, b) -> tuple[float, float, float, float]:
-  """Hamilton product of (x, y, z, w) quaternions: rotation b, then a."""
-  ax, ay, az, aw = a
-  bx, by, bz, bw = b
-  return (aw * bx + ax * bw + ay * bz - az * by,
-          aw * by - ax * bz + ay * bw + az * bx,
-          aw * bz + ax * by - ay * bx + az * bw,
-          aw * bw - ax * bx - ay * by - az * bz)
-
-
-def object_yaw(obj: PlacedObject) -> float:
-  return yaw_from_quat(obj.quat) if obj.quat is not None else float(obj.yaw)
-
-
 def top_height(obj: PlacedObject) -> float:
   """Height of the object's highest point above the table at its (full 3-D) pose."""
-  from tsjax.world.objects import part_points, quat_to_matrix
+  from tsjax.world.objects import part_points
   quat = obj.quat if obj.quat is not None else quat_from_yaw(obj.yaw)
   pts = np.concatenate([part_points(p) for p in obj.instance.parts])
   return float((pts @ quat_to_matrix(quat).T)[:, 2].max() + obj.z)

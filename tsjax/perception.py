@@ -1,7 +1,7 @@
 """Perception: object masks -> ellipse fits (OpenCV) -> base angles (paper §V-B).
 
 The ellipse fit gives each object its default rotation axis: rotation bins are measured
-from the major axis (see ``tsjax.render.camera.bin_angle_deg``). With a depth image the
+from the major axis (see ``tsjax.camera.bin_angle_deg``). With a depth image the
 axis is fitted to the object's footprint (``to_footprint``: the mask back-projected onto
 the table), not to the mask: off the optical axis the camera sees a tall object's side, which
 skews its mask's ellipse by up to 25° (a laptop's screen) or more (a mug). A footprint
@@ -17,7 +17,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from tsjax.render import camera
+from tsjax import camera
 
 
 class Ellipse(NamedTuple):

@@ -27,10 +27,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tsjax import names
 from tsjax.world import objects, physics, templates
 from tsjax.world.scene import PlacedObject, Scene
 
-ENVIRONMENTS = ("coffee", "dining", "office", "bathroom", "mixed")
 BASE_ENVIRONMENTS = ("coffee", "dining", "office", "bathroom")
 
 
@@ -82,8 +82,8 @@ def rng_for(seed: int, env: str, index: int) -> np.random.Generator:
 def draw_categories(rng: np.random.Generator, env: str,
                     config: ScenarioConfig = ScenarioConfig()) -> tuple[str, ...]:
   """The categories of one scenario (see the module docstring)."""
-  if env not in ENVIRONMENTS:
-    raise ScenarioError(f"unknown environment {env!r} (known: {', '.join(ENVIRONMENTS)})")
+  if env not in names.ENVIRONMENTS:
+    raise ScenarioError(f"unknown environment {env!r} (known: {', '.join(names.ENVIRONMENTS)})")
   if env == "mixed":
     return _mixed_categories(rng, config)
   held_out = tuple(tpl for tpl in templates.templates_for(env, "val")

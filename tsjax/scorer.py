@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tsjax import names
 from tsjax import config as config_lib
 from tsjax.config import ScorerConfig
 from tsjax.nn import checkpoint, optim, resnet
@@ -30,7 +31,6 @@ Array = jax.Array
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-XI = 0.85  # the paper's tidiness threshold (§VI-A)
 THRESHOLDS = tuple(np.round(np.linspace(0.0, 1.0, 101), 2).tolist())  # ξ sweep of the curve
 
 
@@ -393,7 +393,7 @@ def fit(config: ScorerConfig, rgb: np.ndarray, seg: np.ndarray, psi: np.ndarray,
 
 
 def precision_recall(scores: np.ndarray, positive: np.ndarray,
-                     xi: float = XI) -> tuple[float, float]:
+                     xi: float = names.XI) -> tuple[float, float]:
   """Precision and recall of the decision "tidy" = ``scores >= xi``.
 
   Args:
@@ -414,7 +414,7 @@ def precision_recall(scores: np.ndarray, positive: np.ndarray,
 
 
 def recall_by_group(scores: np.ndarray, positive: np.ndarray, groups: Sequence[str],
-                    xi: float = XI) -> dict:
+                    xi: float = names.XI) -> dict:
   """{group: recall at ``xi``} over the positive frames of each group (None where a group
   has none): e.g. the share of each environment's truly tidy frames a judge passes, the
   ceiling of that environment's judged success."""
@@ -468,7 +468,7 @@ def mean_by_t(scores: np.ndarray, t: np.ndarray, num_frames: int) -> list:
 
 
 def evaluate(scores: np.ndarray, psi: np.ndarray, binary: bool = False,
-             num_frames: int = 5, xi: float = XI, groups: Sequence[str] | None = None
+             num_frames: int = 5, xi: float = names.XI, groups: Sequence[str] | None = None
              ) -> dict:
   """Validation metrics of a scorer (the DESIGN.md ``metrics.json`` keys).
 
@@ -513,7 +513,7 @@ def _save_figure(fig, path: str) -> None:
   os.replace(tmp, path)
 
 
-def plot_precision_recall(results: Mapping[str, Mapping], path: str, xi: float = XI) -> None:
+def plot_precision_recall(results: Mapping[str, Mapping], path: str, xi: float = names.XI) -> None:
   """Precision and recall of "tidy" against ξ (paper Fig. 6 left), one pair of curves per
   scorer (``results[name]["pr_curve"]``), the ξ line dashed; written atomically as PNG."""
   import matplotlib

@@ -42,7 +42,7 @@ import numpy as np
 from experiments.benchmarks import cli
 from tsjax import dynamics, mcts, perception
 from tsjax.mcts.reference import reference_search
-from tsjax.render import camera
+from tsjax import camera
 
 SIZE = (96, 128)
 GRID = (12, 16)

@@ -12,9 +12,10 @@ import pytest
 
 from experiments import dataset_stats
 from experiments import generate as generate_cli
+from tsjax import names
 from tsjax import perception
 from tsjax.data import ttu
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.world import objects
 
 N_TRAJ, SHARD = 6, 2
@@ -72,7 +73,7 @@ def test_arrays_shapes_dtypes_and_labels(traj, data_dir):
     assert (traj.categories[i, :k] >= 0).all() and (traj.categories[i, k:] == -1).all()
     assert (traj.poses[i, :, k:] == 0).all()
     tpl = m["templates"][int(traj.template[i])]
-    assert tpl["environment"] == ttu.ENVIRONMENTS[traj.environment[i]]
+    assert tpl["environment"] == names.BASE_ENVIRONMENTS[traj.environment[i]]
     assert sorted(tpl["categories"]) == sorted(m["categories"][c]
                                                for c in traj.categories[i, :k])
     assert traj.split[i] == ttu.SPLITS.index(tpl["split"])

@@ -7,7 +7,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from tsjax import render  # noqa: E402
-from tsjax.render import camera  # noqa: E402
+from tsjax import camera  # noqa: E402
 from tsjax.render import mujoco as rmj  # noqa: E402
 from tsjax.world import objects  # noqa: E402
 from tsjax.world.scene import Instance, Part, PlacedObject, Scene  # noqa: E402

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from tsjax import geometry
 from tsjax.world import arrange, objects, physics, templates
 from tsjax.world.scene import PlacedObject, Scene
 
@@ -104,7 +105,7 @@ def test_untidy_moves_one_object_per_step_and_records_the_inverse(tidy_scenes):
       o = after[m.obj]
       # the recorded action puts the object where it is in s_{t+1}
       assert (m.x, m.y) == (o.x, o.y)
-      assert m.yaw == pytest.approx(arrange.yaw_of(o), abs=1e-6)
+      assert m.yaw == pytest.approx(geometry.object_yaw(o), abs=1e-6)
       assert math.hypot(before[m.obj].x - o.x, before[m.obj].y - o.y) > 0 or \
           before[m.obj].yaw != o.yaw
       # the scattered pose is on the table, flat, and free

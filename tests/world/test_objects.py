@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from tsjax import names
 from tsjax.world import objects
 from tsjax.world.scene import Part
 
@@ -39,7 +40,7 @@ def test_environments_hold_the_published_vocabulary():
   for env, words in PUBLISHED.items():
     assert set(words.split()) <= set(objects.ENVIRONMENTS[env]), env
   assert set(objects.ENVIRONMENTS["mixed"]) == set(objects.CATEGORIES)
-  in_some_env = {c for e in objects.ENVIRONMENT_NAMES for c in objects.ENVIRONMENTS[e]}
+  in_some_env = {c for e in names.BASE_ENVIRONMENTS for c in objects.ENVIRONMENTS[e]}
   assert in_some_env == set(objects.CATEGORIES)
 
 

@@ -34,15 +34,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tsjax import names
 from tsjax import perception
-from tsjax.render import camera
+from tsjax import camera
 
 SCHEMA_VERSION = 1
 FORMAT = "tsjax-ttu"
 T_DEFAULT = 5
 MAX_OBJECTS = 9  # the largest template has 9 objects
 NUM_BINS = 2  # rotation bins of the stored grid actions (the published code's R)
-ENVIRONMENTS = ("coffee", "dining", "office", "bathroom")  # ``environment`` codes 0..3
 SPLITS = ("train", "val")  # ``split`` codes 0, 1
 RENDERERS = ("pybullet", "mujoco")
 DEFAULT_TRAJECTORIES = 800  # about a minute on 2 shared CPU cores
@@ -86,7 +86,7 @@ class Trajectories(NamedTuple):
   actions: np.ndarray  # [n, T-1, 4] int32 (object, grid row, grid col, rotation bin)
   actions_metric: np.ndarray  # [n, T-1, 3] float32 (x, y metres, yaw degrees)
   template: np.ndarray  # [n] int32 Template.index
-  environment: np.ndarray  # [n] int8 index into ENVIRONMENTS
+  environment: np.ndarray  # [n] int8 index into names.BASE_ENVIRONMENTS
   split: np.ndarray  # [n] int8 0 train, 1 val
   index: np.ndarray  # [n] int64 global trajectory index
 
@@ -127,9 +127,9 @@ def shard_name(k: int) -> str:
 
 def check_config(cfg: GenerateConfig) -> GenerateConfig:
   """Validate generation settings; raises DatasetError naming the bad one."""
-  if cfg.env not in ("all",) + ENVIRONMENTS:
+  if cfg.env not in ("all",) + names.BASE_ENVIRONMENTS:
     raise DatasetError(f"unknown environment {cfg.env!r}; expected all, "
-                       f"{', '.join(ENVIRONMENTS)}")
+                       f"{', '.join(names.BASE_ENVIRONMENTS)}")
   if cfg.renderer not in RENDERERS:
     raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected pybullet or mujoco")
   for name in ("trajectories", "shard_size", "seed"):
@@ -189,7 +189,7 @@ def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
   from tsjax.world import arrange, objects, templates  # pylint: disable=import-outside-toplevel
 
   rng = np.random.default_rng([cfg.seed, index])
-  env = ENVIRONMENTS[index % len(ENVIRONMENTS)] if cfg.env == "all" else cfg.env
+  env = names.BASE_ENVIRONMENTS[index % len(names.BASE_ENVIRONMENTS)] if cfg.env == "all" else cfg.env
   pool = templates.templates_for(env)
   tpl = pool[int(rng.integers(len(pool)))]
   tidy = arrange.tidy_scene(rng, tpl, tpl.split, world=world)
@@ -219,7 +219,7 @@ def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
     out["actions"][t] = (m.obj,) + _grid_action(out["seg"][t + 1], m, cfg)
     out["actions_metric"][t] = (m.x, m.y, m.yaw)
   out["template"][...] = tpl.index
-  out["environment"][...] = ENVIRONMENTS.index(env)
+  out["environment"][...] = names.BASE_ENVIRONMENTS.index(env)
   out["split"][...] = SPLITS.index(tpl.split)
   out["index"][...] = index
   return out
@@ -285,7 +285,7 @@ def _manifest(cfg: GenerateConfig, complete: bool, counts: dict | None = None) -
       "rotation_bins": cfg.num_bins,
       "T": cfg.T,
       "max_objects": cfg.max_objects,
-      "environments": list(ENVIRONMENTS),
+      "environments": list(names.BASE_ENVIRONMENTS),
       "split_names": list(SPLITS),
       "categories": list(objects.CATEGORY_NAMES),
       "catalog": objects.catalog(),
@@ -303,11 +303,11 @@ def _manifest(cfg: GenerateConfig, complete: bool, counts: dict | None = None) -
 
 def _counts(out_dir: str, cfg: GenerateConfig) -> dict:
   """Trajectories per environment and split, read from the shards' small arrays."""
-  counts = {env: {s: 0 for s in SPLITS} for env in ENVIRONMENTS}
+  counts = {env: {s: 0 for s in SPLITS} for env in names.BASE_ENVIRONMENTS}
   for k in range(cfg.num_shards):
     with np.load(os.path.join(out_dir, shard_name(k))) as z:
       for e, s in zip(z["environment"], z["split"]):
-        counts[ENVIRONMENTS[int(e)]][SPLITS[int(s)]] += 1
+        counts[names.BASE_ENVIRONMENTS[int(e)]][SPLITS[int(s)]] += 1
   return counts
 
 
@@ -572,7 +572,7 @@ def preview(data_dir: str, out_png: str, k: int = 4) -> str:
   fig, axes = plt.subplots(len(rows), t_len, figsize=(2.6 * t_len, 2.2 * len(rows)),
                            squeeze=False)
   for r, tr in enumerate(rows):
-    env = ENVIRONMENTS[int(tr["environment"])]
+    env = names.BASE_ENVIRONMENTS[int(tr["environment"])]
     tid = m["templates"][int(tr["template"])]["id"]
     for t in range(t_len):
       ax = axes[r, t]

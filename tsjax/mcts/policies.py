@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.types import Array, PatchScene
 
 

@@ -27,16 +27,16 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from tsjax import names
 from tsjax import dynamics
 from tsjax.mcts import selection, tree as tree_lib
 from tsjax.mcts.tree import NO_ACTION, Tree
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.types import ROOT, Array, PatchScene
 
 ScoreFn = Callable[[Array, Array], Array]  # (rgb [B,H,W_,3] in [0,1], mask [B,H,W_]) -> [B]
 PolicyFn = Callable[[PatchScene, Array], Array]  # (scenes [B], poses [B,N,3]) -> [B,N,Hg,Wg,R]
 
-FINAL_MOVES = ("visits", "value", "max")
 LEAF_VALUES = ("mixed", "score", "binary")
 
 
@@ -82,7 +82,7 @@ class SearchConfig:
   leaves_per_step: int = 1
   rollout_steps: int = 2
   max_depth: int = 7
-  xi: float = 0.85
+  xi: float = names.XI
   final_move: str = "visits"
   leaf_value: str = "mixed"
   terminal_on_collision: bool = False
@@ -132,8 +132,8 @@ def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
                             f"({c.num_candidates}, {num_actions}] (more than num_candidates)")
   if c.rollout_steps < 0:
     raise SearchConfigError(f"rollout_steps must be >= 0, got {c.rollout_steps}")
-  if c.final_move not in FINAL_MOVES:
-    raise SearchConfigError(f"final_move={c.final_move!r} is not one of {FINAL_MOVES}")
+  if c.final_move not in names.FINAL_MOVES:
+    raise SearchConfigError(f"final_move={c.final_move!r} is not one of {names.FINAL_MOVES}")
   if c.leaf_value not in LEAF_VALUES:
     raise SearchConfigError(f"leaf_value={c.leaf_value!r} is not one of {LEAF_VALUES}")
 
@@ -456,6 +456,6 @@ def root_move(trees: Tree, final_move: str = "visits") -> Array:
     best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
     pick = jnp.argmax(jnp.where(ok & (child >= 0), best, -jnp.inf), -1)
   else:
-    raise SearchConfigError(f"final_move={final_move!r} is not one of {FINAL_MOVES}")
+    raise SearchConfigError(f"final_move={final_move!r} is not one of {names.FINAL_MOVES}")
   action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]
   return jnp.where(jnp.any(ok, -1)[:, None], action, NO_ACTION)

@@ -1,6 +1,6 @@
 """One rendering interface over two simulators: PyBullet's TinyRenderer and MuJoCo offscreen.
 
-Both backends frame the scene with the single camera of ``tsjax.render.camera`` (straight
+Both backends frame the scene with the single camera of ``tsjax.camera`` (straight
 down from ``camera.HEIGHT`` above the table, row 0 = far edge +x, column 0 = left +y) and
 return the same ``Observation``. Each backend has a reusable ``Renderer``; ``render`` keeps
 one per (backend, size) so that repeated calls do not reconnect or recreate GL contexts.
@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.world.scene import Scene
 
 BACKENDS = ("pybullet", "mujoco")

@@ -3,7 +3,7 @@
 ``scene_xml`` is also the robot's starting point: every object is a body ``obj{i}`` with a
 free joint ``obj{i}_joint`` and geoms ``obj{i}_p{k}`` (one per part, masses split by volume),
 on a static table geom ``table`` (top at z = table_z) above a ``floor``; the camera ``top``
-is THE camera of ``tsjax.render.camera``. Set ``MUJOCO_GL=egl`` on a headless machine.
+is THE camera of ``tsjax.camera``. Set ``MUJOCO_GL=egl`` on a headless machine.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tsjax.render import FLOOR_RGBA, TABLE_HALF, TABLE_HEIGHT, TABLE_RGBA, Observation  # noqa
-from tsjax.render import camera, check_size  # noqa: E402
+from tsjax import camera  # noqa: E402
+from tsjax.render import check_size  # noqa: E402
 from tsjax.render.pybullet import pose_of  # noqa: E402
 from tsjax.world.objects import part_volume  # noqa: E402
 from tsjax.world.scene import PlacedObject, Scene  # noqa: E402

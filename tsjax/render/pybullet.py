@@ -20,7 +20,8 @@ import tempfile
 import numpy as np
 import pybullet as pb
 
-from tsjax.render import FLOOR_RGBA, TABLE_HALF, TABLE_HEIGHT, TABLE_RGBA, Observation, camera
+from tsjax import camera
+from tsjax.render import FLOOR_RGBA, TABLE_HALF, TABLE_HEIGHT, TABLE_RGBA, Observation
 from tsjax.render import check_size
 from tsjax.world.objects import hull_faces
 from tsjax.world.scene import Instance, Part, PlacedObject, Scene

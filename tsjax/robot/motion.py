@@ -12,7 +12,7 @@ object and grasp-point positions. ``pick_and_place`` plans the whole joint path 
 at their tips on and off: ``ArmSim.attach`` / ``detach``)
 
 and says what went wrong, if anything. Positions are in the table frame of
-``tsjax.render.camera`` (metres, z = 0 on the table); a hand yaw is the direction (degrees
+``tsjax.camera`` (metres, z = 0 on the table); a hand yaw is the direction (degrees
 from +x towards +y) of the axis the fingers close along, taken mod 360 because the wrist
 angle differs between a yaw and the yaw + 180 that grasps the same way.
 """

@@ -2,7 +2,7 @@
 executing pick-and-place plans in PyBullet, with physics throughout.
 
 World frame: the table's top is at z = ``ArmConfig.table_z`` (0.626) and the workspace's
-table frame (``tsjax.render.camera``) is centred on it, so world = table + (0, 0, table_z).
+table frame (``tsjax.camera``) is centred on it, so world = table + (0, 0, table_z).
 The Panda stands on the table in front of the workspace (x = ``base_x`` = -0.46), facing
 +x; its fingers are coupled by a gear constraint (the URDF's mimic joint). Objects are the
 bodies of ``tsjax.render.pybullet.build_body``. Inverse kinematics runs on a kinematic copy
@@ -21,6 +21,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
+from tsjax.geometry import matrix_to_quat
 from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
@@ -40,26 +41,7 @@ def hand_quat(yaw_deg: float) -> tuple[float, float, float, float]:
   c, s = math.cos(t), math.sin(t)
   # Columns: hand x = y_hand cross z_hand, hand y = (c, s, 0), hand z = (0, 0, -1).
   m = np.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
-  return _mat_to_quat(m)
-
-
-def _mat_to_quat(m: np.ndarray) -> tuple[float, float, float, float]:
-  """Rotation matrix -> (x, y, z, w)."""
-  tr = m[0, 0] + m[1, 1] + m[2, 2]
-  if tr > 0:
-    s = math.sqrt(tr + 1.0) * 2
-    q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4)
-  elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-    s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-    q = (s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
-  elif m[1, 1] > m[2, 2]:
-    s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-    q = ((m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
-  else:
-    s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-    q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s)
-  n = math.sqrt(sum(v * v for v in q))
-  return tuple(v / n for v in q)
+  return matrix_to_quat(m)
 
 
 def _angle_between(q1, q2) -> float:

@@ -11,7 +11,7 @@ the frames in tidying order with the moves that undo the scattering: move t take
 s_{t+1} by placing one object where it is in s_{t+1}.
 
 Footprints are oriented rectangles (``Instance.footprint`` along the body axes, rotated by
-the yaw) in the table frame of ``tsjax.render.camera``.
+the yaw) in the table frame of ``tsjax.camera``.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from tsjax.geometry import object_yaw, quat_from_yaw, wrap_deg
 from tsjax.world import objects, physics
 from tsjax.world.scene import PlacedObject, Scene
 from tsjax.world.templates import Template
@@ -153,26 +154,6 @@ def overlapping(scene: Scene, sup: Sequence[int] | None = None, gap: float = 0.0
   return pairs
 
 
-def yaw_of(obj: PlacedObject) -> float:
-  """The object's yaw in degrees, from its settled orientation when physics filled one."""
-  if obj.quat is None:
-    return float(obj.yaw)
-  qx, qy, qz, qw = obj.quat
-  # heading of the body x axis projected on the table
-  fx = 1.0 - 2.0 * (qy * qy + qz * qz)
-  fy = 2.0 * (qx * qy + qw * qz)
-  return float(math.degrees(math.atan2(fy, fx)))
-
-
-def _flat_quat(yaw_deg: float) -> tuple[float, float, float, float]:
-  h = math.radians(yaw_deg) / 2.0
-  return (0.0, 0.0, math.sin(h), math.cos(h))
-
-
-def _wrap(deg: float) -> float:
-  return (deg + 180.0) % 360.0 - 180.0
-
-
 # ---------------------------------------------------------------------------------------
 # Tidy scenes.
 
@@ -229,7 +210,7 @@ def place_template(rng: np.random.Generator, template: Template, split: str = "t
       x, y, z = base.x, base.y, base.z + base.instance.height
     else:
       x, y, z = slot.x * scale, slot.y * scale, 0.0
-    placed.append(PlacedObject(inst, x, y, _wrap(slot.yaw + float(noise[k])), z))
+    placed.append(PlacedObject(inst, x, y, float(wrap_deg(slot.yaw + float(noise[k]))), z))
   sx = _shift_range(placed, *table_x, 0)
   sy = _shift_range(placed, *table_y, 1)
   u = rng.uniform(0.0, 1.0, size=2)
@@ -316,7 +297,7 @@ def random_pose(rng: np.random.Generator, scene: Scene, i: int, max_tries: int =
       continue
     x = x0 + TABLE_MARGIN + ex + float(u[0]) * room_x
     y = y0 + TABLE_MARGIN + ey + float(u[1]) * room_y
-    cand = PlacedObject(o.instance, x, y, yaw, 0.0, _flat_quat(yaw))
+    cand = PlacedObject(o.instance, x, y, yaw, 0.0, quat_from_yaw(yaw))
     rect = _rect(cand)
     if any(_rects_overlap(rect, p, GAP) for p in others):
       continue
@@ -359,7 +340,7 @@ def untidy(rng: np.random.Generator, tidy: Scene, T: int = 5, max_tries: int = 1
     if new is None:
       raise ArrangeError("untidy: no object of the scene can be moved to a free pose")
     old = scene.objects[i]
-    moves.append(Move(i, float(old.x), float(old.y), yaw_of(old)))
+    moves.append(Move(i, float(old.x), float(old.y), object_yaw(old)))
     objs = list(scene.objects)
     objs[i] = new
     scene = dataclasses.replace(scene, objects=tuple(objs))

@@ -25,6 +25,8 @@ from typing import Callable
 
 import numpy as np
 
+from tsjax import names
+from tsjax.geometry import quat_axis_angle, quat_to_matrix
 from tsjax.world.scene import Instance, Part
 
 MAX_FOOTPRINT = 0.36  # metres, longest allowed footprint side
@@ -32,7 +34,6 @@ MAX_PARTS = 16  # parts per body (PyBullet's limit for one compound shape)
 INSTANCES_PER_CATEGORY = 6
 UNSEEN_FRACTION = 0.2  # share of each category's instances held out
 UNSEEN_CATEGORIES = ("razor", "comb", "candle")  # whole categories held out
-ENVIRONMENT_NAMES = ("coffee", "dining", "office", "bathroom")
 
 Rgba = tuple[float, float, float, float]
 
@@ -94,29 +95,8 @@ def _shade(color: str | tuple[float, ...], f: float) -> tuple[float, float, floa
   return tuple(float(v) for v in np.clip(out, 0.0, 1.0))
 
 
-def _quat_axis_angle(axis, angle_rad: float) -> tuple[float, float, float, float]:
-  a = np.asarray(axis, float)
-  a = a / np.linalg.norm(a)
-  s = math.sin(angle_rad / 2.0)
-  return (float(a[0] * s), float(a[1] * s), float(a[2] * s), float(math.cos(angle_rad / 2.0)))
-
-
-Q_X = _quat_axis_angle((0, 1, 0), math.pi / 2)  # turns a part's z axis onto body +x
-Q_Y = _quat_axis_angle((1, 0, 0), -math.pi / 2)  # turns a part's z axis onto body +y
-
-
-def _yaw_quat(yaw_rad: float):
-  return _quat_axis_angle((0, 0, 1), yaw_rad)
-
-
-def quat_to_matrix(q) -> np.ndarray:
-  """(x, y, z, w) unit quaternion -> 3x3 rotation matrix."""
-  x, y, z, w = (float(v) for v in q)
-  return np.array([
-      [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-  ])
+Q_X = quat_axis_angle((0, 1, 0), math.pi / 2)  # turns a part's z axis onto body +x
+Q_Y = quat_axis_angle((1, 0, 0), -math.pi / 2)  # turns a part's z axis onto body +y
 
 
 def _box(hx, hy, hz, pos, color, quat=(0.0, 0.0, 0.0, 1.0)) -> Part:
@@ -468,7 +448,7 @@ def _teapot(rng, main, accent, v):
   hb = 2 * rz * 0.9
   spout_len = 0.07
   ang = math.radians(45)
-  spout_quat = _quat_axis_angle((0, 1, 0), -ang)  # z axis -> (-sin, 0, cos)
+  spout_quat = quat_axis_angle((0, 1, 0), -ang)  # z axis -> (-sin, 0, cos)
   sx = -r - spout_len / 2 * math.sin(ang) + 0.012
   return [_mesh(_ellipsoid(r, r, rz, z_cut=-0.8), main),
           _cyl(0.45 * r, 0.006, (0, 0, hb + 0.004), accent),
@@ -573,10 +553,10 @@ def _scissors(rng, main, accent, v):
       seg = 2 * ring_r * math.sin(math.pi / 6)
       parts.append(_box(seg / 2 + 0.0015, 0.0025, 0.003,
                         (ring_x + ring_r * math.cos(a), cy + ring_r * math.sin(a), 0.003),
-                        main, _yaw_quat(a + math.pi / 2)))
+                        main, quat_axis_angle((0, 0, 1), a + math.pi / 2)))
     arm_len = 0.035 - ring_r * 0.2
     parts.append(_box(arm_len / 2, 0.003, 0.003,
-                      (-arm_len / 2, side * 0.006, 0.003), main, _yaw_quat(-side * 0.25)))
+                      (-arm_len / 2, side * 0.006, 0.003), main, quat_axis_angle((0, 0, 1), -side * 0.25)))
   blade = [(-0.004, -0.006), (0, -0.007), (bl, -0.001), (bl, 0.001), (0, 0.007),
            (-0.004, 0.006)]
   for side, z0 in ((1, 0.0), (-1, 0.002)):
@@ -606,7 +586,7 @@ def _laptop(rng, main, accent, v):
   screen = _u(rng, 0.19, 0.21)
   tilt = math.radians(_u(rng, 12, 20))
   hb = 0.018
-  q = _quat_axis_angle((1, 0, 0), tilt)
+  q = quat_axis_angle((1, 0, 0), tilt)
   cy = -depth / 2 - screen / 2 * math.sin(tilt)
   cz = hb + screen / 2 * math.cos(tilt)
   return [_box(length / 2, depth / 2, hb / 2, (0, 0, hb / 2), main),
@@ -881,7 +861,7 @@ CATEGORIES: dict[str, Category] = {c.name: c for c in _CATEGORY_LIST}
 CATEGORY_NAMES: tuple[str, ...] = tuple(CATEGORIES)  # fixed order: the catalog's index
 ENVIRONMENTS: dict[str, tuple[str, ...]] = {
     env: tuple(c.name for c in _CATEGORY_LIST if env in c.environments)
-    for env in ENVIRONMENT_NAMES
+    for env in names.BASE_ENVIRONMENTS
 }
 ENVIRONMENTS["mixed"] = CATEGORY_NAMES
 

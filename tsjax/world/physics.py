@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pybullet as pb
 
+from tsjax.geometry import yaw_from_quat
 from tsjax.render import pybullet as rpb
 from tsjax.world.scene import PlacedObject, Scene
 
@@ -28,18 +29,12 @@ TOUCH_TOL = 1e-3  # metres of penetration still counted as resting contact, not 
 FRICTION = 0.7
 
 
-def yaw_of_quat(q) -> float:
-  """Yaw (degrees, rotation about z) of an (x, y, z, w) quaternion."""
-  x, y, z, w = (float(v) for v in q)
-  return math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
 def footprint_polygon(placed: PlacedObject, margin: float = 0.0) -> np.ndarray:
   """[4, 2] corners (x, y, counter-clockwise) of the object's footprint rectangle on the
   table, grown by ``margin`` on every side."""
   lx, ly = placed.instance.footprint
   hx, hy = lx / 2 + margin, ly / 2 + margin
-  yaw = math.radians(placed.yaw if placed.quat is None else yaw_of_quat(placed.quat))
+  yaw = math.radians(placed.yaw if placed.quat is None else yaw_from_quat(placed.quat))
   c, s = math.cos(yaw), math.sin(yaw)
   local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
   return local @ np.array([[c, s], [-s, c]]) + np.array([placed.x, placed.y])
@@ -155,7 +150,7 @@ class World:
         pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=c)
         objects.append(dataclasses.replace(
             obj, x=float(pos[0]), y=float(pos[1]), z=float(pos[2]) - self.table_z,
-            yaw=yaw_of_quat(quat), quat=tuple(float(q) for q in quat)))
+            yaw=yaw_from_quat(quat), quat=tuple(float(q) for q in quat)))
     finally:
       self._clear(bodies)
     return dataclasses.replace(scene, objects=tuple(objects))

@@ -4,7 +4,7 @@ code, both renderers, the scene-spec loader and the robot.
 An object instance is a rigid body made of primitive ``Part``s in its own frame (origin at
 the centre of its footprint on the table, z up, the long axis of its footprint along +x).
 A scene is a list of placed instances; poses are in the table frame of
-``tsjax.render.camera`` (z = 0 is the table surface).
+``tsjax.camera`` (z = 0 is the table surface).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ import math
 import os
 from typing import Any
 
-from tsjax.render import camera
+from tsjax import camera
 from tsjax.world import objects
 from tsjax.world.physics import footprint_polygon, polygons_intersect
 from tsjax.world.scene import Instance, PlacedObject, Scene

@@ -6,7 +6,7 @@ with distances, and each object's orientation (long axis along table x or y). Ev
 also carries one realised layout (relative position, yaw and support of each object) that
 fits on the default 0.6 x 0.8 m table; ``tsjax.world.arrange`` augments it into tidy scenes.
 
-Table frame (``tsjax.render.camera``): "left" is +y and "front" is -x, so "behind" is +x.
+Table frame (``tsjax.camera``): "left" is +y and "front" is -x, so "behind" is +x.
 
 The templates are built deterministically from per-environment rules written as short
 recipes: each object is placed relative to an earlier one ("fork left of the plate at
@@ -23,9 +23,10 @@ import functools
 import math
 from typing import Callable, Iterable
 
+from tsjax import names
+
 RELATIONS = ("on", "under", "left", "right", "front", "behind", "left-front",
              "left-behind", "right-front", "right-behind")
-ENVIRONMENTS = ("coffee", "dining", "office", "bathroom")
 SPLITS = ("train", "val")
 
 # Unit direction (dx, dy) of "a REL b" in the table frame: left = +y, behind = +x.
@@ -483,7 +484,7 @@ def build_templates(footprint: Callable[[str], tuple[float, float]]) -> tuple[Te
   layout cannot fit on the table even packed tight is left out (its id is then unused).
   """
   out = []
-  for env in ENVIRONMENTS:
+  for env in names.BASE_ENVIRONMENTS:
     for k, recipe in enumerate(RULES[env]()):
       layout = _realise_or_pack(recipe, footprint)
       if layout is None:
@@ -510,9 +511,9 @@ def all_templates() -> tuple[Template, ...]:
 
 def templates_for(environment: str, split: str = "all") -> tuple[Template, ...]:
   """The templates of one environment ("train", "val" or "all" of them)."""
-  if environment not in ENVIRONMENTS:
+  if environment not in names.BASE_ENVIRONMENTS:
     raise TemplateError(f"unknown environment {environment!r}; expected one of "
-                        f"{', '.join(ENVIRONMENTS)}")
+                        f"{', '.join(names.BASE_ENVIRONMENTS)}")
   if split not in ("train", "val", "all"):
     raise TemplateError(f"unknown split {split!r}; expected train, val or all")
   return tuple(t for t in all_templates()

@@ -457,12 +457,12 @@ def _overlaps_strided(f: Array, g: Array, ro: np.ndarray, co: np.ndarray) -> Arr
   du >= 0 are computed."""
   step_r = int(ro[1] - ro[0]) if ro.size > 1 else 1
   step_c = int(co[1] - co[0]) if co.size > 1 else 1
-  mid = ro.size // 2  # ro[mid] == 0
+  # ro[ro.size // 2] == 0: the rows from the middle on are du >= 0
   lhs = jnp.pad(f, ((0, 0), (0, int(ro[-1])), (-int(co[0]), int(co[-1]))))[..., None]
   rhs = g.transpose(1, 2, 0)[:, :, None, :]  # [P, P, 1, NR (x)]
   out = jax.lax.conv_general_dilated(lhs, rhs, (step_r, step_c), "VALID",
                                      dimension_numbers=("NHWC", "HWIO", "NHWC"))
-  upper = out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur - mid, Uc]: du >= 0
+  upper = out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur // 2 + 1, Uc]: du >= 0
   lower = jnp.flip(upper[:, :, 1:], (2, 3)).transpose(1, 0, 2, 3)  # du < 0, from (y, x, -d)
   return jnp.concatenate([lower, upper], 2)
 

@@ -83,3 +83,11 @@ def object_yaw(obj) -> float:
   """The yaw of a placed object (``world.scene.PlacedObject``): from its settled
   orientation ``quat`` when physics filled one, else its ``yaw``."""
   return yaw_from_quat(obj.quat) if obj.quat is not None else float(obj.yaw)
+
+
+def object_quat(obj) -> Quat:
+  """The orientation of a placed object: its settled ``quat``, else the rotation about z
+  by its ``yaw``."""
+  if obj.quat is not None:
+    return tuple(float(q) for q in obj.quat)
+  return quat_from_yaw(obj.yaw)

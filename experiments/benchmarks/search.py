@@ -42,7 +42,6 @@ import numpy as np
 from experiments.benchmarks import cli
 from tsjax import dynamics, mcts, perception
 from tsjax.mcts.reference import reference_search
-from tsjax import camera
 
 SIZE = (96, 128)
 GRID = (12, 16)

@@ -275,3 +275,12 @@ def test_mujoco_renderer_dataset_agrees_with_pybullet(tmp_path, data_dir):
   assert ttu.read_manifest(tmp_path / "mj")["renderer"] == "mujoco"
   np.testing.assert_array_equal(a.poses, b.poses[:2])  # the same scenes
   assert (a.seg != b.seg[:2]).mean() < 0.01  # drawn nearly alike
+
+
+def test_tidiness_labels_are_eq_2():
+  # ψ_t = (t - 1) / (T - 1): T = 5 gives quarters, T = 2 the two ends.
+  np.testing.assert_array_equal(ttu.tidiness_labels(5), [0.0, 0.25, 0.5, 0.75, 1.0])
+  np.testing.assert_array_equal(ttu.tidiness_labels(2), [0.0, 1.0])
+  assert ttu.tidiness_labels(3).dtype == np.float32
+  with pytest.raises(ttu.DatasetError, match="T >= 2"):
+    ttu.tidiness_labels(1)

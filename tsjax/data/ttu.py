@@ -2,7 +2,7 @@
 
 A dataset is a folder with ``manifest.json`` and ``shard_XXXXX.npz`` files of ``shard_size``
 whole trajectories each. Trajectory i is a messy-to-tidy sequence s_1 .. s_T (T = 5) of one
-template of one environment, labelled psi_t = (t - 1) / (T - 1) (Eq. 1), with the tidying
+template of one environment, labelled psi_t = (t - 1) / (T - 1) (Eq. 2, ``tidiness_labels``), with the tidying
 move between consecutive frames stored on the default grid and in metres.
 
 Determinism: trajectory i draws all of its randomness from ``np.random.default_rng([seed,
@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tsjax import names
+from tsjax import geometry, names
 from tsjax import perception
 from tsjax import camera
 
@@ -171,12 +171,15 @@ def _grid_action(seg: np.ndarray, move, cfg: GenerateConfig) -> tuple[int, int, 
 
 
 def _pose7(obj) -> list[float]:
-  if obj.quat is not None:
-    q = [float(v) for v in obj.quat]
-  else:
-    h = math.radians(obj.yaw) / 2.0
-    q = [0.0, 0.0, math.sin(h), math.cos(h)]
-  return [float(obj.x), float(obj.y), float(obj.z)] + q
+  return [float(obj.x), float(obj.y), float(obj.z)] + list(geometry.object_quat(obj))
+
+
+def tidiness_labels(t_len: int) -> np.ndarray:
+  """The paper's Eq. 2, ψ_t = (t - 1) / (T - 1) for t = 1 .. T: [T] float32, 0 for the
+  messiest frame s_1 and 1 for the tidy s_T."""
+  if t_len < 2:
+    raise DatasetError(f"a trajectory needs T >= 2 frames, got {t_len}")
+  return np.arange(t_len, dtype=np.float32) / (t_len - 1)
 
 
 def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
@@ -208,7 +211,7 @@ def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
     out["depth"][t] = obs.depth.astype(np.float16)
     out["seg"][t] = obs.seg.astype(np.int8)
     out["poses"][t, :n] = [_pose7(o) for o in scene.objects]
-  out["scores"][:] = np.arange(t_len, dtype=np.float32) / (t_len - 1)
+  out["scores"][:] = tidiness_labels(t_len)
   cat_index = {c: k for k, c in enumerate(objects.CATEGORY_NAMES)}
   out["categories"][:] = -1
   out["categories"][:n] = [cat_index[o.instance.category] for o in tidy.objects]

@@ -7,7 +7,7 @@ One simulation step, for all B trees together:
      ``1 + step · W + w`` with the patch-shift dynamics.
   2. Evaluation of the B·W leaves in single network calls: Ψθ of the leaf image, and z = 1
      iff a ``rollout_steps`` rollout of ``rollout_fn`` ends with Ψθ >= ξ; the leaf value is
-     (1 - λ)·Ψθ + λ·z (Eq. 7). New nodes draw C candidate actions without replacement from
+     (1 - λ)·Ψθ + λ·z (Eq. 9). New nodes draw C candidate actions without replacement from
      the prior's softmax over their valid actions (Gumbel top-k).
   3. Backup: the value is added to Q(s, a) of every edge on each path.
 K simulations are K / W such steps in a ``lax.fori_loop``. The move played is the root's
@@ -59,7 +59,7 @@ class SearchConfig:
       value, the published code's choice) or "max" (the candidate whose subtree holds the
       node of highest leaf value: the first move towards the best state found; see
       ``subtree_max``).
-    leaf_value: "mixed" ((1 - λ)Ψ + λz, Eq. 7), "score" (Ψ alone, the published code's
+    leaf_value: "mixed" ((1 - λ)Ψ + λz, Eq. 9), "score" (Ψ alone, the published code's
       no-rollout reward) or "binary" (1 iff Ψ >= ξ).
     terminal_on_collision: the published code's rule: overlapping moves stay candidates and
       lead to a terminal node of value 0 (otherwise they are masked out like moves off the
@@ -96,8 +96,8 @@ class SearchConfig:
 class SearchParams(NamedTuple):
   """Traced search parameters (vmap over them for a sweep)."""
 
-  c: Array | float = 1.0  # UCT exploration constant (Eq. 6)
-  lam: Array | float = 0.3  # λ, weight of the rollout outcome z in the leaf value (Eq. 7)
+  c: Array | float = 1.0  # UCT exploration constant (Eq. 8)
+  lam: Array | float = 0.3  # λ, weight of the rollout outcome z in the leaf value (Eq. 9)
 
 
 class SearchOutput(NamedTuple):
@@ -205,7 +205,7 @@ def sample_action(key: Array, logits: Array, valid: Array,
 
 
 def leaf_value(psi: Array, z: Array, lam: Array, config: SearchConfig) -> Array:
-  """The value backed up for a leaf (Eq. 7 and the published variants)."""
+  """The value backed up for a leaf (Eq. 9 and the published variants)."""
   if config.leaf_value == "score":
     return psi
   if config.leaf_value == "binary":

@@ -1,4 +1,4 @@
-"""Selection: the paper's UCT (Eq. 6) and the descent from the root to a leaf.
+"""Selection: the paper's UCT (Eq. 8) and the descent from the root to a leaf.
 
 ``U(s, a) = Q(s, a) / N(s, a) + c · sqrt(2 · ln N(s) / N(s, a))`` with Q the summed value
 of the edge. A node's unexpanded candidates are taken before any UCT comparison, in
@@ -20,7 +20,7 @@ from tsjax.types import ROOT, UNEXPANDED, Array
 
 
 def uct(value_sum: Array, visits: Array, node_visits: Array, c: Array) -> Array:
-  """Eq. 6 for every candidate of one node.
+  """Eq. 8 for every candidate of one node.
 
   Args:
     value_sum: [C] float32 Q(s, a).

@@ -5,7 +5,7 @@ so no allocation happens during a search. A slot that a simulation did not need 
 at a terminal node, or at one made earlier in the same step) keeps ``parent == NO_PARENT``.
 A node stores only its state (object poses) — never an image — and a fixed list of C
 candidate actions drawn from the prior when the node is made; an edge (node, candidate)
-carries the visit count N(s, a) and the summed value Q(s, a) of the paper's Eq. 7.
+carries the visit count N(s, a) and the summed value Q(s, a) of the paper's Eq. 9.
 
 Fields are shown with the batch dimension B of a batch of trees; the helpers below take
 one tree (no B) and are vmapped by the search.
@@ -122,7 +122,7 @@ def add_visits(tree: Tree, path_nodes: Array, path_candidates: Array, leaf: Arra
 
 
 def add_value(tree: Tree, path_nodes: Array, path_candidates: Array, value: Array) -> Tree:
-  """Backup (paper Eq. 7): Q(s, a) += value on every edge of the path; the visits were
+  """Backup (paper Eq. 9): Q(s, a) += value on every edge of the path; the visits were
   counted when the path was selected (``add_visits``)."""
   on = path_nodes >= 0
   nodes = _drop(path_nodes, on, tree.num_nodes)

@@ -20,7 +20,7 @@ import tempfile
 import numpy as np
 import pybullet as pb
 
-from tsjax import camera
+from tsjax import camera, geometry
 from tsjax.render import FLOOR_RGBA, TABLE_HALF, TABLE_HEIGHT, TABLE_RGBA, Observation
 from tsjax.render import check_size
 from tsjax.world.objects import hull_faces
@@ -142,12 +142,8 @@ def cached_shapes(client: int) -> int:
 
 def pose_of(placed: PlacedObject, table_z: float = 0.0):
   """World position and (x, y, z, w) orientation of a placed object's body frame."""
-  if placed.quat is not None:
-    quat = tuple(float(q) for q in placed.quat)
-  else:
-    h = math.radians(placed.yaw) / 2.0
-    quat = (0.0, 0.0, math.sin(h), math.cos(h))
-  return (float(placed.x), float(placed.y), float(placed.z) + table_z), quat
+  return ((float(placed.x), float(placed.y), float(placed.z) + table_z),
+          geometry.object_quat(placed))
 
 
 def build_body(client: int, placed: PlacedObject, table_z: float = 0.0, *,

@@ -93,10 +93,10 @@ def test_closed_loop_table_by_hand(made_up):
   # (4 * 0.9 + 0.5) / 5 = 0.820, one out of moves. new: judged c0, c2, c3, d0 = 4/5, own 4/5,
   # steps (5 + 7 + 9 + 1) / 4 = 5.50, one overlap. Pairs: new wins c2, c3, loses c1: 2-1,
   # p = 2 * (1 + 3) / 8 = 1 -> "1".
-  assert (f"| old | 5 | 3/5 (60.0 %) | {_wilson(3, 5)} | 80.0 % | 0.820 | 5.00 | 0.00 | 0 | 0 "
-          "| 1 | – | – |") in text
-  assert (f"| new | 5 | 4/5 (80.0 %) | {_wilson(4, 5)} | 80.0 % | 0.820 | 5.50 | 0.00 | 1 | 0 "
-          "| 0 | 2–1 | 1 |") in text
+  assert (f"| old | 5 | 3/5 (60.0 %) | {_wilson(3, 5)} | 80.0 % | 1 | 0.820 | 5.00 | 0.00 | 0 "
+          "| 0 | 1 | – | – |") in text  # own only: c3
+  assert (f"| new | 5 | 4/5 (80.0 %) | {_wilson(4, 5)} | 80.0 % | 0 | 0.820 | 5.50 | 0.00 | 1 "
+          "| 0 | 0 | 2–1 | 1 |") in text
   # Per environment: coffee old 2/4, new 3/4; dining 1/1 each; pairs in coffee 2-1, dining 0-0.
   assert "| old | 2/4 (50.0 %) | 1/1 (100.0 %) |" in text
   assert "| new | 3/4 (75.0 %) | 1/1 (100.0 %) |" in text

@@ -48,7 +48,8 @@ under each section say which commit wrote them and how.
 
 - **judged tidy**: the independent judge (the mean of two scorers trained on a disjoint half of
   the data, never used for planning) scores the final table ≥ ξ = 0.85.
-- **own success**: the planner's own scorer scores it ≥ ξ = 0.85 (the paper's success rate).
+- **own success**: the planner's own scorer scores it ≥ ξ = 0.85 (the paper's success rate);
+  **own only**: episodes the own scorer passed and the judge did not.
 - **tidiness**: the planner's own final score, averaged; **steps**: moves, averaged over the
   episodes that succeeded; **overlaps**, **off table**: episodes ended by a failure rule;
   **out of moves**: episodes that used up their moves (10) before the planner's score reached
@@ -143,7 +144,8 @@ def counts(eps: list[dict]) -> dict[str, Any]:
   failure = [e.get("failure", "") for e in eps]
   return {
       "n": len(eps), "judged": sum(bool(e["judge_success"]) for e in eps),
-      "own": len(won), "tidiness": sum(e["final_score"] for e in eps) / len(eps),
+      "own": len(won), "own_only": sum(not e["judge_success"] for e in won),
+      "tidiness": sum(e["final_score"] for e in eps) / len(eps),
       "steps": sum(e["steps"] for e in won) / len(won) if won else None,
       "collisions": sum(e["collisions"] for e in eps) / len(eps),
       "overlap": failure.count("overlap"), "off_workspace": failure.count("off_workspace"),
@@ -190,8 +192,8 @@ def closed_loop(store: Store, settings: dict[str, dict], table: dict) -> list[st
   """Pooled rates, pairs against the reference, per-environment counts, execution reasons."""
   chosen = _select(store, settings, table)
   ref = table.get("reference")
-  header = ["setting", "episodes", "judged tidy", "95 % CI", "own success", "tidiness",
-            "steps", "collisions/ep", "overlaps", "off table", "out of moves"]
+  header = ["setting", "episodes", "judged tidy", "95 % CI", "own success", "own only",
+            "tidiness", "steps", "collisions/ep", "overlaps", "off table", "out of moves"]
   if ref:
     header += [f"pairs vs {ref}", "p"]
   rows = []
@@ -199,7 +201,8 @@ def closed_loop(store: Store, settings: dict[str, dict], table: dict) -> list[st
     c = counts(list(eps.values()))
     steps = "–" if c["steps"] is None else f"{c['steps']:.2f}"
     row = [name, str(c["n"]), f"{c['judged']}/{c['n']} ({pct(c['judged'], c['n'])})",
-           ci(c["judged"], c["n"]), pct(c["own"], c["n"]), f"{c['tidiness']:.3f}", steps,
+           ci(c["judged"], c["n"]), pct(c["own"], c["n"]), str(c["own_only"]),
+           f"{c['tidiness']:.3f}", steps,
            f"{c['collisions']:.2f}", str(c["overlap"]), str(c["off_workspace"]),
            str(c["step_limit"])]
     if ref:
@@ -207,8 +210,8 @@ def closed_loop(store: Store, settings: dict[str, dict], table: dict) -> list[st
     rows.append(row)
   paper = table.get("paper")
   if paper:
-    row = [paper["label"], "–", "–", "–", pct(paper["own_success"], 1.0),
-           f"{paper['tidiness']:.3f}", f"{paper['steps']:.2f}"] + ["–"] * (len(header) - 7)
+    row = [paper["label"], "–", "–", "–", pct(paper["own_success"], 1.0), "–",
+           f"{paper['tidiness']:.3f}", f"{paper['steps']:.2f}"] + ["–"] * (len(header) - 8)
     rows.append(row)
   lines = md_table(header, rows)
   envs = [v for v in names.ENVIRONMENTS

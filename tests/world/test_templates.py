@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from tsjax import names
 from tsjax.world import objects, templates as T
 
 
@@ -17,7 +18,7 @@ def ts():
 def test_count_sizes_and_environments(ts):
   assert len(ts) >= 100
   per_env = collections.Counter(t.environment for t in ts)
-  assert set(per_env) == set(T.ENVIRONMENTS)
+  assert set(per_env) == set(names.BASE_ENVIRONMENTS)
   assert min(per_env.values()) >= 20
   sizes = np.array([t.num_objects for t in ts])
   assert sizes.min() >= 2 and sizes.max() <= 9
@@ -32,7 +33,7 @@ def test_repeats_on_pairs_and_split_fractions(ts):
   assert 0.30 <= repeat <= 0.55  # published: 40 %
   assert 0.25 <= on <= 0.50  # published: 31 %
   assert 0.10 <= val <= 0.20  # ~15 % held out
-  for env in T.ENVIRONMENTS:
+  for env in names.BASE_ENVIRONMENTS:
     assert T.templates_for(env, "val") and T.templates_for(env, "train")
 
 

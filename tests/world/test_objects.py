@@ -1,3 +1,6 @@
+"""The registry of the object kit: categories, environments, splits, sizes and frames, the
+catalog, recolouring and scaling."""
+
 import json
 import math
 
@@ -5,8 +8,7 @@ import numpy as np
 import pytest
 
 from tsjax import names
-from tsjax.world import objects
-from tsjax.world.scene import Part
+from tsjax.world import objects, shapes
 
 REQUIRED = (
     "plate bowl cup glass fork knife spoon fruit pitcher teapot can_drink book marker stapler "
@@ -23,7 +25,7 @@ UTENSILS = ("fork", "knife", "spoon", "toothbrush", "pen", "comb")
 
 
 def _aabb(inst):
-  pts = np.concatenate([objects.part_points(p) for p in inst.parts])
+  pts = np.concatenate([shapes.part_points(p) for p in inst.parts])
   return pts.min(0), pts.max(0)
 
 
@@ -91,52 +93,6 @@ def test_sizes_frames_and_masses():
   assert objects.get_instance("laptop", 0).mass > 20 * objects.get_instance("pen", 0).mass
 
 
-def _parts_near_x(inst, x_lo, x_hi):
-  out = []
-  for p in inst.parts:
-    pts = objects.part_points(p)
-    if pts[:, 0].min() >= x_lo and pts[:, 0].max() <= x_hi:
-      out.append(pts)
-  return out
-
-
-def test_shapes_have_their_characteristic_parts():
-  for inst in objects.instances("fork"):
-    half = inst.footprint[0] / 2
-    handle = objects.part_points(inst.parts[0])  # parts[0] is the handle
-    assert handle[:, 0].min() == pytest.approx(-half, abs=2e-5)
-    assert inst.footprint[1] > 1.5 * np.ptp(handle[:, 1])  # a head wider than the handle
-    tines = _parts_near_x(inst, 0.3 * half, half + 2e-5)
-    assert len(tines) >= 4
-  for inst in objects.instances("spoon"):
-    handle = objects.part_points(inst.parts[0])
-    assert inst.footprint[1] > 2.0 * np.ptp(handle[:, 1])  # the bowl
-  for inst in objects.instances("mug"):
-    body = inst.parts[0]
-    assert body.kind == "cylinder"
-    # The handle sticks out along +x beyond the body.
-    assert inst.footprint[0] > inst.footprint[1] + 0.015
-  for inst in objects.instances("plate"):
-    assert inst.height < 0.1 * inst.footprint[0]
-    assert abs(inst.footprint[0] - inst.footprint[1]) < 1e-3
-  for inst in objects.instances("laptop"):
-    assert inst.height > 0.15  # open screen
-    assert any(p.quat[0] != 0.0 for p in inst.parts)  # the tilted screen
-  for inst in objects.instances("scissors"):
-    kinds = [p.kind for p in inst.parts]
-    assert kinds.count("mesh") == 2 and kinds.count("box") >= 12  # two blades, two rings
-  for inst in objects.instances("knife"):
-    assert inst.height < 0.02 and inst.footprint[0] > 8 * inst.footprint[1]
-
-
-def test_palettes_differ_between_categories():
-  palettes = [objects.CATEGORIES[c].palette for c in objects.CATEGORY_NAMES]
-  assert len(set(palettes)) == len(palettes)
-  plate = np.array(objects.get_instance("plate", 0).parts[0].rgba[:3])
-  fork = np.array(objects.get_instance("fork", 1).parts[0].rgba[:3])
-  assert np.abs(plate - fork).max() > 0.3
-
-
 def test_catalog_is_json_and_ordered():
   cat = objects.catalog()
   assert [c["name"] for c in cat] == list(objects.CATEGORY_NAMES)
@@ -153,16 +109,6 @@ def test_get_instance_errors():
     objects.get_instance("fork", 99)
 
 
-def test_hull_faces_of_a_cube_point_outwards():
-  cube = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)] + [(0.5, 0.5, 0.5)]
-  faces = objects.hull_faces(cube)
-  assert faces.shape == (12, 3)
-  assert 8 not in faces  # the interior point
-  v = np.asarray(cube, float)
-  n = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
-  assert np.all(((v[faces[:, 0]] - 0.5) * n).sum(1) > 0)
-
-
 def test_recolor_and_scale():
   mug = objects.get_instance("mug", 0)
   red = objects.recolor(mug, "red")
@@ -177,10 +123,3 @@ def test_recolor_and_scale():
   assert big.mass == pytest.approx(1.331 * mug.mass)
   lo, hi = _aabb(big)
   np.testing.assert_allclose(hi[:2] - lo[:2], big.footprint, atol=2e-5)
-
-
-def test_part_points_of_a_cylinder_along_x():
-  p = Part("cylinder", (0.01, 0.05), (0.0, 0.0, 0.01), objects.Q_X)
-  pts = objects.part_points(p)
-  np.testing.assert_allclose(pts.min(0), (-0.05, -0.01, 0.0), atol=1e-9)
-  np.testing.assert_allclose(pts.max(0), (0.05, 0.01, 0.02), atol=1e-9)

@@ -26,8 +26,9 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from tsjax.lowlevel import (GRIPPER_MAX_OPENING, ExecutionReport, PlacePlan, make_report,
-                            wrap_deg, yaw_from_quat)
+from tsjax.geometry import wrap_deg, yaw_from_quat
+from tsjax.robot.hand import GRIPPER_MAX_OPENING
+from tsjax.robot.types import ExecutionReport, PlacePlan, make_report
 
 GRIPPER_OPEN = GRIPPER_MAX_OPENING
 # The Panda of pybullet_data/franka_panda/panda.urdf: arm joint limits, and the home pose
@@ -262,7 +263,7 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
 def execute_with(sim: ArmSim, scene, plan: PlacePlan, cfg: ArmConfig, settle_seconds: float,
                  t0: float):
   """What both arms do with a loaded scene: let it settle, read it, ``pick_and_place``,
-  settle again, read it back and report (``lowlevel.make_report``; ``t0`` is the
+  settle again, read it back and report (``types.make_report``; ``t0`` is the
   ``time.perf_counter()`` the execution started at). Returns (scene after, report)."""
   n_settle = int(round(settle_seconds / cfg.time_step))
   sim.step(n_settle)

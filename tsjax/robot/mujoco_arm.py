@@ -20,10 +20,10 @@ import mujoco
 import numpy as np
 import pybullet_data
 
-from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
 from tsjax.robot.pybullet_arm import hand_quat
+from tsjax.robot.types import ExecutionReport, PlacePlan, PlanError
 from tsjax.world.scene import Scene
 
 ARM_KP = (3000.0, 3000.0, 3000.0, 3000.0, 1500.0, 1500.0, 1500.0)

@@ -22,9 +22,9 @@ import pybullet as pb
 import pybullet_data
 
 from tsjax.geometry import matrix_to_quat
-from tsjax.lowlevel import ExecutionReport, PlacePlan, PlanError
 from tsjax.robot import motion
 from tsjax.robot.motion import HOME_Q, ArmConfig
+from tsjax.robot.types import ExecutionReport, PlacePlan, PlanError
 from tsjax.world.scene import PlacedObject, Scene
 
 ARM_JOINTS = tuple(range(7))

@@ -1,0 +1,333 @@
+"""The simulated Panda executors (PyBullet and MuJoCo): picks and places with the jaw,
+rim and suction grasps, failures and their reasons, the fallback to teleporting, and the
+shared arm kinematics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tsjax.robot import executor, hand, places
+from tsjax.robot.config import PlannerConfig
+from tsjax.robot.depth import backproject
+from tsjax.world.scene import Instance, Part, PlacedObject
+
+from robot_scenes import box_instance, make_scene, observe
+
+
+@pytest.fixture(scope="module")
+def pybullet_arm():
+  from tsjax.robot.pybullet_arm import PyBulletArm
+  arm = PyBulletArm()
+  yield arm
+  arm.close()
+
+
+def _box_scene():
+  box, other = box_instance(0.10, 0.05, 0.06), box_instance(0.06, 0.06, 0.08, category="block")
+  return make_scene(PlacedObject(box, 0.05, -0.1, 30.0), PlacedObject(other, 0.2, 0.15, 10.0))
+
+
+def test_hand_conventions_agree_with_pybullet_kinematics(pybullet_arm):
+  from tsjax.robot import motion
+  sim = pybullet_arm._sim
+  assert sim._hand_yaw_at(motion.HOME_Q) == pytest.approx(motion.HOME_YAW, abs=0.1)
+  q = sim.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  pos, _ = sim._fk(q)
+  assert pos - (0, 0, sim.cfg.table_z) == pytest.approx((0.1, 0.1, 0.05), abs=1e-3)
+  assert sim._hand_yaw_at(q) == pytest.approx(30.0, abs=1.0)
+
+
+def test_pybullet_pick_and_place_box(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  seg, depth = observe(scene)
+  target = (scene.objects[0].x - 0.05, scene.objects[0].y + 0.19)  # ~0.2 m away
+  plan = places.plan_pick_place(seg, depth, 0, *target, 90.0)
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.02 and rep.origin_error < 0.02
+  assert rep.yaw_error < 10.0 and rep.major_yaw_error < 10.0
+  assert rep.max_displacement < 0.01
+  o = new.objects[0]
+  assert abs(o.z) < 0.005 and o.quat is not None
+  # Same plan, same world: the same outcome (the executor is deterministic).
+  new2, rep2 = pybullet_arm.execute(scene, plan)
+  assert (new2.objects[0].x, new2.objects[0].y) == pytest.approx((o.x, o.y), abs=1e-6)
+
+
+def test_pybullet_too_wide_object_is_a_missed_grasp(pybullet_arm):
+  wide = box_instance(0.14, 0.12, 0.04)
+  scene = pybullet_arm.settle(make_scene(PlacedObject(wide, 0.05, 0.0, 0.0)))
+  no_suction = PlannerConfig(suction=False)
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.2, 0.0, no_suction)
+  assert plan.grasp.width > hand.GRIPPER_MAX_OPENING
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.grasp_missed and not rep.success
+
+
+@pytest.mark.parametrize("category, yaw", [("plate", 20.0), ("book", 30.0),
+                                           ("keyboard", -60.0)])
+def test_pybullet_suction_moves_what_the_fingers_cannot_hold(pybullet_arm, category, yaw):
+  from tsjax.world import objects
+  inst = objects.instances(category)[1]
+  box = box_instance(0.10, 0.05, 0.06)
+  scene = pybullet_arm.settle(make_scene(PlacedObject(inst, 0.0, -0.12, 20.0),
+                                         PlacedObject(box, 0.15, 0.25, 0.0)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.08, yaw)
+  assert plan.grasp.strategy == "suction"
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and rep.reason == "ok" and rep.grasp_strategy == "suction", rep
+  assert rep.position_error < 0.015 and rep.yaw_error < 5.0 and not rep.teleported
+  assert rep.max_displacement < 0.01
+  o = new.objects[0]
+  assert math.hypot(o.x - scene.objects[0].x, o.y - scene.objects[0].y) > 0.15
+  assert abs(o.z - scene.objects[0].z) < 0.005  # put down, not dropped on its side
+  # Off the object the cup holds nothing: a missed grasp, nothing moved.
+  g = plan.grasp
+  off = plan._replace(grasp=g._replace(y=g.y - 0.2))
+  new, rep = pybullet_arm.execute(scene, off)
+  assert rep.grasp_missed and rep.reason == "grasp_missed" and not rep.success
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.005)
+
+
+def hollow_bowl(r=0.07, h=0.05, wall=0.008, n=12):
+  """A container with a real cavity (the kit's are solid hulls): a floor disc and n wall
+  boxes, 0.2 kg."""
+  white = (0.9, 0.9, 0.9, 1.0)
+  parts = [Part("cylinder", (r, 0.003), (0.0, 0.0, 0.003), rgba=white)]
+  seg = 2 * r * math.tan(math.pi / n) + 0.002
+  for k in range(n):
+    a = 2 * math.pi * k / n
+    c = r - wall / 2
+    parts.append(Part("box", (wall / 2, seg / 2, h / 2), (c * math.cos(a), c * math.sin(a),
+                                                          h / 2),
+                      (0.0, 0.0, math.sin(a / 2), math.cos(a / 2)), white))
+  return Instance("bowl", 99, tuple(parts), 0.2, (2 * r, 2 * r), h)
+
+
+@pytest.mark.parametrize("x, y, dy", [(0.05, -0.1, 0.19), (0.1, 0.1, -0.2)])
+def test_pybullet_rim_grasp_moves_a_hollow_bowl(pybullet_arm, x, y, dy):
+  scene = pybullet_arm.settle(make_scene(PlacedObject(hollow_bowl(), x, y, 10.0)))
+  o = scene.objects[0]
+  plan = places.plan_pick_place(*observe(scene), 0, o.x, o.y + dy, 0.0)
+  assert plan.grasp.strategy == "rim"
+  assert math.hypot(plan.grasp.x - o.x, plan.grasp.y - o.y) > 0.05  # on the rim
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and rep.reason == "ok" and rep.grasp_strategy == "rim", rep
+  assert rep.position_error < 0.03 and not rep.teleported
+  assert math.hypot(new.objects[0].x - o.x, new.objects[0].y - o.y) > 0.17
+
+
+def test_pybullet_kit_mug_by_its_wall_or_handle(pybullet_arm):
+  from tsjax.world import objects
+  mug = objects.instances("mug")[1]
+  scene = pybullet_arm.settle(make_scene(PlacedObject(mug, 0.05, -0.05, 0.0)))
+  o = scene.objects[0]
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.15, 0.0)
+  assert plan.grasp.strategy in ("rim", "part")  # 8.2 cm across: no centroid grasp
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.03
+
+
+def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
+  from tsjax.world import objects
+  plate = objects.instances("plate")[0]
+  box = box_instance(0.10, 0.05, 0.06)
+  scene = pybullet_arm.settle(make_scene(PlacedObject(plate, 0.0, -0.1, 0.0),
+                                         PlacedObject(box, 0.1, 0.2, 0.0)))
+  seg, depth = observe(scene)
+  no_suction = PlannerConfig(suction=False)
+  plan = places.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0, no_suction)
+  assert plan.grasp.strategy == "none"
+  # The arm alone tries the centroid grasp, misses and says why.
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert not rep.success and rep.reason == "no_grasp" and rep.grasp_missed
+  assert not rep.teleported and rep.grasp_strategy == "none"
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.01)
+  # ... or does not try at all.
+  from tsjax.robot.motion import ArmConfig
+  from tsjax.robot.pybullet_arm import PyBulletArm
+  with PyBulletArm(ArmConfig(attempt_without_grasp=False)) as lazy:
+    _, rep = lazy.execute(scene, plan)
+  assert rep.reason == "no_grasp" and rep.sim_steps < 100
+  both = executor.FallbackExecutor(pybullet_arm, executor.TeleportExecutor())
+  new, rep = both.execute(scene, plan)
+  assert rep.success and rep.teleported and rep.reason == "no_grasp"
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx((0.05, 0.05), abs=0.01)
+  # A graspable object still goes to the arm.
+  plan = places.plan_pick_place(seg, depth, 1, 0.15, 0.1, 90.0)  # clear of the plate
+  assert plan.grasp.strategy == "centroid"
+  _, rep = both.execute(scene, plan)
+  assert rep.success and not rep.teleported and rep.sim_steps > 1000
+  arm = executor.make_executor("pybullet", fallback="teleport")
+  assert isinstance(arm, executor.FallbackExecutor)
+  arm.close()
+  # An arm without the suction cup does not try a suction plan; the fallback teleports.
+  sucked = places.plan_pick_place(seg, depth, 0, 0.05, 0.05, 0.0)
+  assert sucked.grasp.strategy == "suction"
+  with PyBulletArm(ArmConfig(suction=False)) as fingers_only:
+    _, rep = fingers_only.execute(scene, sucked)
+    assert rep.reason == "no_grasp" and not rep.success and rep.sim_steps < 100
+    new, rep = executor.FallbackExecutor(fingers_only, executor.TeleportExecutor()).execute(
+        scene, sucked)
+  assert rep.success and rep.teleported
+
+
+def test_pybullet_grasp_off_the_object_is_a_missed_grasp(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  plan = places.plan_pick_place(*observe(scene), 0, 0.0, 0.1, 0.0)
+  g = plan.grasp
+  off = plan._replace(grasp=g._replace(x=g.x + 0.12))  # 12 cm beside the box
+  new, rep = pybullet_arm.execute(scene, off)
+  assert rep.grasp_missed and not rep.success and not rep.collision
+  assert rep.reason == "grasp_missed" and rep.grasp_strategy == "centroid"
+  assert math.isnan(rep.position_error)
+  assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
+      (scene.objects[0].x, scene.objects[0].y), abs=0.005)
+
+
+def test_pybullet_unreachable_target_is_an_ik_failure(pybullet_arm):
+  scene = pybullet_arm.settle(_box_scene())
+  plan = places.plan_pick_place(*observe(scene), 0, 0.9, 0.0, 0.0)  # 1.36 m from base
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.ik_failed and not rep.success
+  assert new.objects[0].x == pytest.approx(scene.objects[0].x, abs=1e-3)
+
+
+def test_mujoco_pick_and_place_box():
+  from tsjax.robot.mujoco_arm import MujocoArm
+  arm = MujocoArm()
+  scene = arm.settle(_box_scene())
+  seg, depth = observe(scene)
+  target = (scene.objects[0].x - 0.05, scene.objects[0].y + 0.19)
+  plan = places.plan_pick_place(seg, depth, 0, *target, 90.0)
+  new, rep = arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.02 and rep.yaw_error < 10.0
+  assert rep.max_displacement < 0.01
+
+
+def test_mujoco_suction_moves_a_plate():
+  from tsjax.robot.mujoco_arm import MujocoArm
+  from tsjax.world import objects
+  arm = MujocoArm()
+  plate = objects.instances("plate")[0]
+  scene = arm.settle(make_scene(PlacedObject(plate, 0.0, -0.12, 0.0),
+                                PlacedObject(box_instance(0.10, 0.05, 0.06), 0.15, 0.25, 0.0)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.08, 45.0)
+  assert plan.grasp.strategy == "suction"
+  new, rep = arm.execute(scene, plan)
+  assert rep.success and rep.grasp_strategy == "suction", rep
+  assert rep.position_error < 0.015 and rep.max_displacement < 0.01
+  assert math.hypot(new.objects[0].x - 0.0, new.objects[0].y + 0.12) > 0.15
+  off = plan._replace(grasp=plan.grasp._replace(y=plan.grasp.y - 0.2))
+  _, rep = arm.execute(scene, off)
+  assert rep.reason == "grasp_missed"
+
+
+def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
+  from tsjax.robot import motion
+  from tsjax.robot.mujoco_arm import _Sim, default_config
+  mj = _Sim(_box_scene(), default_config())
+  q = np.array([0.3, 0.2, -0.1, -2.0, 0.1, 2.3, 0.4])
+  p_mj, r_mj, _ = mj._fk_jac(q)
+  p_pb, o_pb = pybullet_arm._sim._fk(q)
+  assert p_mj == pytest.approx(p_pb, abs=1e-5)
+  # mj_jacSite's linear part is the derivative of the site position.
+  _, _, jac = mj._fk_jac(q)
+  eps = 1e-6
+  num = np.stack([(mj._fk_jac(q + eps * np.eye(7)[k])[0] - p_mj) / eps for k in range(7)], 1)
+  assert jac[:3] == pytest.approx(num, abs=1e-4)
+  # Damped least squares on it reaches a top-down pose, as PyBullet's IK does.
+  q2 = mj.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  p2, r2, _ = mj._fk_jac(q2)
+  assert p2 == pytest.approx((0.1, 0.1, 0.05 + mj.cfg.table_z), abs=1e-3)
+  assert r2[:, 2] == pytest.approx((0.0, 0.0, -1.0), abs=0.02)  # the hand points down
+  assert math.degrees(math.atan2(r2[1, 1], r2[0, 1])) == pytest.approx(30.0, abs=1.0)
+
+
+@pytest.mark.parametrize("strict", [False, True])
+def test_mujoco_moves_end_within_half_a_millimetre_of_their_target(strict):
+  """A free-space move to a pre-grasp pose, tracked as the script does: with MuJoCo's
+  settle tolerance the hand ends within 0.5 mm of the IK target; with the looser tolerance
+  PyBullet's motors reach it at, MuJoCo's servos stop over a millimetre short."""
+  from tsjax.robot import motion
+  from tsjax.robot.mujoco_arm import _Sim, default_config
+  cfg = default_config() if strict else motion.ArmConfig(time_step=0.002)
+  mj = _Sim(_box_scene(), cfg)
+  target = np.array([0.05, -0.12, 0.15])
+  q = mj.ik(target, 60.0, motion.HOME_Q)
+  mj.track([motion.HOME_Q + t * (q - motion.HOME_Q) for t in np.linspace(0.1, 1.0, 10)],
+           40, 0.08, 40.0)
+  error = np.linalg.norm(mj.grasp_point() - mj._fk_jac(q)[0] + (0, 0, cfg.table_z))
+  assert (error < 5e-4) == strict, error
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["pybullet", "mujoco"])
+def test_random_pick_and_places_with_kit_objects(kind):
+  """Ten random pick-and-places of graspable kit objects among two others."""
+  from tsjax.world import objects
+  rng = np.random.default_rng(0)
+  arm = executor.make_executor(kind)
+  cats = ["can_drink", "stapler", "remote", "soap", "toothpaste", "mouse", "glass", "fork",
+          "marker", "shampoo"]
+  reports = []
+  for cat in cats:
+    inst = objects.instances(cat)[int(rng.integers(3))]
+    others = [objects.instances(c)[0] for c in ("bowl", "book")]
+    while True:
+      pos = rng.uniform((-0.2, -0.3), (0.25, 0.3), (4, 2))
+      insts = [inst] + others
+      rad = [0.5 * math.hypot(*i.footprint) for i in insts] + [0.5 * math.hypot(*inst.footprint)]
+      if all(math.dist(pos[i], pos[j]) > rad[i] + rad[j] + 0.02 for i in range(4)
+             for j in range(i) if (i, j) != (3, 0)) and math.dist(pos[3], pos[0]) > 0.15:
+        break
+    scene = make_scene(*(PlacedObject(i, p[0], p[1], rng.uniform(-180, 180))
+                         for i, p in zip(insts, pos[:3])))
+    scene = arm.settle(scene)
+    plan = places.plan_pick_place(*observe(scene), 0, *pos[3], rng.uniform(0, 180))
+    reports.append(arm.execute(scene, plan)[1])
+  ok = [r for r in reports if r.success]
+  assert len(ok) >= 8, reports
+  assert np.mean([r.position_error for r in ok]) < 0.015
+
+
+def _tower_scene(arm):
+  box, tower = box_instance(0.10, 0.05, 0.06), box_instance(0.04, 0.04, 0.15, category="tower")
+  return arm.settle(make_scene(PlacedObject(box, 0.05, -0.15, 0.0),
+                               PlacedObject(tower, 0.0, 0.15, 0.0)))
+
+
+def test_pybullet_palm_hitting_a_tall_neighbour_is_a_collision(pybullet_arm):
+  """Placing beside a 15 cm block without the place check: the 21 cm long hand, closing
+  towards the block, comes down on it (the high-level planner only checks that the
+  footprints do not overlap), and place_clearance says so beforehand."""
+  scene = _tower_scene(pybullet_arm)
+  seg, depth = observe(scene)
+  # Major axis along x at the target, so the fingers close along y, towards the tower.
+  config = PlannerConfig(place_check=False)
+  plan = places.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0, config)
+  assert plan.grasp.strategy == "centroid" and plan.hand_clearance < -0.03
+  xy, heights = backproject(depth)
+  assert places.place_clearance(xy, heights, seg == 2, plan) == plan.hand_clearance
+  # grasp_mode="centroid" keeps the centroid grasp, checked or not.
+  centroid = PlannerConfig(grasp_mode="centroid")
+  assert places.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0, centroid).grasp == plan.grasp
+  _, rep = pybullet_arm.execute(scene, plan)
+  assert rep.collision and not rep.success
+
+
+def test_pybullet_place_check_turns_the_hand_away_from_a_tall_neighbour(pybullet_arm):
+  """The same move with the place check: another grasp, whose hand at the place does not
+  reach over the tower, is taken, and the move goes through with the tower untouched."""
+  scene = _tower_scene(pybullet_arm)
+  seg, depth = observe(scene)
+  plan = places.plan_pick_place(seg, depth, 0, 0.0, 0.07, 0.0)
+  assert plan.hand_clearance >= 0.0 and plan.grasp.strategy != "centroid"
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and not rep.collision, rep
+  assert rep.position_error < 0.02 and rep.max_displacement < 0.01

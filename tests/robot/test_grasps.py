@@ -1,0 +1,184 @@
+"""Grasp planning from masks and depth: the centroid grasp, the jaw and suction samplers,
+and which grasps are the same."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tsjax import camera, geometry
+from tsjax.robot import grasps, hand, types
+from tsjax.robot.config import PlannerConfig
+from tsjax.robot.depth import backproject
+
+from robot_scenes import SIZE, synthetic
+
+
+@pytest.mark.parametrize("yaw", [0.0, 30.0, 100.0])
+def test_grasp_on_synthetic_box(yaw):
+  x0, y0, length, width, h = 0.12, -0.2, 0.12, 0.05, 0.06
+  seg, depth = synthetic([(x0, y0, yaw, length, width, h)])
+  g, major = grasps.plan_grasp(seg, depth, 0)
+  mpp = camera.metres_per_pixel(SIZE)[0]
+  assert (g.x, g.y) == pytest.approx((x0, y0), abs=mpp)  # the centroid
+  assert geometry.wrap_deg(major - yaw, 180.0) == pytest.approx(0.0, abs=2.0)
+  # The fingers close across the minor axis; the width is the box's width.
+  assert geometry.wrap_deg(g.yaw_deg - (yaw + 90.0), 180.0) == pytest.approx(0.0, abs=2.0)
+  assert g.width == pytest.approx(width, abs=2 * mpp)
+  assert g.top_z == pytest.approx(h, abs=1e-4)
+  # A flat-topped box alone: grasp_depth below the top, but the palm (0.039 above the
+  # grasp point) keeps palm_clearance (0.01) over the lid: 0.06 - min(0.035, 0.029).
+  assert g.z == pytest.approx(h - 0.029, abs=1e-4)
+
+
+def test_grasp_height_clamped_above_the_table_and_raised_for_the_palm():
+  cfg = PlannerConfig()
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.02, 0.004)])  # a fork-like flat thing
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  assert g.z == pytest.approx(cfg.min_grasp_height)
+  # A tall box 6 cm away along the closing direction (+y here) is under the palm.
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.02, 0.004),
+                          (0.0, 0.06, 0.0, 0.03, 0.03, 0.15)])
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  assert g.z == pytest.approx(0.15 - hand.PALM_ABOVE_GRASP + cfg.palm_clearance,
+                              abs=1e-4)
+
+
+def test_centroid_corrected_for_perspective():
+  """A tall box far off the optical axis shows one side; its mask centroid moves towards
+  the image centre but the top-band centroid does not."""
+  from tsjax import perception
+  seg, depth = synthetic([(0.2, 0.3, 0.0, 0.05, 0.05, 0.2)])
+  # Paint the visible side as the object too, at lower heights (the inner side faces +x?
+  # no: the camera is at the origin, so the sides facing the origin, -x and -y, show).
+  rows, cols = np.indices(SIZE)
+  for z in np.linspace(0.0, 0.2, 41):
+    x, y = camera.pixel_to_table_at_height(rows + 0.5, cols + 0.5, z, SIZE)
+    side = (np.abs(x - 0.2) <= 0.025) & (np.abs(y - 0.3) <= 0.025) & (seg == 0)
+    seg[side] = 1
+    depth[side] = camera.HEIGHT - z
+  ell = perception.fit_ellipse(seg == 1)
+  naive = camera.pixel_to_table_at_height(*ell.center, 0.2, SIZE)
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  mpp = camera.metres_per_pixel(SIZE)[0]
+  assert math.dist(naive, (0.2, 0.3)) > 0.01  # the plain centroid is off by > 1 cm
+  assert (g.x, g.y) == pytest.approx((0.2, 0.3), abs=1.5 * mpp)
+
+
+def test_narrow_objects_keep_the_centroid_grasp():
+  seg, depth = synthetic([(0.1, -0.05, 30.0, 0.12, 0.05, 0.06)])
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  assert g.strategy == "centroid"
+  assert (g.x, g.y) == pytest.approx((0.1, -0.05), abs=camera.metres_per_pixel(SIZE)[0])
+
+
+def test_wide_flat_box_is_sucked_at_its_centre_and_has_no_jaw_grasp():
+  seg, depth = synthetic([(0.05, 0.0, 0.0, 0.14, 0.12, 0.04)],  # a 12 cm wide block
+                         camera.DEFAULT_SIZE)
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  assert g.strategy == "suction" and g.width == 0.0
+  mpp = camera.metres_per_pixel(camera.DEFAULT_SIZE)[0]
+  assert (g.x, g.y) == pytest.approx((0.05, 0.0), abs=1.5 * mpp)  # its centre: no torque
+  assert g.top_z == pytest.approx(0.04, abs=1e-3)
+  # The closed fingertips press suction_press into the top; the grasp point is above them.
+  cfg = PlannerConfig()
+  assert g.z == pytest.approx(0.04 - cfg.suction_press + hand.FINGERTIP_BELOW_GRASP,
+                              abs=1e-3)
+  g, _ = grasps.plan_grasp(seg, depth, 0, PlannerConfig(suction=False))
+  assert g.strategy == "none"
+  old, _ = grasps.plan_grasp(seg, depth, 0, PlannerConfig(grasp_mode="centroid"))
+  assert old.strategy == "centroid" and old.width > hand.GRIPPER_MAX_OPENING
+  with pytest.raises(types.PlanError, match="grasp_mode"):
+    grasps.plan_grasp(seg, depth, 0, PlannerConfig(grasp_mode="rim"))
+
+
+def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbours():
+  size = camera.DEFAULT_SIZE
+  mpp = camera.metres_per_pixel(size)[0]
+  # A 16 x 14 cm tray 2 cm high, with a 3 cm wide, 1 cm high ridge along its middle.
+  tray = [(0.0, 0.0, 0.0, 0.16, 0.14, 0.02), (0.0, 0.0, 0.0, 0.16, 0.03, 0.03)]
+  seg, depth = synthetic(tray, size)
+  seg = (seg > 0).astype(np.int16)
+  cfg = PlannerConfig()
+  xy, heights = backproject(depth)
+  g = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert g.strategy == "suction"
+  # The ridge's top is 3 cm wide, more than the 2.4 cm cup: the cup sits on it, at the
+  # centre (the cheapest), with the ridge's height.
+  assert g.top_z == pytest.approx(0.03, abs=1e-3) and abs(g.y) <= 1.5 * mpp
+  # A ridge 1.5 cm wide is too narrow to seal on and makes the tray's top uneven near it:
+  # the cup goes on the tray's flat floor, a cup radius plus a pixel beside the ridge.
+  seg, depth = synthetic([tray[0], (0.0, 0.0, 0.0, 0.16, 0.015, 0.03)], size)
+  seg = (seg > 0).astype(np.int16)
+  xy, heights = backproject(depth)
+  g = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert g.top_z == pytest.approx(0.02, abs=1e-3)
+  assert abs(g.y) >= 0.0075 + cfg.suction_radius - mpp
+  # A 20 cm tower beside a small tray: the hand cannot come down on the tray there.
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.09, 0.09, 0.02),
+                          (0.0, 0.075, 0.0, 0.04, 0.04, 0.20)], size)
+  xy, heights = backproject(depth)
+  along_y = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 90.0, cfg)
+  along_x = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  assert along_y is None  # the hand, 21 cm along its closing direction, meets the tower
+  assert along_x is not None and along_x.strategy == "suction"
+  # No flat disc at all (a 1.2 cm wide bar): no suction grasp.
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.16, 0.012, 0.01)], size)
+  xy, heights = backproject(depth)
+  assert grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg) is None
+
+
+def _open_box(x0, y0, side, wall, h):
+  """Four walls of a square open box (no floor seen: the table shows inside)."""
+  c = side / 2 - wall / 2
+  return [(x0 + c, y0, 0.0, wall, side, h), (x0 - c, y0, 0.0, wall, side, h),
+          (x0, y0 + c, 0.0, side, wall, h), (x0, y0 - c, 0.0, side, wall, h)]
+
+
+def test_rim_grasp_straddles_the_wall_of_a_wide_container():
+  x0, y0, side, wall, h = 0.05, 0.05, 0.14, 0.008, 0.05
+  size = camera.DEFAULT_SIZE  # 7.3 mm pixels: the wall is about one pixel wide
+  seg, depth = synthetic(_open_box(x0, y0, side, wall, h), size)
+  seg = (seg > 0).astype(np.int16)  # one object
+  g, _ = grasps.plan_grasp(seg, depth, 0)
+  assert g.strategy == "rim"
+  # On a wall's centre line, closing across it (along x for the x walls, y for the y ones).
+  c = side / 2 - wall / 2
+  mpp = camera.metres_per_pixel(size)[0]
+  on_x_wall = abs(abs(g.x - x0) - c) <= 1.5 * mpp and abs(g.yaw_deg % 180.0) < 1.0
+  on_y_wall = abs(abs(g.y - y0) - c) <= 1.5 * mpp and abs(g.yaw_deg - 90.0) < 1.0
+  assert on_x_wall or on_y_wall, g
+  assert g.width == pytest.approx(wall, abs=2 * mpp)
+  # The inner finger goes down inside: the fingertips below the rim, above the table.
+  assert 0.0 < g.z - hand.FINGERTIP_BELOW_GRASP < h - 0.02
+  # The nearest wall to the robot (base at x = -0.46) wins: the -x wall.
+  assert on_x_wall and g.x < x0
+
+
+def test_jaw_and_suction_grasps_agree_with_the_single_grasp_samplers():
+  """jaw_grasps: one grasp per closing direction, cheapest first, the first being
+  sample_grasps'; suction_grasps over several yaws: plan_suction's grasp at each."""
+  seg, depth = synthetic([(0.05, -0.1, 20.0, 0.05, 0.05, 0.06)])
+  xy, heights = backproject(depth)
+  mask = seg == 1
+  jaws = grasps.jaw_grasps(xy, heights, mask, (0.05, -0.1))
+  assert len(jaws) >= 2 and jaws[0] == grasps.sample_grasps(xy, heights, mask, (0.05, -0.1))
+  assert len({g.yaw_deg for g in jaws}) == len(jaws)
+  cost = [math.hypot(g.x - 0.05, g.y + 0.1) + 0.3 * math.hypot(g.x + 0.46, g.y)
+          - min(g.top_z - (g.z - hand.FINGERTIP_BELOW_GRASP), 0.03) for g in jaws]
+  assert cost == sorted(cost)
+  yaws = (0.0, 45.0, 100.0)
+  sucked = grasps.suction_grasps(xy, heights, mask, (0.05, -0.1), yaws)
+  assert [g.yaw_deg for g in sucked] == list(yaws)
+  for g, y in zip(sucked, yaws):
+    assert g == grasps.plan_suction(xy, heights, mask, (0.05, -0.1), y)
+
+
+def test_same_grasp_compares_kind_position_and_closing_direction():
+  g = types.Grasp(0.0, 0.0, 0.03, 10.0, 0.05, 0.06, "centroid")
+  assert grasps.same_grasp(g, g._replace(strategy="part", x=0.008, yaw_deg=178.0))
+  assert not grasps.same_grasp(g, g._replace(x=0.02))  # 2 cm away
+  assert not grasps.same_grasp(g, g._replace(yaw_deg=40.0))  # 30 degrees turned
+  assert not grasps.same_grasp(g, g._replace(strategy="suction"))
+  s = g._replace(strategy="suction")
+  assert grasps.same_grasp(s, s._replace(yaw_deg=100.0))  # a cup is round

@@ -1,0 +1,45 @@
+"""The low-level planner's constants (``tsjax.robot.grasps``, ``tsjax.robot.places``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+  """The low-level planner's constants: grasp heights and clearances, the grasp samplers,
+  suction, transit, and the place check (metres and degrees)."""
+
+  grasp_depth: float = 0.035  # grasp point below the object's top, metres
+  min_grasp_height: float = 0.0085  # grasp point never lower (fingertips 7 mm below it)
+  top_radius: float = 0.015  # the top is read within this radius of the grasp point, metres
+  top_band: float = 0.01  # surface this close to the object's top is its top face, metres
+  axis: str = "surface"  # the grasp's major axis: back-projected "surface" or "mask" ellipse
+  palm_clearance: float = 0.01  # palm at least this far above anything under the hand
+  top_quantile: float = 0.9  # robust "top": this quantile of the heights there
+  travel_clearance: float = 0.04  # carried object's bottom above everything else, metres
+  min_lift: float = 0.08  # grasp point at least this far above the grasp height in transit
+  max_travel_height: float = 0.32  # cap on the transit height of the grasp point, metres
+  release_clearance: float = 0.005  # object bottom above its support when released
+  grasp_mode: str = "auto"  # "auto": centroid if it fits, else sample_grasps; "centroid"
+  finger_margin: float = 0.012  # fingers open this much wider than the object per side
+  min_finger_margin: float = 0.004  # ... and at least this much (opening permitting)
+  finger_clearance: float = 0.004  # fingertips at least this far above what is under them
+  min_engagement: float = 0.008  # fingertips at least this far below the grasped top
+  sample_spacing: float = 0.008  # spacing of sampled grasp points, metres
+  sample_yaws: int = 12  # closing directions sampled over [0, 180)
+  max_candidates: int = 250  # at most this many sampled grasp points (coarser grid if more)
+  contact_tolerance: float = 0.004  # antipodal test: face misalignment allowed, metres
+  robot_base: tuple[float, float] = (-0.46, 0.0)  # table (x, y) of the arm's base
+  base_weight: float = 0.3  # cost per metre of distance from the base (prefer near rims)
+  suction: bool = True  # no parallel-jaw grasp: a suction grasp on a flat top (plan_suction)
+  suction_radius: float = 0.012  # the cup's seal: a flat disc of the object this wide, metres
+  suction_flatness: float = 0.004  # heights in that disc within this of each other, metres
+  suction_press: float = 0.002  # the closed fingertips go this far below the top, metres
+  suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
+  place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
+  depth_axis: bool = False  # the rotation axis φ is the footprint's ellipse (the mask
+  #                           back-projected with depth, ``perception.to_footprint``), as the
+  #                           planner's patches (``AgentConfig.depth_axis``); else the mask's
+  same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
+  same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)

@@ -1,0 +1,395 @@
+"""Top-down grasps from an object's mask and the depth image (paper §V-B).
+
+The paper picks with Contact-GraspNet. Here the grasp is a top-down parallel-jaw grasp at the
+centroid of the object's mask, the fingers closing across the major axis, at a height read
+from the depth image (``plan_grasp``). The mask is back-projected with the depth image
+(``tsjax.robot.depth``), which removes the perspective of tall objects seen off the optical
+axis: the grasp's centroid is that of the object's top band and its axis the principal axis
+of the visible surface.
+
+Objects wider than the gripper (``GRIPPER_MAX_OPENING``) across the minor axis get a
+grasp from ``sample_grasps``: parallel-jaw candidates over the object's surface points and
+closing directions, checked on the back-projected height map like a real tabletop robot's
+depth-based grasp sampler: the object's slice between the fingertips and its top must fit
+between the fingers, both fingers must come down on free space (heights below the
+fingertips: a rim grasp's inner finger goes inside a hollow container, a handle grasp's
+fingers beside the handle), and the palm must clear everything under the hand. The best
+one is a ``"rim"`` grasp (the object continues beyond one finger: a container wall, a
+plate's raised rim) or a ``"part"`` grasp (a handle, a knob, a lid, a neck). If none is
+feasible, ``plan_suction`` looks for a ``"suction"`` grasp: the closed fingertips carry a
+suction cup, pressed on a flat part of the top (plates, books, keyboards, trays; the arms
+hold the object by a force-limited rigid attachment while the cup is on, as simulated
+suction usually is). If that fails too (or ``PlannerConfig(suction=False)``), the grasp's
+``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the arm executors
+try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is reported as
+``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports such objects
+instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the centroid grasp always.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from tsjax import camera, perception
+from tsjax.geometry import wrap_deg
+from tsjax.robot.config import PlannerConfig
+from tsjax.robot.depth import backproject, object_mask
+from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
+                              GRIPPER_MAX_OPENING, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
+                              PALM_ABOVE_GRASP, finger_opening, under_hand)
+from tsjax.robot.types import Grasp, PlanError
+
+
+def _extent_along(points: np.ndarray, yaw_deg: float, pixel_m: float) -> float:
+  """Extent of a point set [n, 2] along a table direction, counting whole pixels."""
+  t = math.radians(yaw_deg)
+  proj = points @ np.array([math.cos(t), math.sin(t)])
+  return float(proj.max() - proj.min() + pixel_m)
+
+
+def principal_yaw(points: np.ndarray) -> float:
+  """Yaw in [0, 180) of the principal (largest-variance) axis of points [n, 2]."""
+  p = points - points.mean(axis=0)
+  _, vecs = np.linalg.eigh(p.T @ p)
+  return math.degrees(math.atan2(vecs[1, -1], vecs[0, -1])) % 180.0
+
+
+def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
+               config: PlannerConfig = PlannerConfig()) -> tuple[Grasp, float]:
+  """A top-down grasp at the centroid of object ``obj_index``'s mask (paper §V-B).
+
+  Off the optical axis the camera sees a tall object's top and one side, which pulls the
+  plain mask centroid and distorts its ellipse. So every mask pixel is back-projected with
+  its depth to a surface point. The grasp point is the centroid of the top band (points
+  within ``top_band`` of the object's top): the centre of a box's lid or a cup's rim; for a
+  flat object the whole mask, i.e. the mask centroid. The major axis is the principal axis
+  of the surface points (``axis="surface"``, perspective-free) or the mask ellipse's
+  (``axis="mask"``, ``perception.fit_ellipse``). The fingers close across it; ``width`` is
+  the surface's extent along the closing direction. The grasp height is ``grasp_depth``
+  below the top near the grasp point, raised if needed so that the palm clears everything
+  under the hand's footprint, and never below ``min_grasp_height``.
+
+  Args:
+    obs_seg: [H, W_] int segmentation (object i has id i + 1).
+    obs_depth: [H, W_] float depth in metres.
+    obj_index: the object to grasp.
+    config: planner constants.
+
+  Returns:
+    (grasp, major-axis yaw in degrees [0, 180)).
+
+  Raises:
+    PlanError: if the object is not visible or the images disagree in shape.
+  """
+  seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
+  mask = object_mask(seg, depth, obj_index)
+  grasp, major, _, _ = plan_grasp_on(*backproject(depth), mask, config)
+  return grasp, major
+
+
+def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
+                  config: PlannerConfig) -> tuple[Grasp, float, float, tuple[float, float]]:
+  """``plan_grasp`` on back-projected images (``backproject``).
+
+  Returns:
+    (grasp, major-axis yaw, the object's robust top height, the top band's centroid, from
+    which sampled grasps are costed).
+  """
+  if config.axis not in ("surface", "mask"):
+    raise PlanError(f"PlannerConfig.axis must be 'surface' or 'mask', got {config.axis!r}")
+  if config.grasp_mode not in ("auto", "centroid"):
+    raise PlanError("PlannerConfig.grasp_mode must be 'auto' or 'centroid', got "
+                    f"{config.grasp_mode!r}")
+  pts, h = xy[mask], heights[mask]
+  top_all = float(np.quantile(h, config.top_quantile))
+  band = h >= top_all - max(config.top_band, 0.25 * top_all)
+  x, y = pts[band].mean(axis=0)
+  near = np.sum((pts - (x, y)) ** 2, axis=1) <= config.top_radius ** 2
+  top_z = float(np.quantile(h[near] if near.any() else h, config.top_quantile))
+  if config.axis == "surface":
+    major = principal_yaw(pts)
+  else:
+    major = perception.fit_ellipse(mask).major_yaw_deg
+  close_yaw = (major + 90.0) % 180.0
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  width = _extent_along(pts, close_yaw, pixel_m * (camera.HEIGHT - top_z) / camera.HEIGHT)
+  # The palm (PALM_ABOVE_GRASP over the grasp point) must clear what lies under the hand.
+  under = under_hand(xy.reshape(-1, 2) - (x, y), close_yaw)
+  highest = float(heights.reshape(-1)[under].max(initial=0.0))
+  z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
+          config.min_grasp_height)
+  grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
+  centre = (float(x), float(y))
+  if (config.grasp_mode == "centroid"
+      or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
+    return grasp, float(major), top_all, centre
+  for kind in grasp_order(top_all, config):
+    if kind == "suction":
+      found = plan_suction(xy, heights, mask, centre, close_yaw, config)
+    else:
+      found = sample_grasps(xy, heights, mask, centre, config)
+    if found is not None:
+      return found, float(major), top_all, centre
+  return grasp._replace(strategy="none"), float(major), top_all, centre
+
+
+def grasp_order(top_all: float, config: PlannerConfig) -> tuple[str, ...]:
+  """Which samplers to try when the centroid grasp does not fit: suction first for flat
+  objects (the fingers would pinch a few mm of side), else the jaw sampler first."""
+  if not config.suction:
+    return ("jaw",)
+  return ("suction", "jaw") if top_all <= config.suction_first_below else ("jaw", "suction")
+
+
+def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
+  """Per row of ``sel`` [C, M] (points at coordinates ``u`` [C, M]), the selected points of
+  the run through u = 0: consecutive selected points (sorted by u) closer than ``gap``. A
+  row whose u = 0 falls in a gap of at least ``gap`` (a finger fits there) selects nothing."""
+  s = np.sort(np.where(sel, u, np.inf), axis=1)
+  nxt = s[:, 1:]
+  with np.errstate(invalid="ignore"):
+    split = (nxt - s[:, :-1] >= gap) & np.isfinite(nxt)
+  lo = np.where(split & (nxt <= 0.0), nxt, -np.inf).max(axis=1)
+  hi = np.where(split & (s[:, :-1] >= 0.0), s[:, :-1], np.inf).min(axis=1)
+  in_gap = np.any(split & (s[:, :-1] < 0.0) & (nxt > 0.0), axis=1)
+  return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
+
+
+def _hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
+                  config: PlannerConfig):
+  """Grasp candidates and what the hand could cover at each: the object's pixels on a
+  grid of about ``sample_spacing`` (at most ``max_candidates`` of them) and, for each,
+  the window of pixels within reach of the hand (off-image pixels are far away).
+
+  Returns:
+    None if the mask is empty, else (cand [C, 2] table (x, y), cand_h [C] heights,
+    d [C, M, 2] the window's points relative to the candidate, hh [C, M] their heights,
+    obj [C, M] bool whether they are the object's).
+  """
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  rows, cols = np.nonzero(mask)
+  stride = max(1, int(round(config.sample_spacing / pixel_m)))
+  while ((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates:
+    stride += 1
+  keep = (rows % stride == 0) & (cols % stride == 0)
+  rows, cols = rows[keep], cols[keep]
+  if rows.size == 0:
+    return None
+  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
+  far = np.array([1e3, 1e3])
+  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
+  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
+  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
+  off = np.arange(-rad, rad + 1)
+  wr = rows[:, None, None] + rad + off[None, :, None]  # [C, 2R+1, 1]
+  wc = cols[:, None, None] + rad + off[None, None, :]  # [C, 1, 2R+1]
+  cand = xy[rows, cols]
+  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]
+  return (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
+          obj_p[wr, wc].reshape(len(rows), -1))
+
+
+def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                  config: PlannerConfig = PlannerConfig()) -> Grasp | None:
+  """The best feasible top-down parallel-jaw grasp of one object (the cheapest of
+  ``jaw_grasps``), or None if no candidate is feasible."""
+  found = jaw_grasps(xy, heights, mask, centre, config)
+  return found[0] if found else None
+
+
+def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+               config: PlannerConfig = PlannerConfig()) -> list[Grasp]:
+  """Feasible top-down parallel-jaw grasps of one object, checked on the height map: the
+  cheapest for each closing direction that has one, cheapest first.
+
+  Candidates: the object's surface points on a ``sample_spacing`` grid times
+  ``sample_yaws`` closing directions. In a candidate's frame (u along the closing
+  direction, v across it), with the fingertips ``FINGERTIP_BELOW_GRASP`` under the grasp
+  point:
+    * the grasp point is ``grasp_depth`` below the top of the object's slab
+      (|v| <= FINGER_HALF_WIDTH, |u| <= HAND_HALF_LENGTH), raised until the palm
+      clears everything under the hand by ``palm_clearance`` (as ``plan_grasp``);
+    * the grasped slice is the run of the slab's points above the fingertips through the
+      candidate (gaps a finger fits in end it: a container's far wall is not in the
+      slice of a rim grasp); the grasp point moves
+      to the middle of its u-extent and its width must leave ``min_finger_margin`` per side;
+    * both fingers (|v| <= FINGER_HALF_WIDTH, FINGER_THICKNESS thick, at the pre-shaped
+      opening) must come down on free space: every height there ``finger_clearance``
+      below the fingertips, raising the grasp (once) if that keeps ``min_engagement``;
+    * antipodal: the slice's two halves across the fingers (v < 0, v >= 0) end within
+      ``contact_tolerance`` of each other on both sides, so the faces the pads squeeze
+      run across them (no corners, no tangent caps of round edges), and the slice's
+      outermost points stand ``min_engagement`` above the fingertips (faces, not the
+      rounded top of a fruit squeezed above its equator).
+  Per closing direction the cheapest feasible one is kept: distance from the object's
+  centre (torque) plus ``base_weight`` times the distance from the robot's base, less the
+  engagement depth. Grasp quality beyond these tests is not weighed: at 6 mm pixels a
+  slice up to about 30 degrees off a box's face normal can pass the antipodal test.
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    config: planner constants.
+
+  Returns:
+    Grasps (strategy "rim" or "part"), at most one per closing direction, by cost; empty
+    if no candidate is feasible.
+  """
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  win = _hand_windows(xy, heights, mask, config)
+  if win is None:
+    return []
+  cand, _, d, hh, obj = win
+  found = []  # (cost, yaw index, grasp), one per closing direction
+  for k in range(config.sample_yaws):
+    yaw = 180.0 * k / config.sample_yaws
+    t = math.radians(yaw)
+    eu, ev = np.array([math.cos(t), math.sin(t)]), np.array([-math.sin(t), math.cos(t)])
+    u, v = d @ eu, d @ ev  # [C, M]
+    in_v = np.abs(v) <= FINGER_HALF_WIDTH
+    slab = obj & in_v & (np.abs(u) <= HAND_HALF_LENGTH)
+    top = np.where(slab, hh, -np.inf).max(axis=1)
+    under_hand = (np.abs(u) <= HAND_HALF_LENGTH) & (np.abs(v) <= HAND_HALF_WIDTH)
+    highest = np.where(under_hand, hh, 0.0).max(axis=1)
+    z = np.maximum.reduce([top - config.grasp_depth,
+                           highest - PALM_ABOVE_GRASP + config.palm_clearance,
+                           np.full_like(top, config.min_grasp_height)])
+    tip = z - FINGERTIP_BELOW_GRASP
+    shift = width = ok = fh = None
+    for _ in range(2):  # check the fingers; if they land on something, raise the grasp once
+      grasped = _run_through_zero(slab & (hh > tip[:, None]), u,
+                                  FINGER_THICKNESS + config.min_finger_margin)
+      umin = np.where(grasped, u, np.inf).min(axis=1)
+      umax = np.where(grasped, u, -np.inf).max(axis=1)
+      with np.errstate(invalid="ignore"):
+        # Pixel centres: the surface reaches about half a pixel beyond each extreme one.
+        shift, width = (umin + umax) / 2.0, umax - umin + pixel_m
+      opening = finger_opening(width, config)
+      uu = np.abs(u - shift[:, None])
+      finger = in_v & (uu >= opening[:, None] / 2.0) & (
+          uu <= opening[:, None] / 2.0 + FINGER_THICKNESS)
+      fh = np.where(finger, hh, 0.0).max(axis=1)
+      # Antipodal: the slice's halves across the fingers (v < 0, v >= 0) end at the same
+      # faces, else the pads squeeze a corner or a curved edge, which slips out.
+      lo_half, hi_half = grasped & (v < 0.0), grasped & (v >= 0.0)
+      with np.errstate(invalid="ignore"):
+        skew = np.maximum(
+            np.abs(np.where(lo_half, u, np.inf).min(1) - np.where(hi_half, u, np.inf).min(1)),
+            np.abs(np.where(lo_half, u, -np.inf).max(1)
+                   - np.where(hi_half, u, -np.inf).max(1)))
+      # Faces, not a rounded top: the slice's outermost points stand min_engagement above
+      # the fingertips (a lid's or a wall's edge), else the pads squeeze above a bulge.
+      edge_lo = grasped & (u <= umin[:, None] + pixel_m)
+      edge_hi = grasped & (u >= umax[:, None] - pixel_m)
+      face = np.minimum(np.where(edge_lo, hh, -np.inf).max(1),
+                        np.where(edge_hi, hh, -np.inf).max(1)) - tip
+      ok = (np.isfinite(top) & lo_half.any(axis=1) & hi_half.any(axis=1)
+            & (face >= config.min_engagement)
+            & (width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING)
+            & (top - tip >= config.min_engagement)
+            & (skew <= config.contact_tolerance))
+      clear = fh <= tip - config.finger_clearance
+      if np.all(clear | ~ok):
+        break
+      tip = np.where(ok & ~clear, fh + config.finger_clearance, tip)
+    ok &= fh <= tip - config.finger_clearance + 1e-9
+    if not ok.any():
+      continue
+    gx = cand[:, 0] + shift * eu[0]
+    gy = cand[:, 1] + shift * eu[1]
+    cost = (np.hypot(gx - centre[0], gy - centre[1])
+            + config.base_weight * np.hypot(gx - config.robot_base[0],
+                                            gy - config.robot_base[1])
+            - np.minimum(top - tip, 0.03))
+    cost = np.where(ok, cost, np.inf)
+    i = int(np.argmin(cost))
+    # A rim: the object goes on beyond exactly one finger (its wall's other side).
+    uu = u[i] - shift[i]
+    beyond = obj[i] & in_v[i] & (
+        np.abs(uu) > finger_opening(width[i], config) / 2.0 + FINGER_THICKNESS)
+    sides = int(np.any(beyond & (uu > 0))) + int(np.any(beyond & (uu < 0)))
+    found.append((float(cost[i]), k, Grasp(
+        float(gx[i]), float(gy[i]), float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw),
+        float(width[i]), float(top[i]), "rim" if sides == 1 else "part")))
+  return [g for _, _, g in sorted(found, key=lambda f: f[:2])]
+
+
+def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                 yaw_deg: float, config: PlannerConfig = PlannerConfig()) -> Grasp | None:
+  """A suction grasp: the closed fingertips, carrying a suction cup, pressed on a flat
+  part of the object's top (for objects no parallel-jaw grasp fits: plates, books, trays).
+
+  Candidates are the object's surface points on a ``sample_spacing`` grid. One is
+  feasible if the cup seals there: every back-projected surface point within
+  ``suction_radius`` of it belongs to the object and lies within ``suction_flatness`` of
+  its height; and if the hand fits: nothing under the hand's footprint (turned to
+  ``yaw_deg``) stands higher than ``palm_clearance`` below the palm. The cheapest wins,
+  with ``sample_grasps``' cost (distance from the centre, ``base_weight`` times distance
+  from the robot's base). The grasp point is ``FINGERTIP_BELOW_GRASP`` above the
+  fingertips, which go ``suction_press`` below the top.
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    yaw_deg: the hand's closing direction (the fingers are closed; it sets the footprint).
+    config: planner constants.
+
+  Returns:
+    The grasp (strategy "suction", width 0), or None if no candidate is feasible.
+  """
+  found = suction_grasps(xy, heights, mask, centre, (yaw_deg,), config)
+  return found[0] if found else None
+
+
+def suction_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
+                   yaws_deg: Sequence[float], config: PlannerConfig = PlannerConfig()
+                   ) -> list[Grasp]:
+  """``plan_suction``'s grasp for each hand yaw that has one (the cup is round: only the
+  hand's footprint turns with the yaw).
+
+  Args:
+    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
+    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
+    yaws_deg: the hand yaws to try, degrees, in order.
+    config: planner constants.
+
+  Returns:
+    Suction grasps, in the order of their yaws; empty if none is feasible.
+  """
+  win = _hand_windows(xy, heights, mask, config)
+  if win is None:
+    return []
+  cand, hc, d, hh, obj = win
+  disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
+  seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
+  tip = hc - config.suction_press
+  cost = (np.hypot(cand[:, 0] - centre[0], cand[:, 1] - centre[1])
+          + config.base_weight * np.hypot(cand[:, 0] - config.robot_base[0],
+                                          cand[:, 1] - config.robot_base[1]))
+  found = []
+  for yaw in yaws_deg:
+    highest = np.where(under_hand(d, yaw), hh, 0.0).max(axis=1)
+    ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
+                  - config.palm_clearance)
+    if ok.any():
+      i = int(np.argmin(np.where(ok, cost, np.inf)))
+      found.append(Grasp(float(cand[i, 0]), float(cand[i, 1]),
+                         float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw % 180.0), 0.0,
+                         float(hc[i]), "suction"))
+  return found
+
+
+def same_grasp(a: Grasp, b: Grasp, config: PlannerConfig = PlannerConfig()) -> bool:
+  """Whether two grasps are the same in effect: both suction or both jaw grasps (a
+  "centroid", "rim" or "part" grasp: the label does not change what the fingers do),
+  grasp points within ``same_grasp_distance`` and, for jaws, closing directions within
+  ``same_grasp_yaw``."""
+  if (a.strategy == "suction") != (b.strategy == "suction"):
+    return False
+  if math.hypot(a.x - b.x, a.y - b.y) > config.same_grasp_distance:
+    return False
+  return a.strategy == "suction" or abs(float(wrap_deg(a.yaw_deg - b.yaw_deg, 180.0))
+                                        ) <= config.same_grasp_yaw

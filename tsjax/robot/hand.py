@@ -1,0 +1,46 @@
+"""The Franka hand's geometry as the low-level planner sees it (metres, table frame).
+
+A top-down hand at a grasp point: its palm ``PALM_ABOVE_GRASP`` above the point, its
+footprint ``2 * HAND_HALF_LENGTH`` along the closing direction by ``2 * HAND_HALF_WIDTH``
+across it, its fingertips ``FINGERTIP_BELOW_GRASP`` below it (``panda_grasptarget``), and
+two fingers ``FINGER_THICKNESS`` thick, ``2 * FINGER_HALF_WIDTH`` wide, opening at most
+``GRIPPER_MAX_OPENING``. ``tsjax.robot.grasps`` checks grasps and ``tsjax.robot.places``
+checks places against it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tsjax.robot.config import PlannerConfig
+
+GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
+PALM_ABOVE_GRASP = 0.039  # Franka hand: the palm's underside above the grasp point, metres
+HAND_HALF_LENGTH = 0.105  # the hand's half extent along the closing direction, metres
+HAND_HALF_WIDTH = 0.035  # and across it
+FINGERTIP_BELOW_GRASP = 0.007  # fingertips below the grasp point (panda_grasptarget)
+FINGER_HALF_WIDTH = 0.011  # a finger's half extent across the closing direction, metres
+FINGER_THICKNESS = 0.014  # a finger's extent along the closing direction, metres
+
+
+def finger_opening(width, config: PlannerConfig):
+  """The pre-shaped opening for an object slice of ``width``: ``finger_margin`` per side,
+  less if the gripper cannot open that far (the executors use the same rule)."""
+  return np.minimum(width + 2.0 * config.finger_margin, GRIPPER_MAX_OPENING)
+
+
+def hand_frame(d: np.ndarray, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
+  """(|along|, |across|) [...]: the distances of points ``d`` [..., 2] (table offsets from
+  the grasp point) along and across the closing direction ``yaw_deg``."""
+  t = math.radians(yaw_deg)
+  return (np.abs(d @ np.array([math.cos(t), math.sin(t)])),
+          np.abs(d @ np.array([-math.sin(t), math.cos(t)])))
+
+
+def under_hand(d: np.ndarray, yaw_deg: float) -> np.ndarray:
+  """[...] bool: which points ``d`` [..., 2] (table offsets from the grasp point) lie under
+  the hand's footprint when its fingers close along ``yaw_deg``."""
+  along, across = hand_frame(d, yaw_deg)
+  return (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)

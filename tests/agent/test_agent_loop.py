@@ -1,45 +1,23 @@
-"""The closed loop with a toy scorer whose goal is known, and the failure rules."""
+"""The closed loop with a toy scorer whose goal is known: episodes, the stop rules, the
+pool of rows, observation and the execute step."""
 
 import dataclasses
-import functools
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsjax import geometry
-from tsjax import agent, lowlevel
-from tsjax import camera
+from agent_toys import CFG, left_half_score, two_object_scene
+from tsjax import agent, camera, geometry, lowlevel
+from tsjax.agent import loop
 from tsjax.world import objects
 from tsjax.world.scene import PlacedObject, Scene
 
 
-def left_half_score(rgb, mask):
-  """Toy Ψ: the share of object pixels in the image's left half (table y > 0)."""
-  del rgb
-  w = mask.shape[-1]
-  m = mask.astype(jnp.float32)
-  return (m * (jnp.arange(w) < w // 2)).sum((-1, -2)) / jnp.maximum(m.sum((-1, -2)), 1.0)
-
-
-CFG = agent.AgentConfig(batch=2, simulations=32, candidates=8, max_objects=3, max_steps=8)
-
-
-def _two_object_scene(y0=-0.2, y1=-0.2):
-  """A mug and a book on the right half (table y < 0), both well inside the table."""
-  mug = objects.instances("mug")[0]
-  book = objects.instances("book")[0]
-  scene = Scene("coffee", (PlacedObject(mug, 0.15, y0, 30.0),
-                           PlacedObject(book, -0.1, y1, 70.0)))
-  assert agent.failures(scene) == ([], [], [])
-  return scene
-
-
 def test_toy_goal_reached_with_teleport():
-  eps = [agent.Episode("a", "coffee", _two_object_scene()),
-         agent.Episode("b", "coffee", _two_object_scene(-0.1, -0.25))]
+  eps = [agent.Episode("a", "coffee", two_object_scene()),
+         agent.Episode("b", "coffee", two_object_scene(-0.1, -0.25))]
   planner = agent.make_planner("uniform_prior", left_half_score, None, CFG)
   compiled = agent.compile_planner(planner, CFG, judge_fn=left_half_score)
   agent.run_episodes(eps, compiled, CFG, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
@@ -67,26 +45,13 @@ def test_toy_goal_reached_with_teleport():
     assert [o["category"] for o in rec["final_objects"]] == ["mug", "book"]
 
 
-def test_failure_rules_flag_off_table_and_overlap():
-  scene = _two_object_scene()
-  mug, book = scene.objects
-  off = Scene("coffee", (PlacedObject(mug.instance, 0.29, -0.2, 0.0), book))
-  assert agent.failures(off).off == [0]
-  assert agent.failures(off, off_tolerance=0.05).off == []
-  inside = Scene("coffee", (PlacedObject(mug.instance, book.x, book.y, 0.0), book))
-  assert agent.failures(inside).overlapping == [(0, 1)] and agent.failures(inside).overlap
-  on_top = Scene("coffee", (PlacedObject(mug.instance, book.x, book.y, 0.0,
-                                         z=book.instance.height), book))
-  assert agent.failures(on_top).stacked == [0] and agent.failures(on_top).overlap
-
-
 def _step_once(action_fn):
   """One executed move of a fresh episode: action_fn(PatchScene) -> (obj, row, col, bin)."""
-  e = agent.Episode("x", "coffee", _two_object_scene())
+  e = agent.Episode("x", "coffee", two_object_scene())
   obs, ps = agent.observe(e.scene, CFG)
   e.frames.append(agent.Frame(obs.rgb, 0.0, 0.0, None, None, float("nan")))
   action = np.asarray(action_fn(ps), np.int32)
-  agent._execute(e, obs, action, np.zeros(CFG.size + (3,), np.float32), 0.0, CFG,
+  loop._execute(e, obs, action, np.zeros(CFG.size + (3,), np.float32), 0.0, CFG,
                  lowlevel.TeleportExecutor())
   return e
 
@@ -110,34 +75,8 @@ def test_no_valid_action_ends_the_episode():
   assert e.done and e.failure == "no_valid_action" and e.steps == 0
 
 
-def test_greedy_and_random_choose_valid_actions():
-  _, ps = agent.observe(_two_object_scene(), CFG)
-  scenes = agent.stack([ps, ps])
-  target = (1, 5, 4, 1)
-
-  def prior(scenes, poses):  # a policy that loves one action
-    logits = jnp.zeros((poses.shape[0], 3) + CFG.grid + (2,))
-    return logits.at[:, target[0], target[1], target[2], target[3]].set(10.0)
-
-  greedy = jax.jit(lambda s, p: agent.greedy_actions(p, s, s.poses, CFG.grid), static_argnums=1)
-  assert np.asarray(greedy(scenes, prior)).tolist() == [list(target)] * 2
-  no_policy = agent.make_planner("greedy_policy", left_half_score, None, CFG).prior_fn
-  first_valid = np.asarray(greedy(scenes, no_policy))  # unmasked zeros: masking is greedy's
-  rand = jax.jit(lambda k, s: agent.random_actions(k, s, s.poses, CFG.grid))
-  rand = np.asarray(rand(jax.random.PRNGKey(1), scenes))
-  valid = jax.jit(jax.vmap(lambda s, p: agent.dynamics.valid_actions(s, p, None, CFG.grid)))
-  valid = np.asarray(valid(scenes, scenes.poses))
-  for b in range(2):
-    assert valid[b][tuple(rand[b])] and valid[b][tuple(first_valid[b])]
-  flat = valid[0].reshape(-1)  # a uniform "policy": greedy takes the first valid action
-  assert np.ravel_multi_index(tuple(first_valid[0]), valid[0].shape) == np.argmax(flat)
-  with pytest.raises(agent.AgentError, match="unknown method"):
-    agent.make_planner("mcts", left_half_score, None, CFG)
-  assert "uniform prior" in agent.make_planner("tsmcts", left_half_score, None, CFG).notes
-
-
 def _three_episodes():
-  return [agent.Episode(n, "coffee", _two_object_scene(y0, y1))
+  return [agent.Episode(n, "coffee", two_object_scene(y0, y1))
           for n, y0, y1 in (("a", -0.2, -0.2), ("b", -0.1, -0.25), ("c", -0.25, -0.1))]
 
 
@@ -175,66 +114,6 @@ def test_pool_refills_rows_and_each_episode_is_independent_of_the_batch():
   assert plans[1] == max(m[0] + m[2], m[1]) < max(m[0], m[1]) + m[2]
 
 
-def test_keyed_rows_plan_each_row_by_its_own_key():
-  """plan_rows: a row's move and tree depend on its scene and key, not its row."""
-  cfg = dataclasses.replace(CFG, simulations=8, candidates=4)
-  _, ps = agent.observe(_two_object_scene(), cfg)
-  _, ps2 = agent.observe(_two_object_scene(-0.1, -0.25), cfg)
-  planner = agent.make_planner("uniform_prior", left_half_score, None, cfg)
-  plan = agent.make_plan_fn(planner, cfg, keyed_rows=True)
-  keys = jax.random.split(jax.random.PRNGKey(5), 2)
-  a, t = plan(agent.stack([ps, ps2]), keys)
-  b, u = plan(agent.stack([ps2, ps]), keys[::-1])
-  assert np.asarray(a).tolist() == np.asarray(b)[::-1].tolist()
-  np.testing.assert_array_equal(np.asarray(t.child_visits), np.asarray(u.child_visits)[::-1])
-  rand = agent.make_plan_fn(agent.make_planner("random", left_half_score, None, cfg), cfg,
-                            keyed_rows=True)
-  r1, r2 = rand(agent.stack([ps, ps2]), keys)[0], rand(agent.stack([ps2, ps]), keys[::-1])[0]
-  assert np.asarray(r1).tolist() == np.asarray(r2)[::-1].tolist()
-  with pytest.raises(agent.AgentError, match="keyed_rows"):
-    agent.make_plan_fn(planner, cfg, settings=2, keyed_rows=True)
-
-
-def test_a_planner_with_lambda_zero_searches_without_rollouts():
-  """λ = 0 (one setting): the plan traces no rollout policy calls, only the root's and the
-  expansions'; with λ = 0.3 it traces the two rollout moves' as well."""
-  from tsjax import mcts
-  cfg = dataclasses.replace(CFG, simulations=4, candidates=2)
-  _, ps = agent.observe(_two_object_scene(), cfg)
-  uniform = functools.partial(mcts.uniform_prior, grid=cfg.grid)
-  for lam, traced in ((0.0, 2), (0.3, 4)):
-    calls = []
-    prior = lambda scenes, poses: (calls.append(1), uniform(scenes, poses))[1]
-    planner = agent.make_planner("tsmcts", left_half_score, prior, cfg,
-                                 mcts.SearchParams(c=1.0, lam=lam))
-    agent.make_plan_fn(planner, cfg)(agent.stack([ps]), jax.random.PRNGKey(0))
-    assert len(calls) == traced, (lam, len(calls))
-
-
-def test_grouped_search_keeps_each_groups_parameters():
-  """A c × λ sweep's batch (settings=S) equals each group searched alone with its own
-  (c, λ) and its own key: the parameters stay with their rows."""
-  from tsjax import mcts
-  cfg = agent.AgentConfig(batch=2, simulations=8, candidates=4, max_objects=3)
-  _, ps = agent.observe(_two_object_scene(), cfg)
-  _, ps2 = agent.observe(_two_object_scene(-0.1, -0.25), cfg)
-  scenes = agent.stack([ps, ps2])
-  params = mcts.SearchParams(c=jnp.asarray([0.1, 5.0]), lam=jnp.asarray([0.0, 1.0]))
-  grouped = agent.make_planner("uniform_prior", left_half_score, None, cfg, params)
-  key = jax.random.PRNGKey(3)
-  actions, tree = agent.make_plan_fn(grouped, cfg, settings=2)(scenes, key)
-  assert tree.visits.shape[0] == 2
-  one = dataclasses.replace(cfg, batch=1)
-  s = 1  # the second group: its row, its parameters and its key
-  alone = agent.make_planner("uniform_prior", left_half_score, None, one,
-                             mcts.SearchParams(c=params.c[s], lam=params.lam[s]))
-  a, t = agent.make_plan_fn(alone, one)(agent.stack([ps2]), jax.random.split(key, 2)[s])
-  assert np.asarray(a)[0].tolist() == np.asarray(actions)[s].tolist()
-  np.testing.assert_allclose(np.asarray(t.child_value_sum[0]),
-                             np.asarray(tree.child_value_sum[s]), rtol=1e-5, atol=1e-6)
-  np.testing.assert_array_equal(np.asarray(t.child_visits[0]), np.asarray(tree.child_visits[s]))
-
-
 @pytest.mark.parametrize("stop_xi,score,step,expect", [
     (None, 0.9, 0, ("done", True, "")),  # the paper: stop at ξ
     (0.95, 0.9, 0, ("acting", False, "")),  # tidy by ξ, but not yet as tidy as asked
@@ -246,9 +125,9 @@ def test_stop_threshold(stop_xi, score, step, expect):
   cfg = dataclasses.replace(CFG, stop_xi=stop_xi, batch=1)
   fixed = lambda rgb, mask: np.full((rgb.shape[0],), score, np.float32)
   compiled = agent.Compiled(plan=None, score=fixed, judge=None, predict=None)
-  e = agent.Episode("x", "coffee", _two_object_scene())
+  e = agent.Episode("x", "coffee", two_object_scene())
   e.frames = [agent.Frame(None, 0.5, 0.5, (0, 0, 0, 0), None, 0.5)] * step  # earlier steps
-  acting = agent._observe_all([e], cfg, compiled)
+  acting = loop._observe_all([e], cfg, compiled)
   state = "acting" if 0 in acting else "done"
   assert (state, e.tidy, e.failure) == expect
   assert e.success == (expect[1] and not expect[2])
@@ -266,7 +145,7 @@ def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
       score=lambda rgb, mask: np.full((rgb.shape[0],), 0.90, np.float32), judge=None,
       predict=lambda scenes, a: (np.zeros((1,) + cfg.size + (3,), np.float32),
                                  np.full((1,), predicted, np.float32)))
-  e = agent.Episode("x", "coffee", _two_object_scene())
+  e = agent.Episode("x", "coffee", two_object_scene())
   agent.run_episodes([e], compiled, cfg, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
   assert e.steps == moves and e.success and e.failure == ""
   assert len(e.frames) == moves + 1 and e.frames[-1].action is None
@@ -275,25 +154,6 @@ def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
   assert agent.no_gain(0.90, 0.90, 0, cfg) and not agent.no_gain(0.80, 0.70, 0, cfg)
   more = dataclasses.replace(cfg, max_steps=3)  # only the last move is held back
   assert not agent.no_gain(0.90, 0.85, 1, more) and agent.no_gain(0.90, 0.85, 2, more)
-
-
-def test_stop_threshold_below_xi_is_refused():
-  with pytest.raises(agent.AgentError, match="stop_xi"):
-    agent.AgentConfig(stop_xi=0.5)
-
-
-def test_leaves_per_step_must_divide_the_simulations_and_reach_the_search():
-  with pytest.raises(agent.AgentError, match="leaves_per_step=3"):
-    agent.AgentConfig(simulations=64, leaves_per_step=3)
-  sc = agent.search_config(agent.AgentConfig(simulations=64, leaves_per_step=4))
-  assert (sc.num_simulations, sc.leaves_per_step) == (64, 4)
-
-
-def test_final_move_is_checked_and_reaches_the_search():
-  with pytest.raises(agent.AgentError, match="final_move='best'"):
-    agent.AgentConfig(final_move="best")
-  assert agent.search_config(agent.AgentConfig(final_move="max")).final_move == "max"
-  assert agent.search_config(agent.AgentConfig()).final_move == "visits"
 
 
 def test_depth_axis_reaches_the_patches_and_the_arm_alike():
@@ -361,14 +221,14 @@ class _MissingArm:
 @pytest.mark.parametrize("retry", [True, False])
 def test_a_missed_grasp_is_not_planned_again_for_the_same_object(retry):
   from tsjax.render import render
-  scene = _two_object_scene()
+  scene = two_object_scene()
   obs = render(scene)
   arm = _MissingArm()
   e = agent.Episode("t", "office", scene)
   e.frames.append(agent.Frame(None, 0.5, math.nan, None, None, math.nan))
   config = agent.AgentConfig(grasp_retry=retry)
   for _ in range(2):
-    agent._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
+    loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
   first, second = arm.plans[0].grasp, arm.plans[1].grasp
   assert lowlevel.same_grasp(first, second) == (not retry)
   assert e.missed[0][0] == first

@@ -1,0 +1,390 @@
+"""The closed loop: observe -> plan -> execute -> re-observe (paper §V, §VI-B, Fig. 8).
+
+B episodes advance together on B rows: ``run_pool`` gives a row to the next waiting
+episode as soon as its own ends (the evaluation's way), ``run_episodes`` runs lockstep
+chunks (the sweeps', whose rows carry per-group search parameters). At each step every
+unfinished episode is rendered, perceived (``tsjax.perception.observe``) and scored; one
+batched planning call (``tsjax.agent.planners``) chooses an action for all of them (idle
+rows are ignored), and each action is turned into a pick-and-place by the low-level
+planner (``tsjax.lowlevel.plan_action``: the cell centre and the bin's major-axis yaw
+through ``tsjax.camera``) and executed (teleport or a simulated Panda). An episode ends
+when the planner's scorer gives Ψθ ≥ ξ (success if nothing failed; ``AgentConfig.stop_xi``
+can ask for more before it stops), when a failure rule fires (``tsjax.agent.rules``: an
+object off the workspace, objects overlapping), or after ``max_steps`` moves. With
+``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) is not moved a last time by a move
+predicted to score no higher than the table does (``no_gain``).
+
+Per step an episode keeps the observed frame with its scores and the predicted frame of
+the chosen action (``dynamics.composite`` of the planned poses) with the planner's score,
+as in the paper's Fig. 8.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tsjax import geometry, lowlevel, perception, render
+from tsjax.agent.config import AgentConfig, AgentError
+from tsjax.agent.planners import Compiled
+from tsjax.agent.rules import failures, off_workspace
+from tsjax.mcts.inspect import to_uint8
+from tsjax.types import Action, Array, PatchScene
+from tsjax.world.scene import Scene
+
+# Episode endings that leave the final state gradable by the judge (no state rule broken).
+STATE_OK = ("", "step_limit", "no_valid_action")
+
+
+class Frame(NamedTuple):
+  """One step of an episode (paper Fig. 8): the observed state s_t and the prediction of
+  s_{t+1} for the action chosen there."""
+
+  observed: np.ndarray | None  # [H, W, 3] uint8 rendered s_t
+  observed_score: float  # Ψθ(s_t), the planner's scorer
+  judge_score: float  # Ψ_judge(s_t) (NaN without a judge)
+  action: tuple[int, int, int, int] | None  # (object, row, col, bin) chosen at s_t
+  predicted: np.ndarray | None  # [H, W, 3] uint8 composite of the planned s_{t+1}
+  predicted_score: float  # Ψθ(composite), NaN when no action was taken
+
+
+@dataclasses.dataclass
+class Episode:
+  """The record of one closed-loop episode (mutable while it runs)."""
+
+  name: str
+  env: str
+  scene: Scene  # the current (finally: last) scene
+  frames: list[Frame] = dataclasses.field(default_factory=list)
+  steps: int = 0  # moves executed
+  done: bool = False
+  tidy: bool = False  # the planner's scorer reached ξ
+  failure: str = ""  # "" | "off_workspace" | "overlap" | "step_limit" | "no_valid_action"
+  collisions: int = 0  # overlap events + execution collisions
+  out_of_workspace: int = 0  # objects off the workspace at the end
+  reports: list = dataclasses.field(default_factory=list)  # lowlevel.ExecutionReport
+  final_score: float = float("nan")  # Ψθ of the last observation (the planner's scorer)
+  judge_score: float = float("nan")  # Ψ_judge of the last observation
+  pending: bool = True  # the current state has not been observed yet
+  missed: dict = dataclasses.field(default_factory=dict)  # object -> [Grasp] that missed it
+
+  @property
+  def success(self) -> bool:
+    return self.tidy and not self.failure
+
+  def judge_success(self, xi: float) -> bool:
+    """The judge's grade of the final state: no failure of the state rules (off the
+    workspace, overlap) and Ψ_judge ≥ ξ."""
+    return self.failure in STATE_OK and self.judge_score >= xi
+
+  def record(self, method: str, xi: float) -> dict:
+    """The episode record of the results JSON (DESIGN.md), with two keys more: the
+    ``failure`` that ended it ("" when none) and its ``trace``, one entry per observed
+    state: the planner's and the judge's scores, the move chosen there, the planner's
+    score of its predicted outcome and, for a state left by a move, how the executor
+    carried that move out (``execution``: its ``ExecutionReport``'s reason, grasp
+    strategy, whether it teleported and the place error in metres; None if the move could
+    not be planned)."""
+    return {
+        "method": method, "env": self.env, "scene": self.name,
+        "success": bool(self.success), "judge_success": bool(self.judge_success(xi)),
+        "final_score": _finite(self.final_score), "judge_score": _finite(self.judge_score),
+        "steps": int(self.steps), "collisions": int(self.collisions),
+        "out_of_workspace": int(self.out_of_workspace),
+        "final_objects": [{"category": o.instance.category, "x": round(float(o.x), 4),
+                           "y": round(float(o.y), 4),
+                           "yaw": round(float(geometry.object_yaw(o)), 2)}
+                          for o in self.scene.objects],
+        "failure": self.failure,
+        "trace": [{"score": _round(f.observed_score), "judge": _round(f.judge_score),
+                   "action": None if f.action is None else list(f.action),
+                   "predicted": _round(f.predicted_score),
+                   **({"execution": _execution(self.reports[i - 1])}
+                      if 0 < i <= len(self.reports) else {})}
+                  for i, f in enumerate(self.frames)],
+    }
+
+
+def _execution(report) -> dict | None:
+  if report is None:
+    return None
+  return {"reason": report.reason, "grasp": report.grasp_strategy,
+          "teleported": bool(report.teleported),
+          "position_error": _round(report.position_error)}
+
+
+def _round(v: float) -> float | None:
+  v = _finite(v)
+  return None if v is None else round(v, 4)
+
+
+def _finite(v: float) -> float | None:
+  return float(v) if np.isfinite(v) else None
+
+
+# --------------------------------------------------------------------------- observation
+
+
+def observe(scene: Scene, config: AgentConfig):
+  """Render ``scene`` and perceive it: (Observation, PatchScene)."""
+  obs = render.render(scene, config.size, config.renderer)
+  ps = perception.observe(obs.rgb, obs.seg, config.max_objects, config.num_bins,
+                          config.patch, config.grid,
+                          depth=obs.depth if config.depth_axis else None)
+  return obs, ps
+
+
+def stack(scenes: Sequence[PatchScene]) -> PatchScene:
+  """B PatchScenes -> one batched PatchScene (leading axis B on every field)."""
+  return jax.tree.map(lambda *xs: jnp.stack(xs), *scenes)
+
+
+def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> lowlevel.PlacePlan:
+  """(object, row, col, bin) -> the low-level pick-and-place plan (paper §V-B), avoiding
+  the grasps ``avoid`` (``lowlevel.same_grasp``)."""
+  a = Action(*(int(v) for v in action))
+  return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
+                              lowlevel.PlannerConfig(place_check=config.place_check,
+                                                     depth_axis=config.depth_axis), avoid)
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+def _pad_rows(rows: list, b: int) -> list:
+  """``rows`` padded to length b with copies of its first entry (masked rows)."""
+  return rows + [rows[0]] * (b - len(rows))
+
+
+def _scores(fn, images: list[np.ndarray], masks: list[np.ndarray], b: int) -> np.ndarray:
+  if fn is None:
+    return np.full((len(images),), np.nan, np.float32)
+  out = fn(np.stack(_pad_rows(images, b)), np.stack(_pad_rows(masks, b)))
+  return np.asarray(out)[:len(images)]
+
+
+class Hooks(NamedTuple):
+  """Optional callbacks of ``run_episodes`` (e.g. the notebook keeps the first tree)."""
+
+  on_plan: Callable | None = None  # (step, chunk, scenes [B..], actions [B, 4], tree) -> None
+  on_step: Callable | None = None  # () -> None, once per executed move (progress bars)
+  on_done: Callable | None = None  # (episode) -> None, once per finished one (run_pool)
+
+
+def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
+                 executor: lowlevel.Executor, key: Array, hooks: Hooks = Hooks()
+                 ) -> list[Episode]:
+  """Run episodes to their end in lockstep chunks of ``config.batch``.
+
+  Args:
+    episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
+    compiled: ``compile_planner``'s functions.
+    config: the agent config.
+    executor: ``lowlevel.TeleportExecutor()`` or a physical arm.
+    key: PRNG key; chunk i and step t use ``fold_in(fold_in(key, i), t)``.
+    hooks: optional callbacks.
+
+  Returns:
+    The same episodes, finished.
+  """
+  for i in range(0, len(episodes), config.batch):
+    _run_chunk(list(episodes[i:i + config.batch]), compiled, config, executor,
+               jax.random.fold_in(key, i // config.batch), hooks)
+  return list(episodes)
+
+
+def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
+  """Render, perceive and score every episode whose state changed; returns
+  {episode index: (Observation, PatchScene)} of those still acting. An episode's step is
+  the number of its observations before this one."""
+  pending = [k for k, e in enumerate(chunk) if e.pending]
+  if not pending:
+    return {}
+  seen = {k: observe(chunk[k].scene, config) for k in pending}
+  rgbs = [seen[k][0].rgb for k in pending]
+  masks = [seen[k][0].seg > 0 for k in pending]
+  psi = _scores(compiled.score, rgbs, masks, config.batch)
+  judge = _scores(compiled.judge, rgbs, masks, config.batch)
+  acting = {}
+  for k, s, j in zip(pending, psi, judge):
+    e = chunk[k]
+    e.pending = False
+    e.final_score, e.judge_score = float(s), float(j)
+    e.frames.append(Frame(seen[k][0].rgb if config.keep_frames else None, float(s), float(j),
+                          None, None, float("nan")))
+    if e.done:  # ended by a failure rule: this was the final observation
+      continue
+    step = len(e.frames) - 1
+    if s >= config.stop:
+      e.done, e.tidy = True, True
+    elif step >= config.max_steps:
+      e.done, e.tidy = True, bool(s >= config.xi)  # tidy, if not as tidy as ``stop``
+      e.failure = "" if e.tidy else "step_limit"
+    else:
+      acting[k] = seen[k]
+  return acting
+
+
+def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
+               executor: lowlevel.Executor, key: Array, hooks: Hooks) -> None:
+  """Episode k of the chunk always plans in row k of the batch (so that per-group search
+  parameters stay with their episodes); the rows of finished episodes repeat their last
+  state and their actions are ignored."""
+  for e in chunk:
+    e.pending = True
+  last: dict[int, PatchScene] = {}
+  for step in range(config.max_steps + 1):
+    acting = _observe_all(chunk, config, compiled)
+    if not acting:
+      break
+    last.update({k: ps for k, (_, ps) in acting.items()})
+    rows = [last.get(k, next(iter(last.values()))) for k in range(len(chunk))]
+    scenes = stack(_pad_rows(rows, config.batch))
+    actions, tree = compiled.plan(scenes, jax.random.fold_in(key, step))
+    predicted = _predict(compiled, scenes, actions)
+    if hooks.on_plan is not None:
+      hooks.on_plan(step, chunk, scenes, predicted[0], tree)
+    _act({k: chunk[k] for k in acting}, acting, *predicted, config, executor, hooks)
+  for e in chunk:
+    e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
+
+
+def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
+             executor: lowlevel.Executor, key: Array, hooks: Hooks = Hooks()
+             ) -> list[Episode]:
+  """Run episodes to their end on ``config.batch`` rows, each row taken by the next
+  waiting episode as soon as its own ends, so no row plans for a finished episode while
+  others wait (``run_episodes``' lockstep chunks idle until their longest episode ends).
+
+  Episode i's t-th plan uses the key ``fold_in(fold_in(key, i), t)`` in
+  ``compiled.plan_rows``: its course depends on its scene and that key, not on its row,
+  the batch or the other episodes (up to the rounding of batched network calls).
+
+  Args:
+    episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
+    compiled: ``compile_planner``'s functions, with ``plan_rows``.
+    config: the agent config; ``batch`` rows.
+    executor: ``lowlevel.TeleportExecutor()`` or a physical arm.
+    key: PRNG key.
+    hooks: optional callbacks; ``on_plan`` gets the plan count and the rows' episodes.
+
+  Returns:
+    The same episodes, finished.
+  """
+  if compiled.plan_rows is None:
+    raise AgentError("run_pool needs compile_planner(...) without settings (plan_rows)")
+  b = config.batch
+  episodes = list(episodes)
+  waiting = list(range(len(episodes)))[::-1]
+  rows: list[int | None] = [None] * b
+  for e in episodes:
+    e.pending = True
+  plans = 0
+  while True:
+    acting: dict[int, tuple] = {}  # row -> (Observation, PatchScene) of its episode now
+    while True:
+      for r in range(b):
+        if rows[r] is None and waiting:
+          rows[r] = waiting.pop()
+      fresh = [r for r in range(b) if rows[r] is not None and r not in acting]
+      seen = _observe_all([episodes[rows[r]] for r in fresh], config, compiled)
+      for k, r in enumerate(fresh):
+        if k in seen:
+          acting[r] = seen[k]
+        else:  # ended: the row is free
+          episodes[rows[r]].out_of_workspace = len(off_workspace(episodes[rows[r]].scene,
+                                                                 config.off_tolerance))
+          if hooks.on_done is not None:
+            hooks.on_done(episodes[rows[r]])
+          rows[r] = None
+      if not (waiting and None in rows):
+        break
+    if not acting:
+      return episodes
+    pad = next(iter(acting.values()))[1]
+    scenes = stack([acting[r][1] if r in acting else pad for r in range(b)])
+    ids = np.array([rows[r] if r in acting else 0 for r in range(b)], np.int32)
+    steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
+                      for r in range(b)], np.int32)
+    actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids, steps))
+    predicted = _predict(compiled, scenes, actions)
+    if hooks.on_plan is not None:
+      hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,
+                    predicted[0], tree)
+    plans += 1
+    _act({r: episodes[rows[r]] for r in acting}, acting, *predicted, config, executor, hooks)
+
+
+@jax.jit
+def _episode_keys(key: Array, ids: Array, steps: Array) -> Array:
+  """[B] keys: ``fold_in(fold_in(key, ids[b]), steps[b])``, episode ids[b]'s plan steps[b]."""
+  return jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t))(ids, steps)
+
+
+def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):
+  """(actions [B, 4], predicted rgb [B, H, W, 3], predicted Ψθ [B]) as numpy arrays."""
+  pred_rgb, pred_psi = compiled.predict(scenes, actions)
+  return np.asarray(actions), np.asarray(pred_rgb), np.asarray(pred_psi)
+
+
+def _act(episodes: dict[int, Episode], acting: dict[int, tuple], actions: np.ndarray,
+         pred_rgb: np.ndarray, pred_psi: np.ndarray, config: AgentConfig,
+         executor: lowlevel.Executor, hooks: Hooks) -> None:
+  """Each acting row's episode plays its row's move, or stops (``no_gain``)."""
+  for r, e in episodes.items():
+    if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
+      e.done, e.tidy = True, True
+      continue
+    _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor)
+    if hooks.on_step is not None:
+      hooks.on_step()
+
+
+def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> bool:
+  """Whether an episode that has made ``steps`` moves, on a table scoring ``score``
+  (already >= ξ), stops instead of playing its last move, one predicted to score
+  ``predicted`` no higher (``AgentConfig.stop_on_no_gain``).
+
+  With ``stop_xi`` above ξ the search keeps looking for a tidier table, and its most
+  visited move may promise less than the table has now: chosen for what could follow it,
+  which is sound while moves remain. The last move has nothing to follow it. (Stopping at
+  every such move instead was measured: 4.75 steps instead of 7.05, but 18 of 20 tables
+  judged tidy instead of 19, stopped at 0.87 where later searches found 0.95.)"""
+  return (config.stop_on_no_gain and steps == config.max_steps - 1 and score >= config.xi
+          and predicted <= score)
+
+
+def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi: float,
+             config: AgentConfig, executor: lowlevel.Executor) -> None:
+  """Carry out one chosen move of one episode and apply the failure rules."""
+  if action[0] < 0:  # no valid action anywhere: a terminal state that is not tidy
+    e.done, e.failure = True, "no_valid_action"
+    return
+  a = tuple(int(v) for v in action)
+  e.frames[-1] = e.frames[-1]._replace(
+      action=a, predicted=to_uint8(pred_rgb) if config.keep_frames else None,
+      predicted_score=pred_psi)
+  e.steps += 1
+  e.pending = True
+  try:
+    avoid = e.missed.get(a[0], ()) if config.grasp_retry else ()
+    plan = action_to_plan(obs, a, config, avoid)
+  except lowlevel.PlanError:
+    e.reports.append(None)
+    return
+  e.scene, report = executor.execute(e.scene, plan)
+  e.reports.append(report)
+  if report.grasp_missed:
+    e.missed.setdefault(a[0], []).append(plan.grasp)
+  broken = failures(e.scene, config.off_tolerance, config.overlap_tolerance)
+  if broken.overlap or report.collision:
+    e.collisions += 1
+  if broken.off:
+    e.done, e.failure = True, "off_workspace"
+  elif broken.overlap:
+    e.done, e.failure = True, "overlap"

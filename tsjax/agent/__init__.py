@@ -2,7 +2,7 @@
 
   ``config``    ``AgentConfig``, the closed loop's knobs.
   ``rules``     the failure rules of §VI-B: an object off the workspace, objects overlapping.
-  ``planners``  one planner maker per method of Table II, and their jitted pieces.
+  ``planners``  one planner maker per evaluated method, and their jitted pieces.
   ``loop``      episodes, observation, ``run_pool`` / ``run_episodes`` and the execute step.
 
 The tree-inspection names re-exported here (``tree_summary``, ``best_branch``,

@@ -1,6 +1,6 @@
-"""The planners of the evaluation's methods (paper Table II) and their jitted pieces.
+"""The planners of the closed-loop evaluation's methods and their jitted pieces.
 
-One maker per method:
+One maker per method of ``names.METHODS``:
   ``tsmcts``          TSMCTS: scorer + IQL policy as prior and rollout (paper §V-C).
   ``tsmcts_binary``   the same with the binary-label scorer (the ablation of §VI-B).
   ``uniform_prior``   TSMCTS with the scorer but a uniform prior over valid actions.
@@ -92,10 +92,11 @@ def random_rows(keys: Array, scenes: PatchScene, poses: Array,
 # ------------------------------------------------------------------------ the planners
 
 
-def _search_planner(method: str, score_fn: ScoreFn, prior_fn: PriorFn | None,
-                    config: AgentConfig, params, notes: str) -> Planner:
-  """A planner that searches with ``prior_fn`` as prior and rollout, or with the uniform
-  prior ``tsjax.mcts.uniform_prior`` when it is None."""
+def _planner(method: str, score_fn: ScoreFn, prior_fn: PriorFn | None, config: AgentConfig,
+             params, notes: str) -> Planner:
+  """The ``Planner`` of ``method`` with ``prior_fn`` as its policy, or the uniform prior
+  ``tsjax.mcts.uniform_prior`` when it is None; default ``SearchParams`` without
+  ``params``."""
   prior = prior_fn
   if prior is None:
     prior = functools.partial(mcts.uniform_prior, grid=config.grid)
@@ -113,7 +114,7 @@ def tsmcts_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentCo
   """TSMCTS (paper §V-C): the search with the IQL policy as prior and rollout."""
   if policy_fn is None:
     notes = _no_policy("tsmcts", notes)
-  return _search_planner("tsmcts", score_fn, policy_fn, config, params, notes)
+  return _planner("tsmcts", score_fn, policy_fn, config, params, notes)
 
 
 def tsmcts_binary_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
@@ -121,7 +122,7 @@ def tsmcts_binary_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: 
   """TSMCTS with the binary-label scorer as ``score_fn`` (the ablation of §VI-B)."""
   if policy_fn is None:
     notes = _no_policy("tsmcts_binary", notes)
-  return _search_planner("tsmcts_binary", score_fn, policy_fn, config, params, notes)
+  return _planner("tsmcts_binary", score_fn, policy_fn, config, params, notes)
 
 
 def uniform_prior_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
@@ -129,7 +130,7 @@ def uniform_prior_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: 
   """The search with the scorer and a uniform prior over the valid actions (a policy, if
   given, is not used)."""
   del policy_fn
-  return _search_planner("uniform_prior", score_fn, None, config, params, notes)
+  return _planner("uniform_prior", score_fn, None, config, params, notes)
 
 
 def greedy_policy_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
@@ -137,19 +138,19 @@ def greedy_policy_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: 
   """The argmax of the IQL policy over the valid actions, no search (``greedy_actions``)."""
   if policy_fn is None:
     notes = _no_policy("greedy_policy", notes)
-  return _search_planner("greedy_policy", score_fn, policy_fn, config, params, notes)
+  return _planner("greedy_policy", score_fn, policy_fn, config, params, notes)
 
 
 def random_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
                    params=None, notes: str = "") -> Planner:
   """A uniformly random valid action (``random_actions``); the scorer decides only when
   the table is tidy."""
-  return _search_planner("random", score_fn, policy_fn, config, params, notes)
+  return _planner("random", score_fn, policy_fn, config, params, notes)
 
 
 PLANNERS = {"tsmcts": tsmcts_planner, "tsmcts_binary": tsmcts_binary_planner,
             "uniform_prior": uniform_prior_planner, "greedy_policy": greedy_policy_planner,
-            "random": random_planner}  # method -> its maker, one per row of Table II
+            "random": random_planner}  # method -> its maker
 
 
 def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,

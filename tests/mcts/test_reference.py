@@ -1,18 +1,24 @@
-"""The sequential reference search: known answers and tree invariants."""
+"""The sequential reference search: known answers, tree invariants, and every search option
+either matched with the batched search or refused."""
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_search import (FAVOUR_TARGET, GRID, TARGET, counting_score,  # noqa: E402
-                         crowding_prior, make_scene, target_score)
+from test_search import (DET, FAVOUR_TARGET, GRID, PARAMS, TARGET,  # noqa: E402
+                         counting_score, crowding_prior, hashed_prior, jitted, make_scene,
+                         stack, target_score)
 
 from tsjax import mcts  # noqa: E402
-from tsjax.mcts.reference import reference_search  # noqa: E402
+from tsjax.mcts.reference import IMPLEMENTED, reference_search  # noqa: E402
 from tsjax.types import ROOT  # noqa: E402
+
 
 def test_reference_finds_the_rewarded_move():
   scene = make_scene(0)
@@ -46,3 +52,84 @@ def test_reference_tree_invariants_and_collisions():
   # A collided edge's mean value is 0: every visit of it backed up 0.
   assert (t["child_value_sum"][t["parent"][collided], t["parent_candidate"][collided]] == 0).all()
   assert out.evaluations == len(made) - collided.size
+
+
+def staying_prior(scenes, poses):
+  """``hashed_prior`` with each object's own pose (cell and bin) raised by 5: the moves that
+  leave an object where it is lead the candidates unless they are masked."""
+  n = poses.shape[1]
+  own = jax.vmap(lambda q: jnp.zeros((n,) + GRID + (2,)).at[
+      jnp.arange(n), q[:, 0], q[:, 1], q[:, 2]].set(5.0))(poses)
+  return hashed_prior(scenes, poses) + own
+
+
+# Each option with a prior under which it changes the deterministic tree of ``make_scene(1)``
+# (asserted), so a reference that ignored it could not match the batched search.
+OPTIONS = {
+    "allow_noop": ({"allow_noop": False}, staying_prior),
+    "clearance": ({"clearance": 1}, crowding_prior),
+    "root_samples": ({"root_samples": 24}, hashed_prior),
+    "final_move_value": ({"final_move": "value"}, hashed_prior),
+    "leaf_value_score": ({"leaf_value": "score"}, hashed_prior),
+    "leaf_value_binary": ({"leaf_value": "binary", "xi": 0.115}, hashed_prior),
+}
+TREE_FIELDS = ("child_action", "child_valid", "child_collision", "child_index",
+               "child_visits", "poses", "terminal")
+
+
+@pytest.mark.parametrize("name", OPTIONS)
+def test_reference_matches_the_batched_search_with_each_option(name):
+  options, prior = OPTIONS[name]
+  scene = make_scene(1)
+  config = dataclasses.replace(DET, **options)
+  plain = dataclasses.replace(DET, xi=config.xi)
+  out = jitted(config, counting_score, prior)(stack([scene]), jax.random.PRNGKey(0), PARAMS)
+  ref = reference_search(scene, jax.random.PRNGKey(1), PARAMS, config, counting_score, prior)
+  for field in TREE_FIELDS:
+    np.testing.assert_array_equal(np.asarray(getattr(out.tree, field)[0]), ref.tree[field],
+                                  err_msg=field)
+  np.testing.assert_allclose(np.asarray(out.tree.child_value_sum[0]),
+                             ref.tree["child_value_sum"], rtol=1e-6)
+  np.testing.assert_array_equal(np.asarray(out.action[0]), ref.action)
+  # The option matters here: the reference without it builds or plays something else.
+  base = reference_search(scene, jax.random.PRNGKey(1), PARAMS, plain, counting_score, prior)
+  changed = [f for f in TREE_FIELDS + ("child_value_sum",)
+             if not np.array_equal(base.tree[f], ref.tree[f])]
+  assert changed or not np.array_equal(base.action, ref.action), name
+
+
+def test_reference_runs_one_leaf_per_simulation_whatever_w_is():
+  """``leaves_per_step`` is the batched search's batching; the reference (the benchmark's
+  sequential baseline) builds the W = 1 tree for any W."""
+  scene = make_scene(2)
+  one = reference_search(scene, jax.random.PRNGKey(1), PARAMS, DET, counting_score,
+                         hashed_prior)
+  four = reference_search(scene, jax.random.PRNGKey(1), PARAMS,
+                          dataclasses.replace(DET, leaves_per_step=4), counting_score,
+                          hashed_prior)
+  for field in TREE_FIELDS + ("child_value_sum", "value"):
+    np.testing.assert_array_equal(one.tree[field], four.tree[field], err_msg=field)
+  np.testing.assert_array_equal(one.action, four.action)
+
+
+@dataclasses.dataclass(frozen=True)
+class _WithAnotherOption(mcts.SearchConfig):
+  """A search config with a field the reference does not implement."""
+
+  widening: float = 0.0
+
+
+def test_reference_refuses_what_it_does_not_implement():
+  scene = make_scene(0)
+  config = _WithAnotherOption(num_simulations=4, num_candidates=3, rollout_steps=0,
+                              max_depth=1, grid=GRID, widening=0.5)
+  run = lambda cfg: reference_search(scene, jax.random.PRNGKey(0), PARAMS, cfg,
+                                     counting_score, hashed_prior)
+  with pytest.raises(mcts.SearchConfigError,
+                     match=r"^reference_search does not implement widening=0\.5$"):
+    run(config)
+  assert run(dataclasses.replace(config, widening=0.0)).visits.sum() == 4  # at its default
+  with pytest.raises(mcts.SearchConfigError, match=r"^root_samples=3 must be 0 or in"):
+    run(dataclasses.replace(config, widening=0.0, root_samples=3))  # as ``search`` refuses
+  fields = {f.name for f in dataclasses.fields(mcts.SearchConfig)}
+  assert set(IMPLEMENTED) <= fields, set(IMPLEMENTED) - fields

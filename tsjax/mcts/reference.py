@@ -5,6 +5,11 @@ same candidate draw, leaf value and final move), written the way the published c
 a Python loop of simulations over a numpy tree, one leaf and one network evaluation at a
 time (batch 1). Its per-leaf work (composite, Ψθ, prior, rollout) is one jitted call, so the
 baseline is not slowed by dispatching op by op.
+
+It reads every field of ``SearchConfig`` (``IMPLEMENTED``); ``leaves_per_step`` is read as
+one leaf per simulation, whatever W is (the baseline the batched search is measured
+against). A config with any other field set away from its default is refused
+(``SearchConfigError``), so an option added to the search cannot be ignored here unseen.
 """
 
 from __future__ import annotations
@@ -18,10 +23,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax import dynamics
-from tsjax.mcts.search import (SearchConfig, SearchParams, action_masks, check_config,
-                               sample_action)
+from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchParams, action_masks,
+                               check_config, sample_action)
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT
 from tsjax.types import ROOT, UNEXPANDED, PatchScene
+
+IMPLEMENTED = ("num_simulations", "num_candidates", "leaves_per_step", "rollout_steps",
+               "max_depth", "xi", "final_move", "leaf_value", "terminal_on_collision",
+               "deterministic", "grid", "clearance", "root_samples", "allow_noop")
 
 
 class ReferenceOutput(NamedTuple):
@@ -34,7 +43,7 @@ class ReferenceOutput(NamedTuple):
 def _compiled(config: SearchConfig, score_fn, prior_fn, rollout_fn):
   """Jitted batch-1 pieces; cached on the config fields they depend on."""
   keep = ("grid", "deterministic", "terminal_on_collision", "rollout_steps", "xi",
-          "leaf_value")
+          "leaf_value", "clearance", "allow_noop")
   fields = {f: getattr(config, f) for f in keep}
   base = dataclasses.replace(SearchConfig(), **fields)
   return _compiled_for(base, score_fn, prior_fn, rollout_fn)
@@ -46,7 +55,13 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
 
   @jax.jit
   def prepare(scene):
-    return dynamics.layers(scene), dynamics.footprints(scene, grid)
+    return dynamics.layers(scene), dynamics.footprints(scene, grid, clearance=config.clearance)
+
+  @jax.jit
+  def score_states(lay, poses):
+    """Ψθ of states poses [S, N, 3] -> [S] float32, in one network call."""
+    rgb, mask = jax.vmap(lambda q: dynamics.paint(lay, q, grid=grid))(poses)
+    return score_fn(rgb, mask).astype(jnp.float32)
 
   @jax.jit
   def leaf(scene, lay, fp, poses, key, lam):
@@ -84,7 +99,49 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
       z = jnp.float32(0.0)
     return psi, z, order, valid.reshape(-1)
 
-  return prepare, leaf
+  return prepare, leaf, score_states
+
+
+def check_implemented(config: SearchConfig) -> None:
+  """Raise SearchConfigError naming the first field of ``config`` that is not in
+  ``IMPLEMENTED`` and is set away from its default."""
+  for f in dataclasses.fields(config):
+    if f.name in IMPLEMENTED:
+      continue
+    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+    if getattr(config, f.name) != default:
+      raise SearchConfigError(f"reference_search does not implement "
+                              f"{f.name}={getattr(config, f.name)!r}")
+
+
+def _draw(order: np.ndarray, valid_flat: np.ndarray, count: int,
+          shape: tuple[int, int, int, int]):
+  """The top-``count`` allowed actions of one node in ``order`` [N·Hg·Wg·R] (-inf: not
+  allowed; the lowest index first among equals).
+
+  Returns:
+    (actions [count, 4] int32, NO_ACTION where none is left; ok [count] bool; collision
+    [count] bool: allowed but not in ``valid_flat``).
+  """
+  top = np.argsort(-order, kind="stable")[:count]
+  ok = np.isfinite(order[top])
+  actions = np.stack(np.unravel_index(top, shape), -1).astype(np.int32)
+  actions = np.where(ok[:, None], actions, NO_ACTION).astype(np.int32)
+  return actions, ok, ok & ~valid_flat[top]
+
+
+def _widen(actions: np.ndarray, ok: np.ndarray, collision: np.ndarray, poses: np.ndarray,
+           score, keep: int):
+  """``root_samples``: the ``keep`` of S drawn root candidates whose successor scores
+  highest under ``score`` (states [S, N, 3] -> Ψθ [S]), best first; colliding ones rank
+  after every usable one and missing ones last (the earliest first among equals)."""
+  moved = np.repeat(poses[None], len(actions), 0)
+  for s in np.nonzero(ok)[0]:
+    moved[s, actions[s, 0]] = actions[s, 1:]
+  psi = np.asarray(score(moved), np.float32)
+  rank = np.where(ok & ~collision, psi, np.where(ok, np.float32(-1.0), np.float32(-2.0)))
+  best = np.argsort(-rank, kind="stable")[:keep]
+  return actions[best], ok[best], collision[best]
 
 
 def _leaf_value(psi: float, z: float, lam: float, config: SearchConfig) -> np.float32:
@@ -104,20 +161,29 @@ def _uct(value_sum, visits, node_visits, c):
 
 def reference_search(scene: PatchScene, key, params: SearchParams, config: SearchConfig,
                      score_fn, prior_fn, rollout_fn=None) -> ReferenceOutput:
-  """Sequential TSMCTS on ONE scene, with ``search``'s rules (``leaves_per_step`` is
-  ignored: one leaf per simulation).
+  """Sequential TSMCTS on ONE scene, with ``search``'s rules (one leaf per simulation,
+  whatever ``leaves_per_step`` is).
 
   Args:
     scene: one PatchScene (no batch axis).
     key: PRNG key (consumed).
     params, config, score_fn, prior_fn, rollout_fn: as for ``search``.
+
+  Returns:
+    ReferenceOutput; ``evaluations`` counts the leaves, not the ``root_samples``
+    successors scored at the root.
+
+  Raises:
+    SearchConfigError: on a config ``search`` refuses, or one with a field set that the
+      reference does not implement (``check_implemented``).
   """
   rollout_fn = prior_fn if rollout_fn is None else rollout_fn
   n, r = scene.patches.shape[:2]
   hg, wg = config.grid
   shape = (n, hg, wg, r)
+  check_implemented(config)
   check_config(_one_leaf(config), n * hg * wg * r)
-  prepare, leaf = _compiled(_one_leaf(config), score_fn, prior_fn, rollout_fn)
+  prepare, leaf, score_states = _compiled(_one_leaf(config), score_fn, prior_fn, rollout_fn)
   k, c_num = config.num_simulations, config.num_candidates
   m = k + 1
   c, lam = float(params.c), float(params.lam)
@@ -135,22 +201,25 @@ def reference_search(scene: PatchScene, key, params: SearchParams, config: Searc
       "child_value_sum": np.zeros((m, c_num), np.float32),
   }
 
-  def store(node, order, valid_flat):
-    """Candidates of a new node: the top-C allowed actions in ``order``."""
-    order = np.asarray(order)
-    top = np.argsort(-order, kind="stable")[:c_num]
-    ok = np.isfinite(order[top])
-    actions = np.stack(np.unravel_index(top, shape), -1).astype(np.int32)
-    t["child_action"][node] = np.where(ok[:, None], actions, NO_ACTION)
+  def store(node, actions, ok, collision):
+    """The candidates of a new node (``_draw``'s outputs)."""
+    t["child_action"][node] = actions
     t["terminal"][node] = not ok.any()
     t["child_valid"][node] = ok & (t["depth"][node] < config.max_depth)
-    t["child_collision"][node] = ok & ~np.asarray(valid_flat)[top]
+    t["child_collision"][node] = collision
     t["expanded"][node] = True
+
+  def draw(order, valid_flat, count=c_num):
+    return _draw(np.asarray(order), np.asarray(valid_flat), count, shape)
 
   t["poses"][ROOT] = np.asarray(scene.poses)
   _, _, order, valid_flat = leaf(scene, lay, fp, scene.poses, jax.random.fold_in(key, k + 1),
                                  lam)
-  store(ROOT, order, valid_flat)
+  if config.root_samples:
+    wide = draw(order, valid_flat, config.root_samples)
+    store(ROOT, *_widen(*wide, t["poses"][ROOT], lambda q: score_states(lay, q), c_num))
+  else:
+    store(ROOT, *draw(order, valid_flat))
   t["child_valid"][ROOT] &= not t["terminal"][ROOT]
   evaluations = 0
 
@@ -186,7 +255,7 @@ def reference_search(scene: PatchScene, key, params: SearchParams, config: Searc
                                          jax.random.fold_in(key, sim), lam)
         evaluations += 1
         value = _leaf_value(float(psi), float(z), lam, config)
-        store(node, order, valid_flat)
+        store(node, *draw(order, valid_flat))
       t["value"][node] = value
     else:
       value = t["value"][node]

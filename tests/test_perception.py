@@ -247,12 +247,63 @@ def test_as_observed_root_reproduces_the_observation(patch):
   assert not np.asarray(occ2)[seg == 1].all()  # object 0 left its observed place
 
 
-def test_observe_masks_equals_observe():
-  rgb, seg = _observation([((40.0, 40.0), 20, 10, 30.0, (10, 10, 200))])
-  a = perception.observe(rgb, seg, 2, patch=32)
-  b = perception.observe_masks(rgb, np.stack([seg == 1, seg == 2]), 2, patch=32)
-  for x, y in zip(a, b):
-    np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1 / 255)
+# Two axis-aligned rectangles with even sides, centred on cell centres of the default grid
+# (cells of 8 × 8 px at 96 × 128): (rows, cols, colour) of each, their centroid's cell, and the
+# bin of their long side (rows: table x, yaw 0, bin 0; columns: table y, yaw 90, bin 1).
+BOXES = ((slice(18, 38), slice(40, 48), (200, 30, 30)),  # 20 × 8, centroid (28, 44)
+         (slice(65, 71), slice(80, 104), (30, 200, 30)))  # 6 × 24, centroid (68, 92)
+BOX_CELLS, BOX_BINS = ((3, 5), (8, 11)), (0, 1)
+
+
+def _box_patch(rows: slice, cols: slice, colour, patch: int = 32) -> np.ndarray:
+  """[P, P, 4] RGBA of a box drawn at (rows, cols) of a P × P patch."""
+  out = np.zeros((patch, patch, 4), np.float32)
+  out[rows, cols, :3] = np.array(colour, np.float32) / 255.0
+  out[rows, cols, 3] = 1.0
+  return out
+
+
+@pytest.mark.parametrize("entry", ["observe", "observe_masks"])
+@pytest.mark.parametrize("as_observed", [True, False])
+def test_observe_known_scene(entry, as_observed):
+  """Each entry point on a scene whose answer follows from its construction. A box of even
+  sides has its centroid on a pixel corner, so the P = 32 crop starts P/2 above and left
+  of it (box 0: (28, 44) - 16 = (12, 28)), holds the box exactly, and turning it by 90°
+  about that corner maps pixels onto pixels: the other bin is the box transposed about the
+  patch centre. Box 0 lies along its bin-0 axis, box 1 along its bin-1 axis; the third
+  slot is padding."""
+  from tsjax.types import AS_OBSERVED
+
+  size, table = (96, 128), (150, 120, 90)
+  rgb = np.zeros(size + (3,), np.uint8)
+  rgb[:] = table
+  seg = np.zeros(size, np.int16)
+  masks = np.zeros((3,) + size, bool)
+  for i, (rows, cols, colour) in enumerate(BOXES):
+    rgb[rows, cols] = colour
+    seg[rows, cols] = i + 1
+    masks[i, rows, cols] = True
+  if entry == "observe":
+    scene = perception.observe(rgb, seg, 3, patch=32, as_observed=as_observed)
+  else:
+    scene = perception.observe_masks(rgb, masks, 3, patch=32, as_observed=as_observed)
+
+  np.testing.assert_array_equal(np.asarray(scene.valid), [True, True, False])
+  rot = [AS_OBSERVED] * 2 if as_observed else list(BOX_BINS)
+  np.testing.assert_array_equal(np.asarray(scene.poses),
+                                [BOX_CELLS[0] + (rot[0],), BOX_CELLS[1] + (rot[1],), (0, 0, 0)])
+  np.testing.assert_array_equal(np.asarray(scene.origin), [[12, 28], [52, 76], [0, 0]])
+  (_, _, c0), (_, _, c1) = BOXES
+  box0 = _box_patch(slice(6, 26), slice(12, 20), c0)  # rows 18:38 - 12, cols 40:48 - 28
+  box1 = _box_patch(slice(13, 19), slice(4, 28), c1)  # rows 65:71 - 52, cols 80:104 - 76
+  turned0 = _box_patch(slice(12, 20), slice(6, 26), c0)
+  turned1 = _box_patch(slice(4, 28), slice(13, 19), c1)
+  zero = np.zeros_like(box0)
+  np.testing.assert_allclose(np.asarray(scene.observed), [box0, box1, zero], atol=1e-6)
+  np.testing.assert_allclose(np.asarray(scene.patches),
+                             [[box0, turned0], [turned1, box1], [zero, zero]], atol=1e-6)
+  np.testing.assert_allclose(np.asarray(scene.background), np.broadcast_to(
+      np.array(table) / 255.0, size + (3,)), atol=4 / 255)
 
 
 def test_observe_errors_name_the_object():

@@ -25,12 +25,11 @@ import numpy as np
 from tsjax import names
 from tsjax import config as config_lib
 from tsjax.config import ScorerConfig
-from tsjax.nn import checkpoint, optim, resnet
+from tsjax.nn import checkpoint, optim, preprocess, resnet
+from tsjax.nn.preprocess import IMAGENET_MEAN, IMAGENET_STD  # noqa: F401 (public names)
 
 Array = jax.Array
 
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
 THRESHOLDS = tuple(np.round(np.linspace(0.0, 1.0, 101), 2).tolist())  # ξ sweep of the curve
 
 
@@ -67,16 +66,8 @@ def object_mask(seg: Array) -> Array:
   return seg > 0
 
 
-def _to_unit(rgb: Array) -> Array:
-  """uint8 in [0, 255] or float in [0, 1] -> float32 in [0, 1]."""
-  if rgb.dtype == jnp.uint8:
-    return rgb.astype(jnp.float32) / 255.0
-  return rgb.astype(jnp.float32)
-
-
 def _normalise(rgb01: Array, mask: Array) -> Array:
-  x = jnp.where(mask[..., None], rgb01, 0.0)
-  return (x - jnp.asarray(IMAGENET_MEAN)) / jnp.asarray(IMAGENET_STD)
+  return preprocess.normalise(jnp.where(mask[..., None], rgb01, 0.0))
 
 
 def prepare(rgb: Array, object_mask: Array) -> Array:
@@ -95,7 +86,7 @@ def prepare(rgb: Array, object_mask: Array) -> Array:
   if rgb.shape[-1] != 3 or jnp.shape(object_mask) != rgb.shape[:-1]:
     raise ValueError(f"prepare: need rgb [...,H,W,3] and mask [...,H,W], got "
                      f"{rgb.shape} and {jnp.shape(object_mask)}")
-  return _normalise(_to_unit(rgb), jnp.asarray(object_mask, bool))
+  return _normalise(preprocess.to_unit(rgb), jnp.asarray(object_mask, bool))
 
 
 def augment(key: Array, rgb01: Array, mask: Array, aug: Augment) -> tuple[Array, Array]:
@@ -198,7 +189,7 @@ def train_step(ts: TrainState, rgb: Array, seg: Array, target: Array, key: Array
   Returns:
     (new TrainState, loss []).
   """
-  rgb01, mask = _to_unit(rgb), object_mask(seg)
+  rgb01, mask = preprocess.to_unit(rgb), object_mask(seg)
   if aug is not None:
     rgb01, mask = augment(key, rgb01, mask, aug)
   x = _normalise(rgb01, mask)

@@ -8,9 +8,9 @@ unfinished run where it stopped; a finished run is refused unless ``--resume`` o
 
   data -> scorer -> scorer_binary -> judge -> policy -> evaluation
 
-``policy`` runs when ``tsjax.iql.train_policy`` exists; ``evaluation`` (a short closed-loop
-run of every method, ``tsjax.evaluate.short_evaluation``) unless the config's ``evaluation``
-is 0 (the tiny preset). Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
+``policy`` trains the tidying policy (``tsjax.policy.train_policy``); ``evaluation`` (a
+short closed-loop run of every method, ``tsjax.evaluate.short_evaluation``) unless the
+config's ``evaluation`` is 0 (the tiny preset). Writes ``RUN/config.json``, ``RUN/scorer.ckpt``,
 ``RUN/scorer_binary.ckpt``, ``RUN/judge.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the
 plots ``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
 
@@ -36,6 +36,7 @@ import jax
 
 from tsjax import names
 from tsjax import config as config_lib  # noqa: E402
+from tsjax import policy  # noqa: E402
 from tsjax import run as run_lib  # noqa: E402
 from tsjax import scorer  # noqa: E402
 from tsjax.data import ttu  # noqa: E402
@@ -44,16 +45,8 @@ from tsjax.nn import checkpoint  # noqa: E402
 SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
 
 
-def _optional_error(module: str, name: str):
-  """An exception class of an optional stage's module, or None if it is not installed."""
-  try:
-    return getattr(importlib.import_module(module), name, None)
-  except ModuleNotFoundError:
-    return None
-_ERRORS = tuple(e for e in (ttu.DatasetError, run_lib.RunError, config_lib.ConfigError,
-                            checkpoint.CheckpointError, scorer.TrainingDiverged,
-                            _optional_error("tsjax.iql", "PolicyError"))
-                if e is not None)
+_ERRORS = (ttu.DatasetError, run_lib.RunError, config_lib.ConfigError,
+           checkpoint.CheckpointError, scorer.TrainingDiverged, config_lib.PolicyError)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -279,14 +272,13 @@ def _optional(module: str, attr: str):
 
 
 def policy_stage(ctx: Context) -> dict:
-  """IQL policy (``tsjax.iql.train_policy``) on the same dataset."""
-  iql = importlib.import_module("tsjax.iql")
+  """IQL policy (``tsjax.policy.train_policy``) on the same dataset."""
   ctx.release()  # train_policy loads the dataset itself
   cfg = ctx.config.policy
   if cfg is None:
-    cfg = getattr(iql, ctx.config.preset, iql.IQLConfig)()
-  key = jax.random.PRNGKey(getattr(cfg, "seed", 0))
-  res = iql.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress)
+    cfg = config_lib.policy_preset(ctx.config.preset)
+  key = jax.random.PRNGKey(cfg.seed)
+  res = policy.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress)
   return {**res, "config": config_lib.to_dict(cfg)}
 
 
@@ -314,8 +306,7 @@ STAGES: tuple[Stage, ...] = (
     scorer_stage("judge", "judge", lambda c: c.judge()),
     *member_stages("judge", "judge", lambda c, k: c.judge_member(k)),
     ensemble_stage("judge"),
-    Stage("policy", policy_stage,
-          lambda ctx: _optional("tsjax.iql", "train_policy") is not None),
+    Stage("policy", policy_stage),
     Stage("evaluation", evaluation_stage,
           lambda ctx: (_optional("tsjax.evaluate", "short_evaluation") is not None
                        and _evaluation_scenarios(ctx.config) > 0)),

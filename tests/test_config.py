@@ -4,7 +4,7 @@ import json
 import pytest
 
 from tsjax import config as config_lib
-from tsjax.config import ConfigError, ScorerConfig, TrainConfig
+from tsjax.config import ConfigError, IQLConfig, PolicyError, ScorerConfig, TrainConfig
 
 
 @pytest.mark.parametrize("name", config_lib.PRESETS)
@@ -65,7 +65,31 @@ def test_bad_values_and_files_are_refused_by_name():
 
 
 def test_policy_slot_round_trip():
-  iql = pytest.importorskip("tsjax.iql")
-  cfg = dataclasses.replace(config_lib.tiny(), policy=iql.tiny())
+  cfg = dataclasses.replace(config_lib.tiny(), policy=config_lib.policy_tiny())
   back = config_lib.from_dict(json.loads(json.dumps(config_lib.to_dict(cfg))))
-  assert back == cfg and isinstance(back.policy, iql.IQLConfig)
+  assert back == cfg and isinstance(back.policy, IQLConfig)
+  assert isinstance(back.policy.grid, tuple)
+  assert config_lib.from_dict(config_lib.to_dict(config_lib.tiny())).policy is None
+  d = config_lib.to_dict(cfg)
+  with pytest.raises(ConfigError, match="TrainConfig.policy: unknown key 'gama'"):
+    config_lib.from_dict({**d, "policy": {**d["policy"], "gama": 0.9}})
+  with pytest.raises(ConfigError, match=r"TrainConfig.policy.batch: expected int"):
+    config_lib.from_dict({**d, "policy": {**d["policy"], "batch": "4"}})
+
+
+def test_policy_presets():
+  quick, paper, tiny = (config_lib.policy_quick(), config_lib.policy_paper(),
+                        config_lib.policy_tiny())
+  assert len({quick, paper, tiny, IQLConfig()}) == 4
+  for name, cfg in (("quick", quick), ("paper", paper), ("tiny", tiny)):
+    assert config_lib.policy_preset(name) == cfg
+  assert config_lib.policy_preset("custom") == IQLConfig()  # no preset: the published values
+  # The published recipe (paper §V-A: tau 0.7, beta 3; ResNet-18s of width 64, Adam 1e-4).
+  assert (paper.tau, paper.beta, paper.width, paper.lr, paper.batch) == (0.7, 3.0, 64, 1e-4, 16)
+
+
+def test_policy_config_errors_name_the_field():
+  with pytest.raises(PolicyError, match="trunk_stride"):
+    IQLConfig(trunk_stride=12)
+  with pytest.raises(PolicyError, match="tau"):
+    IQLConfig(tau=1.5)

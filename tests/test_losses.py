@@ -90,7 +90,7 @@ def test_polyak_arithmetic():
 
 S, A = 5, 3  # chain states; actions: 0 advance (reward 1 on reaching the goal), 1 stay,
 #              2 knock the table over (terminal, reward 0)
-GAMMA, TAU, BETA = 0.9, 0.7, 3.0  # the published IQL values (tsjax.iql.IQLConfig)
+GAMMA, TAU, BETA = 0.9, 0.7, 3.0  # the published IQL values (tsjax.config.IQLConfig)
 
 
 def _env(s, a):
@@ -109,7 +109,7 @@ def _dataset():
 
 
 def _train(weighted: bool, steps: int = 1000):
-  """Tabular Q, V, pi with the update order of ``iql.train_step`` (V, pi, Q, target)."""
+  """Tabular Q, V, pi in the update order of ``tsjax.policy.iql.train_step`` (V, pi, Q, target)."""
   s, a, r, s2, done = _dataset()
   rows = jnp.arange(a.shape[0])
   params = {"q": jnp.zeros((S, A)), "v": jnp.zeros((S,)), "pi": jnp.zeros((S, A))}

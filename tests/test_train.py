@@ -201,7 +201,7 @@ def test_write_json_is_atomic_and_valid(tmp_path):
 
 @pytest.mark.slow
 def test_cli_tiny_end_to_end_with_every_stage(tmp_path):
-  """The whole CLI (including the policy stage when tsjax.iql exists) on the tiny preset."""
+  """The whole CLI (every stage, the policy's included) on the tiny preset."""
   shutil.rmtree(tmp_path, ignore_errors=True)
   os.makedirs(tmp_path)
   proc = subprocess.run([sys.executable, "-m", "experiments.train", "--preset", "tiny",

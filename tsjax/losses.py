@@ -2,7 +2,7 @@
 
 Losses are plain arithmetic on arrays of any (matching) shape and are returned unreduced,
 one value per element, so callers choose how to average and what to mask. None of them
-touches a network: ``tsjax.iql`` evaluates the networks and feeds these functions.
+touches a network: ``tsjax.policy.iql`` evaluates the networks and feeds these functions.
 """
 
 from __future__ import annotations

@@ -1,0 +1,82 @@
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from policy_cases import CFG, random_data, train_step
+from tsjax.config import PolicyError, policy_quick
+from tsjax.nn import checkpoint
+from tsjax.policy import data as data_lib
+from tsjax.policy import iql, train
+from tsjax.policy.prior import masked_log_softmax
+
+
+def test_load_state_reads_a_config_saved_before_a_field_existed(tmp_path):
+  """A checkpoint whose config lacks a field added since (``locate``) loads as its default;
+  any real difference is still refused, by name."""
+  state = iql.init(jax.random.PRNGKey(0), CFG)
+  old = dataclasses.asdict(CFG)
+  del old["locate"]
+  path = str(tmp_path / train.CHECKPOINT)
+  checkpoint.save(path, jax.device_get(state), old)
+  loaded = train.load_state(path, CFG)
+  assert int(loaded.step) == int(state.step)
+  assert train.load_policy(path)[1] == CFG
+  with pytest.raises(checkpoint.CheckpointError, match="'lr'"):
+    train.load_state(path, dataclasses.replace(CFG, lr=0.5))
+
+
+def test_placement_metrics_known_answer():
+  n, hg, wg, r = 2, 2, 3, 2
+  valid = np.ones((2, n, hg, wg, r), bool)
+  valid[:, 1, 0, 0, :] = False  # placement (1, 0, 0) invalid in both states
+  valid[1, 0, 1, 2, 0] = False  # only bin 1 of (0, 1, 2) is valid in state 1
+  score = np.arange(n * hg * wg, dtype=np.float32).reshape(n, hg, wg)  # higher = likelier
+  logits = np.broadcast_to(score[None, ..., None], valid.shape).copy()
+  lp = masked_log_softmax(jnp.asarray(logits), jnp.asarray(valid))
+  # State 0: demo (1, 1, 2) holds the largest score 11 -> rank 0. State 1: demo (0, 1, 2)
+  # has score 5; better valid ones are 7..11 and (1, 0, 1)=7, (1, 0, 2)=8 -> 6 better.
+  action = jnp.asarray([[1, 1, 2, 0], [0, 1, 2, 0]], jnp.int32)
+  metrics = jax.jit(train.placement_metrics)(lp, jnp.asarray(valid), action)
+  m = {k: np.asarray(v) for k, v in metrics.items()}
+  np.testing.assert_array_equal(m["top1"], [True, False])
+  np.testing.assert_array_equal(m["top5"], [True, False])
+  np.testing.assert_array_equal(m["object_top1"], [True, False])
+  np.testing.assert_array_equal(m["demo_valid"], [True, False])  # bin 0 of state 1 invalid
+  np.testing.assert_allclose(m["chance_top5"], [5 / 11, 5 / 11])  # 12 placements, 1 invalid
+  np.testing.assert_allclose(m["chance_object_top1"], [0.5, 0.5])
+
+
+def test_config_from_dict_refuses_unknown_keys_by_name():
+  with pytest.raises(PolicyError, match="unknown key 'gama'"):
+    train.config_from_dict({"gama": 0.9})
+  assert train.config_from_dict(dataclasses.asdict(policy_quick())) == policy_quick()
+
+
+@pytest.mark.slow  # compiles the whole IQL step (three ResNet-18 gradients): ~1-5 min here
+def test_fit_resumes_from_a_checkpoint_to_the_uninterrupted_result(tmp_path):
+  data = random_data()
+  # An interrupted run (2 of its 4 steps checkpointed) resumes to the uninterrupted result.
+  key = jax.random.PRNGKey(3)
+  straight, _ = train.fit(CFG, data, None, key, progress=False)
+  part = iql.init(key, CFG)
+  for step in range(2):
+    idx = data_lib.batch_indices(CFG.seed, step, CFG.batch, data.action.shape[0])
+    part, _ = train_step(part, jax.device_put(data), jnp.asarray(idx), CFG)
+  resumed_dir = tmp_path / "run"
+  resumed_dir.mkdir()
+  train.save_state(str(resumed_dir / train.CHECKPOINT), part, CFG)
+  resumed, _ = train.fit(CFG, data, str(resumed_dir), key, progress=False)
+  assert int(resumed.step) == CFG.steps
+  for x, y in zip(jax.tree_util.tree_leaves(straight), jax.tree_util.tree_leaves(resumed)):
+    np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+  with pytest.raises(checkpoint.CheckpointError, match="lr"):
+    train.fit(dataclasses.replace(CFG, lr=0.5), data, str(resumed_dir), key, progress=False)
+
+  net, cfg_loaded = train.load_policy(str(resumed_dir))
+  assert cfg_loaded == CFG
+  m = train.evaluate_policy(net.params, net.bn, data, CFG)
+  assert set(m) >= {"top1", "top5", "chance_top5", "object_top1"}
+  assert 0.0 <= m["top1"] <= m["top5"] <= 1.0 and m["transitions"] == data.action.shape[0]

@@ -1,0 +1,228 @@
+"""Training the tidying policy: fit, checkpoints, imitation metrics, ``train_policy``.
+
+``train_policy`` caches a dataset's train and val splits (``tsjax.policy.data``), runs
+``fit`` (the jitted ``tsjax.policy.iql.train_step``, resumable from ``RUN/policy.ckpt``) and
+reports the imitation accuracy of the masked policy on the val split (``evaluate_policy``).
+Checkpoints hold the whole ``IQLState`` and its ``IQLConfig``; ``load_state`` and
+``load_policy`` rebuild the state's NamedTuples from the types the current code expects,
+not from the class names stored in the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tsjax.config import IQLConfig, PolicyError
+from tsjax.nn import checkpoint
+from tsjax.policy.data import OfflineData, batch_indices, prepare_data
+from tsjax.policy.iql import IQLState, init, train_step
+from tsjax.policy.network import Network, all_object_maps, patch_input
+from tsjax.policy.prior import masked_log_softmax
+from tsjax.types import Array
+
+
+CHECKPOINT = "policy.ckpt"
+
+_train_step = jax.jit(train_step, static_argnames="config")
+
+
+def config_from_dict(d: dict) -> IQLConfig:
+  """An IQLConfig from ``dataclasses.asdict`` / JSON (lists back to tuples)."""
+  names = {f.name for f in dataclasses.fields(IQLConfig)}
+  unknown = sorted(set(d) - names)
+  if unknown:
+    raise PolicyError(f"IQLConfig: unknown key {unknown[0]!r}")
+  return IQLConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def save_state(path: str, state: IQLState, config: IQLConfig) -> None:
+  """Checkpoint the whole training state (atomic, ``tsjax.nn.checkpoint``)."""
+  checkpoint.save(path, jax.device_get(state), dataclasses.asdict(config))
+
+
+def load_state(path: str, config: IQLConfig) -> IQLState:
+  """Resume: the state saved by ``save_state`` with this exact config (a field the saved
+  config lacks, one added to ``IQLConfig`` since, counts as its default). The tree is
+  rebuilt on the structure of ``init``'s state, so its NamedTuples are the current types
+  whatever class names the file stores.
+
+  Raises:
+    checkpoint.CheckpointError: missing / corrupt file, or saved with another config.
+  """
+  like = jax.eval_shape(lambda: init(jax.random.PRNGKey(0), config))
+  tree, saved = checkpoint.load(path, like=like)
+  saved_config = config_from_dict(saved)
+  for field in dataclasses.fields(IQLConfig):
+    old, new = getattr(saved_config, field.name), getattr(config, field.name)
+    if old != new:
+      raise checkpoint.CheckpointError(f"checkpoint {path}: config differs at "
+                                       f"{field.name!r}: saved {old!r}, expected {new!r}")
+  return jax.tree_util.tree_map(jnp.asarray, tree)
+
+
+def load_policy(path: str) -> tuple[Network, IQLConfig]:
+  """The actor of a policy checkpoint (a file, or a run folder holding ``policy.ckpt``)."""
+  if os.path.isdir(path):
+    path = os.path.join(path, CHECKPOINT)
+  config = config_from_dict(checkpoint.read_config(path))
+  state = load_state(path, config)
+  return Network(state.actor.params, state.actor.bn), config
+
+
+def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
+        progress: bool = True) -> tuple[IQLState, dict]:
+  """Train for ``config.steps`` steps (resuming from ``run_dir/policy.ckpt`` if present).
+
+  Batches are ``batch_indices(config.seed, step, ...)``, so an interrupted and resumed run
+  takes the same steps as an uninterrupted one. ``key`` initialises the networks.
+
+  Returns:
+    (state, last step's metrics as floats).
+
+  Raises:
+    PolicyError: a loss became NaN / infinite (the last checkpoint is kept).
+  """
+  from tqdm import tqdm  # pylint: disable=import-outside-toplevel
+
+  state = init(key, config)
+  path = os.path.join(run_dir, CHECKPOINT) if run_dir else None
+  if path and os.path.exists(path):
+    state = load_state(path, config)
+  data = jax.device_put(train)
+  metrics: dict = {}
+  start = int(state.step)
+  bar = tqdm(range(start, config.steps), desc="policy", unit="step", disable=not progress,
+             initial=start, total=config.steps)
+  for step in bar:
+    idx = batch_indices(config.seed, step, config.batch, train.action.shape[0])
+    state, m = _train_step(state, data, jnp.asarray(idx), config)
+    last = step + 1 == config.steps
+    if step % 10 == 0 or last or (path and (step + 1) % config.checkpoint_every == 0):
+      metrics = {k: float(v) for k, v in m.items()}
+      if not all(math.isfinite(v) for v in metrics.values()):
+        raise PolicyError(f"policy: loss is not finite at step {step} ({metrics}); "
+                          "training stopped, the last checkpoint is kept")
+      bar.set_postfix(v=f"{metrics['v_loss']:.3g}", q=f"{metrics['q_loss']:.3g}",
+                      pi=f"{metrics['actor_loss']:.3g}")
+    if path and ((step + 1) % config.checkpoint_every == 0 or last):
+      os.makedirs(run_dir, exist_ok=True)
+      save_state(path, state, config)
+  bar.close()
+  if path and config.steps == 0:
+    os.makedirs(run_dir, exist_ok=True)
+    save_state(path, state, config)
+  return state, metrics
+
+
+def placement_metrics(logp: Array, valid: Array, action: Array) -> dict:
+  """Per-transition imitation hits of the recorded placement (object, cell) under a policy.
+
+  A placement's probability is summed over rotation bins; it is valid when some bin is.
+
+  Args:
+    logp: [B, N, Hg, Wg, R] log pi (``masked_log_softmax``).
+    valid: [B, N, Hg, Wg, R] bool.
+    action: [B, 4] int32 recorded (object, row, col, bin).
+
+  Returns:
+    dict of [B] arrays: "top1", "top5" (the recorded placement is valid and ranks first /
+    in the first five among the valid ones), "chance_top5" (min(1, 5 / valid placements):
+    a uniform policy's top5), "object_top1" (the most probable object is the moved one),
+    "chance_object_top1" (1 / objects with a valid placement), "demo_valid" (the recorded
+    action itself is valid).
+  """
+  b = jnp.arange(action.shape[0])
+  o, row, col, rot = action[:, 0], action[:, 1], action[:, 2], action[:, 3]
+  cell_valid = jnp.any(valid, -1)  # [B, N, Hg, Wg]
+  cell = jnp.where(cell_valid, jax.scipy.special.logsumexp(logp, -1), -jnp.inf)
+  target = cell[b, o, row, col]
+  rank = jnp.sum(cell.reshape(cell.shape[0], -1) > target[:, None], -1)  # strictly better
+  ok = cell_valid[b, o, row, col]
+  obj = jnp.where(jnp.any(cell_valid, (2, 3)),
+                  jax.scipy.special.logsumexp(cell, (2, 3)), -jnp.inf)  # [B, N]
+  placements = jnp.sum(cell_valid, (1, 2, 3))
+  movable = jnp.sum(jnp.any(cell_valid, (2, 3)), -1)
+  return {"top1": ok & (rank < 1), "top5": ok & (rank < 5),
+          "chance_top5": jnp.minimum(5.0 / jnp.maximum(placements, 1), 1.0),
+          "object_top1": jnp.argmax(obj, -1) == o,
+          "chance_object_top1": 1.0 / jnp.maximum(movable, 1),
+          "demo_valid": valid[b, o, row, col, rot]}
+
+
+def _eval_chunk(params: dict, bn: dict, images, patches, valid, action, config: IQLConfig):
+  maps, _ = all_object_maps(params, bn, images, patch_input(patches, config.patch_size),
+                            config.grid, False)
+  return placement_metrics(masked_log_softmax(maps, valid), valid, action)
+
+
+_eval_chunk_jit = jax.jit(_eval_chunk, static_argnames="config")
+
+
+def evaluate_policy(params: dict, bn: dict, data: OfflineData, config: IQLConfig) -> dict:
+  """Imitation accuracy of the masked policy on held-out transitions (``data`` prepared with
+  ``validity=True``).
+
+  The policy's probability of a placement (object, cell) is summed over rotation bins;
+  the recorded (object, cell) is ranked among every valid pair of the state.
+
+  Returns:
+    {"top1", "top5": fraction of transitions whose recorded (object, cell) is the best /
+    among the 5 best; "chance_top5": the mean of min(1, 5 / number of valid pairs), what a
+    uniform policy scores; "object_top1": the most probable object is the moved one, and
+    "chance_object_top1" its uniform-policy value; "demo_valid": the recorded action itself
+    is valid under the patch-shift dynamics; "transitions"}.
+  """
+  if data.valid is None:
+    raise PolicyError("evaluate_policy: prepare the data with validity=True")
+  e = data.action.shape[0]
+  out: dict = {}
+  for start in range(0, e, config.eval_batch):
+    idx = np.arange(start, start + config.eval_batch) % e  # the last chunk wraps around
+    keep = min(config.eval_batch, e - start)
+    r = _eval_chunk_jit(params, bn, data.images[idx], data.patches[idx], data.valid[idx],
+                        data.action[idx], config)
+    for k, v in r.items():
+      out.setdefault(k, []).append(np.asarray(v, np.float64)[:keep])
+  metrics = {k: float(np.mean(np.concatenate(v))) for k, v in out.items()}
+  metrics["transitions"] = int(e)
+  return metrics
+
+
+def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | None = None,
+                 progress: bool = True) -> dict:
+  """Train the tidying policy on a TTU dataset and evaluate it on its val split.
+
+  Checkpoints to ``run_dir/policy.ckpt`` (resumable: rerunning continues where it stopped).
+
+  Args:
+    config: the IQL config.
+    data_dir: a dataset folder (``tsjax.data.ttu``).
+    run_dir: where the checkpoint goes.
+    key: PRNG key (default ``PRNGKey(config.seed)``). Consumed.
+    progress: tqdm bars.
+
+  Returns:
+    {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
+    "train_transitions", "val_transitions", "final_losses"}.
+  """
+  from tsjax.data import ttu  # pylint: disable=import-outside-toplevel
+
+  t0 = time.perf_counter()
+  key = jax.random.PRNGKey(config.seed) if key is None else key
+  train = prepare_data(ttu.load(data_dir, "train"), config, progress=progress)
+  val = prepare_data(ttu.load(data_dir, "val"), config, validity=True, progress=progress)
+  t_data = time.perf_counter() - t0
+  state, last = fit(config, train, run_dir, key, progress)
+  metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)
+  metrics["val_transitions"] = metrics.pop("transitions")
+  metrics.update(train_transitions=int(train.action.shape[0]), steps=int(state.step),
+                 final_losses=last, data_seconds=round(t_data, 1),
+                 seconds=round(time.perf_counter() - t0, 1))
+  return metrics

@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +10,43 @@ from tsjax import losses
 from tsjax.policy import data as data_lib
 from tsjax.policy import iql
 from tsjax.policy.network import Network
+
+# A large Polyak rate, so that the target's move is far above float32 rounding.
+STEP_CFG = dataclasses.replace(CFG, target_rate=0.5)
+
+
+def _leaves(tree) -> list[np.ndarray]:
+  return [np.asarray(x, np.float64) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_train_step_lowers_the_losses_and_moves_the_target_by_polyak():
+  """Twenty real jitted steps on one fixed batch of four transitions (two of them done).
+
+  Every step moves the target to target + rate * (critic - target), with the critic after
+  that step (computed here in float64 from the states). On the fixed batch the three
+  networks fit it: after a first large Adam step the losses settle far below their start
+  (measured: V 0.026 -> ~0.005, Q 0.68 -> ~0.05, pi 21 -> ~3.4 over the last five steps).
+  """
+  data = jax.device_put(random_data())
+  idx = jnp.asarray([0, 1, 2, 5], jnp.int32)
+  state = iql.init(jax.random.PRNGKey(1), STEP_CFG)
+  rate = STEP_CFG.target_rate
+  history = []
+  for _ in range(20):
+    new, metrics = train_step(state, data, idx, STEP_CFG)
+    history.append({k: float(v) for k, v in metrics.items()})
+    moved = 0.0
+    for got, t, o in zip(_leaves(new.target), _leaves(state.target), _leaves(new.critic[:2])):
+      np.testing.assert_allclose(got, t + rate * (o - t), rtol=1e-6, atol=1e-6)
+      moved = max(moved, float(np.max(np.abs(got - t), initial=0.0)))
+    assert moved > 1e-4  # 100 times the tolerance: the check would see a missing step
+    assert int(new.step) == int(state.step) + 1
+    state = new
+  assert all(np.isfinite(v) for m in history for v in m.values())
+  last = lambda name: np.mean([m[name] for m in history[-5:]])
+  for name in ("v_loss", "q_loss", "actor_loss"):
+    assert last(name) < 0.5 * history[0][name], (name, [m[name] for m in history])
+  assert last("log_prob") > history[0]["log_prob"]  # the recorded actions became likelier
 
 
 @pytest.mark.slow  # compiles the whole IQL step (three ResNet-18 gradients): ~1-5 min here

@@ -1,4 +1,5 @@
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +11,7 @@ from tsjax.config import PolicyError, policy_quick
 from tsjax.nn import checkpoint
 from tsjax.policy import data as data_lib
 from tsjax.policy import iql, train
+from tsjax.policy.network import Network
 from tsjax.policy.prior import masked_log_softmax
 
 
@@ -26,6 +28,58 @@ def test_load_state_reads_a_config_saved_before_a_field_existed(tmp_path):
   assert train.load_policy(path)[1] == CFG
   with pytest.raises(checkpoint.CheckpointError, match="'lr'"):
     train.load_state(path, dataclasses.replace(CFG, lr=0.5))
+
+
+def _store_class_names_of(path: str, module: str) -> list[str]:
+  """Rewrite a policy checkpoint as if its NamedTuple classes lived in ``module`` (a
+  checkpoint of the former single policy module stores ``tsjax.iql:IQLState``, ...).
+
+  Returns:
+    The class names stored now, sorted.
+  """
+  with np.load(path, allow_pickle=False) as npz:
+    members = {k: npz[k] for k in npz.files}
+  meta = json.loads(str(members["__meta__"][()]))
+  stored = set()
+
+  def rename(node):
+    if isinstance(node, dict):
+      name = node.get("namedtuple")
+      if isinstance(name, str) and name.startswith("tsjax.policy."):
+        node["namedtuple"] = f"{module}:{name.partition(':')[2]}"
+        stored.add(node["namedtuple"])
+      for v in node.values():
+        rename(v)
+    elif isinstance(node, list):
+      for v in node:
+        rename(v)
+
+  rename(meta["structure"])
+  members["__meta__"] = np.array(json.dumps(meta))
+  with open(path, "wb") as f:
+    np.savez(f, **members)
+  return sorted(stored)
+
+
+@pytest.mark.parametrize("module", ["tsjax.iql", "tsjax.module_that_does_not_exist"])
+def test_checkpoints_with_other_stored_class_names_load(tmp_path, module):
+  """A checkpoint names its NamedTuples by ``module:qualname``; the policy's loaders rebuild
+  the types the code expects, so a checkpoint written by the former single module
+  (``tsjax.iql``), or naming a module that no longer exists, loads."""
+  state = iql.init(jax.random.PRNGKey(0), CFG)
+  path = str(tmp_path / train.CHECKPOINT)
+  train.save_state(path, state, CFG)
+  assert _store_class_names_of(path, module) == [
+      f"{module}:IQLState", f"{module}:Network", f"{module}:TrainState"]
+  loaded = train.load_state(path, CFG)
+  assert type(loaded) is iql.IQLState and type(loaded.actor) is iql.TrainState
+  assert type(loaded.target) is Network
+  for x, y in zip(jax.tree_util.tree_leaves(loaded), jax.tree_util.tree_leaves(state)):
+    np.testing.assert_array_equal(x, y)
+  net, cfg = train.load_policy(path)
+  assert type(net) is Network and cfg == CFG
+  np.testing.assert_array_equal(jax.tree_util.tree_leaves(net)[0],
+                                jax.tree_util.tree_leaves(state.actor.params)[0])
 
 
 def test_placement_metrics_known_answer():

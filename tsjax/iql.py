@@ -5,14 +5,11 @@ from tsjax.config import IQLConfig, PolicyError
 from tsjax.config import policy_paper as paper
 from tsjax.config import policy_quick as quick
 from tsjax.config import policy_tiny as tiny
-from tsjax.policy.data import OfflineData, prepare_data
-from tsjax.policy.iql import IQLState, init, train_step, update_actor, update_q, update_v
-from tsjax.policy.network import Network
-from tsjax.policy.prior import (MASKED, PolicyCache, batch_logits, make_prior_fn,
-                                masked_log_softmax, policy_logits, pool_scene, prepare,
-                                removed_images)
-from tsjax.policy.train import (evaluate_policy, fit, load_policy, load_state,
-                                placement_metrics, save_state, train_policy)
+from tsjax.policy import (MASKED, IQLState, Network, OfflineData, PolicyCache, batch_logits,
+                          evaluate_policy, fit, init, load_policy, load_state, make_prior_fn,
+                          masked_log_softmax, placement_metrics, policy_logits, pool_scene,
+                          prepare, prepare_data, removed_images, save_state, train_policy,
+                          train_step, update_actor, update_q, update_v)
 
 __all__ = [
     "IQLConfig", "IQLState", "Network", "OfflineData", "PolicyCache", "PolicyError", "MASKED",

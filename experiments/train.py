@@ -1,5 +1,5 @@
 """The main job: ``python -m experiments.train [--data DIR] [--out RUN] [--preset P] [--seed S]
-[--resume]``.
+[--set KEY=VALUE ...] [--resume]``.
 
 With no arguments: the quick preset, the dataset ``data/quick`` (generated if missing or
 unfinished) and the run folder ``runs/quick``. Stages, each resumable (a rerun continues an
@@ -64,7 +64,25 @@ def parse_args(argv=None) -> argparse.Namespace:
   p.add_argument("--resume", action="store_true",
                  help="reopen a finished run (its missing stages run)")
   p.add_argument("--no-progress", action="store_true", help="no progress bars")
+  p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                 help="set one field of the preset's config by its dotted key, the value as "
+                      "JSON where it is JSON (repeatable; e.g. --set scorer.width=8 --set "
+                      "policy.steps=20 --set evaluation=0)")
   return p.parse_args(argv)
+
+
+def configure(args: argparse.Namespace) -> config_lib.TrainConfig:
+  """The preset's config with ``--seed`` and every ``--set KEY=VALUE`` applied in order.
+
+  Raises:
+    ConfigError, PolicyError: a malformed assignment, an unknown key or a bad value.
+  """
+  config = config_lib.preset(args.preset)
+  if args.seed is not None:
+    config = config_lib.with_seed(config, args.seed)
+  assignments = [config_lib.parse_assignment(text) for text in args.overrides]
+  return config_lib.override(config, assignments,
+                             {"policy": config_lib.policy_preset(config.preset)})
 
 
 # ----------------------------------------------------------------------------- context
@@ -377,9 +395,11 @@ def summary(metrics: dict) -> str:
 def main(argv=None) -> int:
   args = parse_args(argv)
   try:
-    config = config_lib.preset(args.preset)
-    if args.seed is not None:
-      config = config_lib.with_seed(config, args.seed)
+    config = configure(args)
+  except (config_lib.ConfigError, config_lib.PolicyError) as e:
+    print(f"experiments.train: error: {e}", file=sys.stderr)
+    return 2
+  try:
     data_dir = args.data or os.path.join("data", args.preset)
     run_dir = args.out or os.path.join("runs", args.preset)
     if args.data is not None:

@@ -27,70 +27,16 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tsjax import names
-from tsjax import dynamics
+from tsjax import dynamics, names
+from tsjax.config.search import SearchConfig, SearchConfigError
 from tsjax.mcts import selection, tree as tree_lib
 from tsjax.mcts.tree import NO_ACTION, Tree
-from tsjax import camera
 from tsjax.types import ROOT, Array, PatchScene
 
 ScoreFn = Callable[[Array, Array], Array]  # (rgb [B,H,W_,3] in [0,1], mask [B,H,W_]) -> [B]
 PolicyFn = Callable[[PatchScene, Array], Array]  # (scenes [B], poses [B,N,3]) -> [B,N,Hg,Wg,R]
 
 LEAF_VALUES = ("mixed", "score", "binary")
-
-
-class SearchConfigError(ValueError):
-  """A SearchConfig that cannot run (names the offending field)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class SearchConfig:
-  """Static search settings (they fix shapes or control flow).
-
-  Attributes:
-    num_simulations: K simulations per tree; the tree has M = K + 1 nodes.
-    num_candidates: C candidate actions drawn per node.
-    leaves_per_step: W leaves per tree per step (K must be a multiple of W).
-    rollout_steps: T_rollout moves of ``rollout_fn`` before z is read (0: z from the leaf).
-    max_depth: nodes at this depth are not expanded further.
-    xi: the tidiness threshold ξ of z (and of ``leaf_value="binary"``).
-    final_move: "visits" (the paper: most visited root candidate), "value" (best mean
-      value, the published code's choice) or "max" (the candidate whose subtree holds the
-      node of highest leaf value: the first move towards the best state found; see
-      ``subtree_max``).
-    leaf_value: "mixed" ((1 - λ)Ψ + λz, Eq. 9), "score" (Ψ alone, the published code's
-      no-rollout reward) or "binary" (1 iff Ψ >= ξ).
-    terminal_on_collision: the published code's rule: overlapping moves stay candidates and
-      lead to a terminal node of value 0 (otherwise they are masked out like moves off the
-      table).
-    deterministic: no sampling: candidates are the top-C logits (lowest index first among
-      equals) and rollouts take the first best action. For tests against ``reference``.
-    grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
-    clearance: pixels a placement keeps free from other objects and from the workspace's
-      edge (``dynamics.footprints``); 0 is the paper's mask-level rule.
-    root_samples: S > C widens the root (0: off, the paper): S candidates are drawn from
-      the prior, their successor states scored by Ψθ in one network call, and the C best
-      become the root's candidates (best first). A weak prior's C draws often miss every
-      useful move; S draws scored by the network that defines the goal rarely do.
-    allow_noop: a move may put an object back where it is (same cell and bin); False
-      masks such moves everywhere in the tree and in the rollouts.
-  """
-
-  num_simulations: int = 64
-  num_candidates: int = 16
-  leaves_per_step: int = 1
-  rollout_steps: int = 2
-  max_depth: int = 7
-  xi: float = names.XI
-  final_move: str = "visits"
-  leaf_value: str = "mixed"
-  terminal_on_collision: bool = False
-  deterministic: bool = False
-  grid: tuple[int, int] = camera.DEFAULT_GRID
-  clearance: int = 0
-  root_samples: int = 0
-  allow_noop: bool = True
 
 
 class SearchParams(NamedTuple):

@@ -1,10 +1,42 @@
-"""Rates with their confidence intervals, and the paired comparison of two settings."""
+"""The closed loop's numbers: episode records, their summaries (paper §VI-B, Table II),
+rates with their confidence intervals, and the paired comparison of two settings.
+
+An episode record (one dict per episode, the ``"episodes"`` list of the results JSON)::
+
+  {"method", "env", "scene", "success", "judge_success", "final_score", "judge_score",
+   "steps", "collisions", "out_of_workspace",
+   "final_objects": [{"category", "x", "y", "yaw"}]}
+
+The summary aggregates per method and environment (DESIGN.md, "Results JSON")::
+
+  {method: {env: {"success_rate", "success_ci", "judge_success_rate", "tidiness",
+                  "length", "collisions"}}}
+
+* ``success_rate``: fraction of episodes that end tidy by the planner's own scorer
+  (Ψθ ≥ ξ = 0.85) with no object off the workspace and no collision or overlap, within
+  the step limit (the paper's failure rules, §VI-B).
+* ``success_ci``: Wilson 95 % interval of ``success_rate``, ``[lo, hi]``.
+* ``judge_success_rate``: the same rules graded by the independent judge scorer, which
+  the planner never queries.
+* ``tidiness``: mean final score of the planner's scorer over all episodes.
+* ``length``: mean number of steps over the successful episodes (``None`` if none).
+* ``collisions``: mean number of collision / overlap events per episode.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from tsjax.eval.errors import EvaluationError
+
+EPISODE_KEYS = ("method", "env", "scene", "success", "judge_success", "final_score",
+                "judge_score", "steps", "collisions", "out_of_workspace", "final_objects")
+SUMMARY_KEYS = ("success_rate", "success_ci", "judge_success_rate", "tidiness", "length",
+                "collisions")
+OBJECT_KEYS = ("category", "x", "y", "yaw")
+EPISODE_EXTRA_KEYS = ("failure", "trace")  # optional: what ended it, the per-step scores
 
 
 def wilson_ci(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -48,3 +80,52 @@ def sign_test(wins: int, losses: int) -> float:
   k = min(wins, losses)
   tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
   return min(1.0, 2.0 * tail)
+
+
+def mean_or_none(values: Sequence[float]) -> float | None:
+  """The mean of ``values``, or None when there are none."""
+  return float(sum(values) / len(values)) if values else None
+
+
+def summarize_group(episodes: Sequence[dict]) -> dict:
+  """The six summary numbers of one (method, env) group of episode records."""
+  n = len(episodes)
+  wins = sum(bool(e["success"]) for e in episodes)
+  lo, hi = wilson_ci(wins, n)
+  return {
+      "success_rate": wins / n if n else 0.0,
+      "success_ci": [lo, hi],
+      "judge_success_rate": (sum(bool(e["judge_success"]) for e in episodes) / n
+                             if n else 0.0),
+      "tidiness": mean_or_none([float(e["final_score"]) for e in episodes]),
+      "length": mean_or_none([float(e["steps"]) for e in episodes if e["success"]]),
+      "collisions": mean_or_none([float(e["collisions"]) for e in episodes]),
+  }
+
+
+def summarize(episodes: Iterable[dict]) -> dict:
+  """``{method: {env: summary}}`` over episode records, in first-seen order."""
+  groups: dict[str, dict[str, list[dict]]] = {}
+  for e in episodes:
+    groups.setdefault(e["method"], {}).setdefault(e["env"], []).append(e)
+  return {m: {env: summarize_group(g) for env, g in by_env.items()}
+          for m, by_env in groups.items()}
+
+
+def results(episodes: Sequence[dict], **extra: Any) -> dict:
+  """The results JSON object: ``{"summary", "episodes"}`` (+ ``extra`` top-level keys,
+  e.g. ``"config"`` or ``"notes"``)."""
+  episodes = [check_episode(e) for e in episodes]
+  return {"summary": summarize(episodes), "episodes": episodes, **extra}
+
+
+def check_episode(e: dict) -> dict:
+  """Returns ``e`` with the keys of DESIGN.md in order, then those of
+  ``EPISODE_EXTRA_KEYS`` it has; raises on missing keys."""
+  missing = [k for k in EPISODE_KEYS if k not in e]
+  if missing:
+    raise EvaluationError(f"episode record lacks {missing[0]!r}")
+  out = {k: e[k] for k in EPISODE_KEYS}
+  out["final_objects"] = [{k: o[k] for k in OBJECT_KEYS} for o in e["final_objects"]]
+  out.update({k: e[k] for k in EPISODE_EXTRA_KEYS if k in e})
+  return out

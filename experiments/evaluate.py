@@ -15,7 +15,7 @@ import argparse
 import sys
 
 from tsjax import names
-from tsjax import evaluate
+from tsjax.eval import options, report
 
 
 def parser() -> argparse.ArgumentParser:
@@ -24,18 +24,18 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--run", required=True, help="run folder of experiments.train")
   p.add_argument("--env", default="all",
                  help="all or a comma-separated list of " + ",".join(names.ENVIRONMENTS))
-  p.add_argument("--scenarios", type=int, default=evaluate.DEFAULT_SCENARIOS,
+  p.add_argument("--scenarios", type=int, default=options.DEFAULT_SCENARIOS,
                  help="sampled scenarios per environment (default %(default)s)")
   p.add_argument("--scenes", default=None,
                  help="a scene-spec JSON file to run instead of sampled scenarios")
   p.add_argument("--methods", default="all",
                  help="all or a comma-separated list of " + ",".join(names.METHODS))
-  p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS,
+  p.add_argument("--K", type=int, default=options.DEFAULT_SIMULATIONS,
                  help="simulations per search (default %(default)s)")
   p.add_argument("--W", type=int, default=1,
                  help="leaves per tree per search step, with a virtual loss (default 1; "
                       "must divide K): W times the images per network call")
-  p.add_argument("--batch", type=int, default=evaluate.DEFAULT_BATCH,
+  p.add_argument("--batch", type=int, default=options.DEFAULT_BATCH,
                  help="rows of the batched search: episodes planned together, a finished "
                       "one's row taken by the next (default %(default)s)")
   p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
@@ -86,8 +86,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
+  # JAX loads here, once argparse has checked the flags (--help needs none).
+  from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel
   try:
-    res = evaluate.evaluate_run(
+    res = closed_loop.evaluate_run(
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, simulations=args.K, batch=args.batch,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, progress=True,
@@ -96,14 +98,14 @@ def main(argv=None) -> int:
         place_check=args.place_check, grasp_retry=args.grasp_retry,
         leaves_per_step=args.W, allow_noop=args.allow_noop, final_move=args.final_move,
         c=args.c, lam=args.lam, depth_axis=args.depth_axis)
-  except evaluate.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
+  except closed_loop.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2
-  table = evaluate.write_results(args.out, res)
+  table = report.write_results(args.out, res)
   print(table, end="")
   for note in res.get("notes", []):
     print(f"note: {note}")
-  print(f"wrote {args.out} and {evaluate.markdown_path(args.out)}")
+  print(f"wrote {args.out} and {report.markdown_path(args.out)}")
   return 0
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from tsjax import names
 from tsjax import lowlevel, scenarios
-from tsjax.evaluate import write_atomic
+from tsjax.eval.report import write_atomic
 from tsjax import camera
 from tsjax.render import render
 

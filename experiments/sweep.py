@@ -17,7 +17,7 @@ import json
 import sys
 
 from tsjax import names
-from tsjax import evaluate
+from tsjax.eval import options, report
 
 
 def parser() -> argparse.ArgumentParser:
@@ -49,21 +49,23 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
+  # JAX loads here, once argparse has checked the flags (--help needs none).
+  from tsjax.eval import closed_loop, plots, sweep  # pylint: disable=import-outside-toplevel
   try:
-    cs = evaluate.parse_floats(args.c, "c")
-    lams = evaluate.parse_floats(args.lam, "lam")
-    ks = evaluate.parse_ints(args.K, "K", minimum=2)
-    res = evaluate.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,
-                             method=args.method, max_steps=args.max_steps,
-                             executor=args.executor, seed=args.seed, progress=True,
-                             stop_xi=args.stop_xi, root_samples=args.root_samples,
-                             clearance=args.clearance, final_move=args.final_move,
-                             depth_axis=args.depth_axis)
-  except evaluate.input_errors() as e:
+    cs = options.parse_floats(args.c, "c")
+    lams = options.parse_floats(args.lam, "lam")
+    ks = options.parse_ints(args.K, "K", minimum=2)
+    res = sweep.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,
+                          method=args.method, max_steps=args.max_steps,
+                          executor=args.executor, seed=args.seed, progress=True,
+                          stop_xi=args.stop_xi, root_samples=args.root_samples,
+                          clearance=args.clearance, final_move=args.final_move,
+                          depth_axis=args.depth_axis)
+  except closed_loop.input_errors() as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2
-  evaluate.write_atomic(args.out, json.dumps(res, indent=1) + "\n")
-  pngs = evaluate.plot_sweep(res, args.out)
+  report.write_atomic(args.out, json.dumps(res, indent=1) + "\n")
+  pngs = plots.plot_sweep(res, args.out)
   print(f"{'K':>4} {'c':>6} {'lam':>5} {'success':>8} {'tidiness':>8}")
   for r in res["settings"]:
     tid = "–" if r["tidiness"] is None else f"{r['tidiness']:.3f}"

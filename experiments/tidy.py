@@ -14,7 +14,7 @@ import argparse
 import sys
 
 from tsjax import names
-from tsjax import evaluate
+from tsjax.eval import options
 
 
 def parser() -> argparse.ArgumentParser:
@@ -25,7 +25,7 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--index", type=int, default=0, help="which scene of the file")
   p.add_argument("--out", required=True, help="output folder")
   p.add_argument("--method", default="tsmcts", choices=names.METHODS)
-  p.add_argument("--K", type=int, default=evaluate.DEFAULT_SIMULATIONS)
+  p.add_argument("--K", type=int, default=options.DEFAULT_SIMULATIONS)
   p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
   p.add_argument("--executor", default="teleport", choices=names.EXECUTORS)
   p.add_argument("--seed", type=int, default=0)
@@ -34,14 +34,16 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
+  # JAX loads here, once argparse has checked the flags (--help needs none).
+  from tsjax.eval import closed_loop, plots  # pylint: disable=import-outside-toplevel
   try:
-    episode, notes = evaluate.tidy_scene(
+    episode, notes = closed_loop.tidy_scene(
         args.run, args.scene, method=args.method, simulations=args.K,
         max_steps=args.max_steps, executor=args.executor, seed=args.seed, index=args.index)
-  except evaluate.input_errors() as e:
+  except closed_loop.input_errors() as e:
     print(f"tidy: {e}", file=sys.stderr)
     return 2
-  written = evaluate.save_episode(episode, args.out, args.method)
+  written = plots.save_episode(episode, args.out, args.method)
   for t, f in enumerate(episode.frames):
     move = "" if f.action is None else f"  -> move {f.action}, predicted ψ={f.predicted_score:.3f}"
     print(f"step {t}: ψ={f.observed_score:.3f} judge={f.judge_score:.3f}{move}")

@@ -6,14 +6,14 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from tsjax import evaluate
+from tsjax.eval import networks
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOTEBOOK = os.path.join(ROOT, "notebooks", "search_tree.ipynb")
 
 
 def _execute(tmp_path, monkeypatch, method: str, k: int):
-  run = evaluate.untrained_run(str(tmp_path / "run"), "tiny")
+  run = networks.untrained_run(str(tmp_path / "run"), "tiny")
   monkeypatch.setenv("TSJAX_RUN", run)
   monkeypatch.setenv("TSJAX_K", str(k))
   monkeypatch.setenv("TSJAX_ENV", "office")

@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from tsjax import names
-from tsjax import evaluate
+from tsjax.eval import closed_loop, networks, options
 
 FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures", "replay.json")
 RENDERERS = ("pybullet", "mujoco")  # the teleport executor under both renderers: no arm
@@ -23,28 +23,28 @@ SEED = 3
 def replay(run_dir: str) -> dict:
   """Every method on one coffee and one office scene, 3 moves, K = 8, per renderer."""
   import jax
-  nets = evaluate.Networks(run_dir)
-  episodes = evaluate.sampled_episodes(("coffee", "office"), 1, SEED)
+  nets = networks.Networks(run_dir)
+  episodes = closed_loop.sampled_episodes(("coffee", "office"), 1, SEED)
   from tsjax import lowlevel
   out = {}
   for renderer in RENDERERS:
     cfg = nets.agent_config(max_steps=3, batch=2, simulations=8,
-                            candidates=evaluate.candidates_for(8),
+                            candidates=options.candidates_for(8),
                             max_objects=max(len(e.scene.objects) for e in episodes),
                             keep_frames=False, renderer=renderer)
     runner = lowlevel.make_executor("teleport")
     key = jax.random.PRNGKey(SEED)
     records = []
     for i, method in enumerate(nets.methods(names.METHODS)):
-      eps = evaluate.run_method(nets, method, episodes, cfg, runner,
-                                jax.random.fold_in(key, i))
+      eps = closed_loop.run_method(nets, method, episodes, cfg, runner,
+                                   jax.random.fold_in(key, i))
       records += [e.record(method, cfg.xi) for e in eps]
     out[renderer] = records
   return out
 
 
 def _run(tmp):
-  return replay(evaluate.untrained_run(os.path.join(tmp, "run"), "tiny"))
+  return replay(networks.untrained_run(os.path.join(tmp, "run"), "tiny"))
 
 
 def test_replay_matches_the_recording(tmp_path):

@@ -1,9 +1,30 @@
-"""The paired sign test against values worked out by hand."""
+"""Wilson intervals and the paired sign test against values worked out by hand, and the
+summaries and episode records of the results JSON (DESIGN.md)."""
 
 import pytest
 
 from tsjax.eval import metrics
 from tsjax.eval.errors import EvaluationError
+
+
+def _episode(method="tsmcts", env="coffee", success=True, judge=True, score=0.9, steps=3,
+             collisions=0, scene="s"):
+  return {"method": method, "env": env, "scene": scene, "success": success,
+          "judge_success": judge, "final_score": score, "judge_score": score - 0.1,
+          "steps": steps, "collisions": collisions, "out_of_workspace": 0,
+          "final_objects": [{"category": "cup", "x": 0.1, "y": -0.2, "yaw": 30.0}]}
+
+
+def test_wilson_ci_hand_values():
+  # k = 8, n = 10, z = 1.96: p = 0.8, z²/n = 0.38416, centre = (0.8 + 0.19208) / 1.38416
+  # = 0.71682, half = 1.96·sqrt(0.016 + 0.0009604) / 1.38416 = 0.18441.
+  lo, hi = metrics.wilson_ci(8, 10)
+  assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+  lo, hi = metrics.wilson_ci(0, 10)  # upper bound z²/(n + z²) = 3.8416 / 13.8416
+  assert lo == 0.0 and hi == pytest.approx(0.27753, abs=1e-4)
+  assert metrics.wilson_ci(0, 0) == (0.0, 1.0)
+  with pytest.raises(EvaluationError):
+    metrics.wilson_ci(3, 2)
 
 
 def test_sign_test_hand_values():
@@ -17,3 +38,28 @@ def test_sign_test_hand_values():
   assert metrics.sign_test(6, 0) == pytest.approx(2 / 64)
   with pytest.raises(EvaluationError):
     metrics.sign_test(-1, 2)
+
+
+def test_summary_numbers_and_keys():
+  eps = [_episode(success=True, judge=False, score=0.9, steps=2, collisions=1),
+         _episode(success=False, judge=True, score=0.5, steps=10),
+         _episode(success=True, judge=True, score=1.0, steps=4),
+         _episode(env="dining", success=False, judge=False, score=0.2, steps=10)]
+  res = metrics.results(eps)
+  assert list(res) == ["summary", "episodes"]
+  s = res["summary"]["tsmcts"]["coffee"]
+  assert list(s) == list(metrics.SUMMARY_KEYS) == [
+      "success_rate", "success_ci", "judge_success_rate", "tidiness", "length", "collisions"]
+  assert s["success_rate"] == pytest.approx(2 / 3)
+  assert s["judge_success_rate"] == pytest.approx(2 / 3)
+  assert s["tidiness"] == pytest.approx(0.8)
+  assert s["length"] == pytest.approx(3.0)  # over the successful episodes only
+  assert s["collisions"] == pytest.approx(1 / 3)
+  assert s["success_ci"] == pytest.approx(list(metrics.wilson_ci(2, 3)))
+  assert res["summary"]["tsmcts"]["dining"]["length"] is None
+  assert list(res["episodes"][0]) == [
+      "method", "env", "scene", "success", "judge_success", "final_score", "judge_score",
+      "steps", "collisions", "out_of_workspace", "final_objects"]
+  assert list(res["episodes"][0]["final_objects"][0]) == ["category", "x", "y", "yaw"]
+  with pytest.raises(EvaluationError, match="final_objects"):
+    metrics.results([{k: v for k, v in _episode().items() if k != "final_objects"}])

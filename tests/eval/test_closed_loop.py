@@ -1,0 +1,110 @@
+"""The closed-loop evaluation and one scene tidied: bad input refused before any episode
+(one line, exit 2, nothing written), and short end-to-end runs on an untrained tiny run."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from tsjax.eval import closed_loop, metrics, networks
+from tsjax.eval.errors import EvaluationError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def test_cli_bad_scene_file(tmp_path, capsys):
+  from experiments import evaluate as cli
+  run = tmp_path / "run"
+  run.mkdir()
+  bad = tmp_path / "bad.json"
+  bad.write_text(json.dumps({"environment": "dining", "objects": [
+      {"category": "plate", "x": 0.0, "y": 0.0, "yaw": 0.0},
+      {"category": "frok", "x": 0.1, "y": 0.2, "yaw": 0.0}]}))
+  out = tmp_path / "out.json"
+  code = cli.main(["--run", str(run), "--scenes", str(bad), "--out", str(out)])
+  err = capsys.readouterr().err
+  assert code == 2
+  assert err.count("\n") == 1 and "frok" in err and "Traceback" not in err
+  assert not out.exists() and not (tmp_path / "out.md").exists()
+  code = cli.main(["--run", str(tmp_path / "nope"), "--out", str(out)])
+  assert code == 2 and "no such run folder" in capsys.readouterr().err
+  code = cli.main(["--run", str(run), "--methods", "tsmcts,best", "--out", str(out)])
+  assert code == 2 and "unknown method 'best'" in capsys.readouterr().err
+  assert not out.exists()
+
+
+def test_cli_bad_input_exit_status(tmp_path):
+  bad = tmp_path / "bad.json"
+  bad.write_text("{not json")
+  out = tmp_path / "o.json"
+  proc = subprocess.run(
+      [sys.executable, "-m", "experiments.evaluate", "--run", str(tmp_path), "--scenes",
+       str(bad), "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+  assert proc.returncode == 2
+  lines = [l for l in proc.stderr.splitlines() if not l.startswith("pybullet build time")]
+  assert len(lines) == 1 and "not valid JSON" in lines[0], proc.stderr
+  assert not out.exists()
+
+
+def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
+  for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback"),
+                         ({"root_samples": 8, "simulations": 64}, "--root-samples"),
+                         ({"pessimism": -1.0}, "--pessimism"),
+                         ({"leaves_per_step": 3, "simulations": 64}, "--W"),
+                         ({"final_move": "best"}, "--final-move"), ({"c": -1.0}, "--c"),
+                         ({"lam": 1.5}, "--lam")):
+    with pytest.raises(EvaluationError, match=needle):
+      closed_loop.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
+
+
+def test_tidy_refuses_bad_input(tmp_path, capsys):
+  from experiments import tidy
+  run = tmp_path / "run"
+  run.mkdir()
+  bad = tmp_path / "bad.json"
+  bad.write_text(json.dumps({"environment": "office", "objects": [
+      {"category": "book", "x": 0.9, "y": 0.0, "yaw": 0}]}))  # off the table
+  out = tmp_path / "tidy"
+  assert tidy.main(["--run", str(run), "--scene", str(bad), "--out", str(out)]) == 2
+  err = capsys.readouterr().err
+  assert err.count("\n") == 1 and "object 0" in err and not out.exists()
+
+
+@pytest.mark.slow
+def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
+  from experiments import evaluate as cli
+  run = networks.untrained_run(str(tmp_path / "run"), "tiny")
+  out = tmp_path / "res.json"
+  assert cli.main(["--run", run, "--env", "coffee,mixed", "--scenarios", "1", "--K", "4",
+                   "--max-steps", "2", "--methods", "tsmcts,random", "--out", str(out)]) == 0
+  res = json.loads(out.read_text())
+  assert set(res["summary"]) == {"tsmcts", "random"}
+  assert set(res["summary"]["tsmcts"]) == {"coffee", "mixed"}
+  assert len(res["episodes"]) == 4
+  for e in res["episodes"]:
+    assert list(e) == list(metrics.EPISODE_KEYS + metrics.EPISODE_EXTRA_KEYS)
+    assert 0 <= e["steps"] <= 2 and len(e["trace"]) == e["steps"] + 1
+  assert (tmp_path / "res.md").exists()
+  # A method's episodes depend on the seed, not on which other methods run beside it.
+  alone = closed_loop.evaluate_run(run, envs="coffee,mixed", scenarios=1, simulations=4,
+                                   max_steps=2, methods="random")
+  assert alone["episodes"] == [e for e in res["episodes"] if e["method"] == "random"]
+
+
+@pytest.mark.slow
+def test_tidy_end_to_end(tmp_path):
+  from experiments import tidy
+  run = networks.untrained_run(str(tmp_path / "run"), "tiny")
+  scene = tmp_path / "scene.json"
+  scene.write_text(json.dumps({"environment": "office", "objects": [
+      {"category": "book", "x": 0.1, "y": 0.1, "yaw": 20},
+      {"category": "mug", "x": -0.1, "y": -0.2, "yaw": 0}]}))
+  out = tmp_path / "tidy"
+  assert tidy.main(["--run", run, "--scene", str(scene), "--out", str(out), "--K", "4",
+                    "--max-steps", "2"]) == 0
+  names = set(os.listdir(out))
+  assert {"episode.json", "episode.gif", "episode.png", "step_00_observed.png"} <= names
+  rec = json.loads((out / "episode.json").read_text())
+  assert len(rec["frames"]) >= 1 and rec["scene"] == "scene.json#0"

@@ -1,4 +1,4 @@
-"""The Markdown table of a summary, written beside its results JSON."""
+"""The Markdown table of a summary, and the files written beside a results JSON."""
 
 import json
 import os
@@ -31,3 +31,10 @@ def test_markdown_table_and_files(tmp_path):
   assert (tmp_path / "res.md").read_text() == table
   assert sorted(os.listdir(tmp_path)) == ["res.json", "res.md"]
 
+
+def test_paths_beside_a_results_file():
+  assert report.markdown_path("out/r.json") == "out/r.md"
+  assert report.markdown_path("out/r") == "out/r.md"
+  assert report.sweep_heatmap_paths("out/s.json", (4, 16)) == {4: "out/s_K4.png",
+                                                               16: "out/s_K16.png"}
+  assert report.sweep_heatmap_paths("out/s", (8,)) == {8: "out/s_K8.png"}

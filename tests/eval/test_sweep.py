@@ -1,15 +1,121 @@
-"""The batched c × λ sweep: bad input refused, and a short run end to end."""
+"""The batched c × λ sweep: bad input refused, a short run end to end, and each setting's
+episodes against the same setting run alone."""
 
 import json
 
+import jax
 import pytest
 
-from tsjax.eval import networks
+from tsjax import agent, lowlevel, mcts
+from tsjax.eval import closed_loop, metrics, networks, options, sweep
+
+K, SEED, MAX_STEPS, ENV, SCENES = 4, 0, 2, "office", 2
+CS, LAMS = (1.0,), (0.0, 1.0)  # two settings; λ = 0 run alone searches without rollouts
+GRID = [(c, lam) for c in CS for lam in LAMS]  # the sweep's order of settings
 
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
   return networks.untrained_run(str(tmp_path_factory.mktemp("sweep") / "run"), "tiny")
+
+
+@pytest.fixture(scope="module")
+def swept(tiny_run):
+  """(networks, the sweep's result, its episodes: setting s's are [s·E, (s+1)·E))."""
+  nets = networks.Networks(tiny_run)
+  seen, run_episodes = [], agent.run_episodes
+
+  def spy(episodes, *args, **kwargs):
+    seen.append(episodes)
+    return run_episodes(episodes, *args, **kwargs)
+
+  agent.run_episodes = spy
+  try:
+    res = sweep.sweep_run(tiny_run, CS, LAMS, (K,), envs=ENV, scenarios=SCENES,
+                          max_steps=MAX_STEPS, seed=SEED, progress=False, networks=nets)
+  finally:
+    agent.run_episodes = run_episodes
+  (episodes,) = seen  # one K: one lockstep run of all S·E episodes
+  return nets, res, episodes
+
+
+def _records(episodes, xi):
+  return [e.record("tsmcts", xi) for e in episodes]
+
+
+def _assert_same_episode(got: dict, want: dict):
+  """Moves, steps, failures, executions and final poses exactly; scores to float32
+  rounding (batched network calls of other sizes)."""
+  where = got["scene"]
+  assert list(got) == list(want), where
+  for k in got:
+    if k in ("final_score", "judge_score"):
+      assert got[k] == pytest.approx(want[k], abs=1e-5), (where, k)
+    elif k != "trace":
+      assert got[k] == want[k], (where, k)
+  assert len(got["trace"]) == len(want["trace"]), where
+  for g, w in zip(got["trace"], want["trace"]):
+    assert list(g) == list(w), where
+    assert g["action"] == w["action"] and g.get("execution") == w.get("execution"), where
+    for k in ("score", "judge", "predicted"):
+      assert (g[k] is None) == (w[k] is None), (where, k)
+      if w[k] is not None:
+        assert g[k] == pytest.approx(w[k], abs=2e-4), (where, k)
+
+
+@pytest.mark.slow
+def test_each_setting_plays_as_it_would_alone(tiny_run, swept):
+  """Per (c, λ), the sweep's episodes are those of the same setting's closed loop alone on
+  the same scenes with the same search keys: at step t, setting s of the sweep searches
+  with ``split(step key, S)[s]`` (``agent.make_plan_fn`` with settings), so the planner
+  alone is given that key. The sweep's row of the setting summarizes those episodes."""
+  nets, res, episodes = swept
+  base = closed_loop.sampled_episodes((ENV,), SCENES, SEED)
+  e = len(base)
+  assert len(episodes) == len(GRID) * e
+  cfg = nets.agent_config(max_steps=MAX_STEPS, batch=e, simulations=K,
+                          candidates=options.candidates_for(K),
+                          max_objects=max(len(b.scene.objects) for b in base),
+                          keep_frames=False)
+  key = jax.random.fold_in(jax.random.PRNGKey(SEED), K)  # the sweep's key of this K
+  runner = lowlevel.make_executor("teleport")
+  for s, (c, lam) in enumerate(GRID):
+    planner = agent.make_planner("tsmcts", nets.score_fn("tsmcts"), nets.policy, cfg,
+                                 mcts.SearchParams(c, lam))
+    compiled = agent.compile_planner(planner, cfg, nets.judge)
+    plan = compiled.plan
+    compiled = compiled._replace(
+        plan=lambda scenes, k, plan=plan, s=s: plan(scenes, jax.random.split(k, len(GRID))[s]))
+    alone = _records(agent.run_episodes(closed_loop.copy_episodes(base), compiled, cfg,
+                                        runner, key), cfg.xi)
+    got = _records(episodes[s * e:(s + 1) * e], cfg.xi)
+    assert [g["scene"] for g in got] == [b.name for b in base]
+    for g, w in zip(got, alone):
+      _assert_same_episode(g, w)
+    row = res["settings"][s]
+    assert (row["K"], row["c"], row["lam"], row["episodes"]) == (K, c, lam, e)
+    for k, v in metrics.summarize_group(alone).items():
+      assert row[k] == pytest.approx(v, abs=1e-5), (s, k)
+
+
+@pytest.mark.slow
+def test_sweep_and_evaluate_run_start_from_the_same_scenes(tiny_run, swept):
+  """``evaluate_run`` derives its search keys per method and per episode
+  (``fold_in(PRNGKey(seed), method index)``, then episode and step, ``agent.run_pool``),
+  the sweep per K, step and setting (lockstep ``agent.run_episodes``): the same setting
+  plays other moves there by construction. What the two share: the scenes, in order,
+  and the scores of their first observation."""
+  nets, _, episodes = swept
+  c, lam = GRID[0]
+  res = closed_loop.evaluate_run(tiny_run, envs=ENV, scenarios=SCENES, methods="tsmcts",
+                                 simulations=K, max_steps=MAX_STEPS, seed=SEED,
+                                 progress=False, networks=nets, c=c, lam=lam)
+  got = _records(episodes[:SCENES], res["config"]["xi"])
+  want = res["episodes"]
+  assert [(g["env"], g["scene"]) for g in got] == [(w["env"], w["scene"]) for w in want]
+  for g, w in zip(got, want):
+    for k in ("score", "judge"):
+      assert g["trace"][0][k] == pytest.approx(w["trace"][0][k], abs=2e-4), (g["scene"], k)
 
 
 @pytest.mark.slow

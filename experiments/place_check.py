@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from tsjax import names
-from tsjax import lowlevel, scenarios
+from tsjax import robot, scenarios
 from tsjax.eval.report import write_atomic
 from tsjax import camera
 from tsjax.render import render
@@ -78,9 +78,9 @@ def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool 
               ) -> dict:
   """The paired study (module docstring): {"executor", "seed", "summary", "moves"}."""
   from tqdm import tqdm  # pylint: disable=import-outside-toplevel
-  arm = lowlevel.make_executor(executor)
-  off = lowlevel.PlannerConfig(place_check=False)
-  on = lowlevel.PlannerConfig()
+  arm = robot.make_executor(executor)
+  off = robot.PlannerConfig(place_check=False)
+  on = robot.PlannerConfig()
   rng = np.random.default_rng(seed)
   records = []
   bar = tqdm(total=len(names.ENVIRONMENTS) * scenes * moves, desc="moves",
@@ -95,8 +95,8 @@ def run_study(executor: str, seed: int, scenes: int, moves: int, progress: bool 
           if move is None:
             continue
           obs = render(scene)
-          p_off = lowlevel.plan_pick_place(obs.seg, obs.depth, *move, off)
-          p_on = lowlevel.plan_pick_place(obs.seg, obs.depth, *move, on)
+          p_off = robot.plan_pick_place(obs.seg, obs.depth, *move, off)
+          p_on = robot.plan_pick_place(obs.seg, obs.depth, *move, on)
           _, r_off = arm.execute(scene, p_off)
           changed = p_on.grasp != p_off.grasp
           r_on = arm.execute(scene, p_on)[1] if changed else r_off

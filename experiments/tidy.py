@@ -1,6 +1,6 @@
 """``python -m experiments.tidy --run RUN --scene FILE.json --out DIR [--method tsmcts]
-[--K K] [--executor teleport|panda|mujoco] [--seed S]``: tidy one scene and save its
-frames (paper Fig. 8).
+[--search tuned|paper] [--K K] ... [--executor teleport|panda|mujoco] [--seed S]``: tidy
+one scene and save its frames (paper Fig. 8).
 
 Writes into DIR: ``step_TT_observed.png`` and ``step_TT_predicted.png`` (scores in the
 titles), ``episode.png`` (predicted over observed frames), ``episode.gif`` and
@@ -13,33 +13,39 @@ from __future__ import annotations
 import argparse
 import sys
 
+from experiments import flags
+from tsjax import config as config_lib
 from tsjax import names
 from tsjax.eval import options
+from tsjax.eval.errors import EvaluationError
 
 
 def parser() -> argparse.ArgumentParser:
   p = argparse.ArgumentParser(prog="python -m experiments.tidy",
                               description=__doc__.split("\n\n")[0])
-  p.add_argument("--run", required=True, help="run folder of experiments.train")
+  flags.add_common(p)
   p.add_argument("--scene", required=True, help="a scene-spec JSON file")
   p.add_argument("--index", type=int, default=0, help="which scene of the file")
   p.add_argument("--out", required=True, help="output folder")
   p.add_argument("--method", default="tsmcts", choices=names.METHODS)
-  p.add_argument("--K", type=int, default=options.DEFAULT_SIMULATIONS)
-  p.add_argument("--max-steps", type=int, default=names.MAX_STEPS)
-  p.add_argument("--executor", default="teleport", choices=names.EXECUTORS)
-  p.add_argument("--seed", type=int, default=0)
+  flags.add_search_flags(p)
   return p
 
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
-  # JAX loads here, once argparse has checked the flags (--help needs none).
+  try:
+    plan = flags.plan_from_args(args)
+    options.check_plan(plan)
+  except (config_lib.ConfigError, EvaluationError) as e:
+    print(f"tidy: {e}", file=sys.stderr)
+    return 2
+  # JAX loads here, once the flags are checked (--help needs none).
   from tsjax.eval import closed_loop, plots  # pylint: disable=import-outside-toplevel
   try:
     episode, notes = closed_loop.tidy_scene(
-        args.run, args.scene, method=args.method, simulations=args.K,
-        max_steps=args.max_steps, executor=args.executor, seed=args.seed, index=args.index)
+        args.run, args.scene, method=args.method, plan=plan, max_steps=args.max_steps,
+        executor=args.executor, seed=args.seed, index=args.index)
   except closed_loop.input_errors() as e:
     print(f"tidy: {e}", file=sys.stderr)
     return 2

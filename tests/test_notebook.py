@@ -67,7 +67,7 @@ def test_notebook_explores_a_trained_tiny_tsmcts(trained_tiny_run, monkeypatch):
                                          "TSJAX_ENV": "office", "TSJAX_METHOD": "tsmcts",
                                          "TSJAX_SEED": None})
   assert "no trained run found" not in text
-  assert f"{trained_tiny_run} | image size (48, 64) | notes: []" in text  # every network
+  assert f"{trained_tiny_run} | image size (48, 64) | K 8 | notes: []" in text  # all nets
   _check_tree(text, outputs, "office-0-0000", "tsmcts", 8)
 
 
@@ -83,8 +83,9 @@ def test_notebook_makes_untrained_networks_without_a_run(tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.skipif(not _has_policy(QUICK_RUN), reason="no trained quick run at runs/quick")
 def test_notebook_explores_the_quick_run_by_default(monkeypatch):
-  """With no settings the notebook plans on ``runs/quick`` (dining, K = 64, tsmcts)."""
+  """With no settings the notebook plans on ``runs/quick`` (dining, tuned: K = 128,
+  tsmcts)."""
   text, outputs = _execute(monkeypatch, {name: None for name in (
-      "TSJAX_RUN", "TSJAX_K", "TSJAX_ENV", "TSJAX_METHOD", "TSJAX_SEED")})
+      "TSJAX_RUN", "TSJAX_SEARCH", "TSJAX_K", "TSJAX_ENV", "TSJAX_METHOD", "TSJAX_SEED")})
   assert "no trained run found" not in text and "runs/quick | image size" in text
-  _check_tree(text, outputs, "dining-0-0000", "tsmcts", 64)
+  _check_tree(text, outputs, "dining-0-0000", "tsmcts", 128)

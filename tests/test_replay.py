@@ -12,12 +12,15 @@ import sys
 
 import pytest
 
+from tsjax import config as config_lib
 from tsjax import names
-from tsjax.eval import closed_loop, networks, options
+from tsjax.eval import closed_loop, networks
 
 FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures", "replay.json")
 RENDERERS = ("pybullet", "mujoco")  # the teleport executor under both renderers: no arm
 SEED = 3
+# The library's default plan (most visited move, λ 0.3, c 1) at K = 8, C = 4.
+PLAN = config_lib.PlanConfig(search=config_lib.SearchConfig(num_simulations=8, num_candidates=4))
 
 
 def replay(run_dir: str) -> dict:
@@ -25,14 +28,13 @@ def replay(run_dir: str) -> dict:
   import jax
   nets = networks.Networks(run_dir)
   episodes = closed_loop.sampled_episodes(("coffee", "office"), 1, SEED)
-  from tsjax import lowlevel
+  from tsjax import robot
   out = {}
   for renderer in RENDERERS:
-    cfg = nets.agent_config(max_steps=3, batch=2, simulations=8,
-                            candidates=options.candidates_for(8),
+    cfg = nets.agent_config(PLAN, max_steps=3, batch=2,
                             max_objects=max(len(e.scene.objects) for e in episodes),
                             keep_frames=False, renderer=renderer)
-    runner = lowlevel.make_executor("teleport")
+    runner = robot.make_executor("teleport")
     key = jax.random.PRNGKey(SEED)
     records = []
     for i, method in enumerate(nets.methods(names.METHODS)):

@@ -10,7 +10,7 @@ import pytest
 
 from tsjax import config as config_lib  # noqa: E402
 from tsjax import scorer  # noqa: E402
-from tsjax.nn import checkpoint  # noqa: E402
+from tsjax.nn import checkpoint, preprocess  # noqa: E402
 
 # Every training test uses the tiny preset's shapes, so the train step compiles once.
 CFG = config_lib.tiny().scorer
@@ -147,7 +147,7 @@ def test_prepare_removes_the_background():
   rgb = rng.integers(0, 256, (2, 6, 8, 3), dtype=np.uint8)
   mask = rng.random((2, 6, 8)) < 0.5
   x = np.asarray(scorer.prepare(rgb, mask))
-  mean, std = np.array(scorer.IMAGENET_MEAN), np.array(scorer.IMAGENET_STD)
+  mean, std = np.array(preprocess.IMAGENET_MEAN), np.array(preprocess.IMAGENET_STD)
   np.testing.assert_allclose(x[~mask], np.broadcast_to(-mean / std, x[~mask].shape),
                              rtol=1e-6)
   np.testing.assert_allclose(x[mask], (rgb[mask] / 255.0 - mean) / std, rtol=1e-5, atol=1e-6)

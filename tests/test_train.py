@@ -101,7 +101,7 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
 
   import jax.numpy as jnp
 
-  from tsjax import evaluate
+  from tsjax.eval import networks
 
   data_dir, base_run, base = tiny_run
   cfg = dataclasses.replace(config_lib.tiny(), ensemble=2)
@@ -126,7 +126,7 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
   assert metrics["scorer_ensemble"]["members"] == ["scorer", "scorer_e1"]
   assert metrics["judge_ensemble"]["members"] == ["judge", "judge_e1"]
   assert 0.0 <= metrics["scorer_ensemble"]["val_mse"] <= 1.0
-  nets = evaluate.Networks(run_dir)
+  nets = networks.Networks(run_dir)
   assert nets.ensemble == 2 and nets.judge_members == 2
   assert any("planner's scorer is the mean of 2" in n for n in nets.notes)
   rgb = jnp.asarray(np.random.default_rng(0).uniform(size=(2, *cfg.scorer.size, 3)), jnp.float32)

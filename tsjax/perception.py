@@ -142,7 +142,7 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
 def axis_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
   """The rotation about z, in (-90, 90] degrees, that takes a major axis at the current yaw
   to the target yaw. An axis is a line, so r and r + 180 both do it; the smaller wins. The
-  patches (``object_patches``) and the robot (``tsjax.lowlevel.place_rotation``) both
+  patches (``object_patches``) and the robot (``tsjax.robot.place_rotation``) both
   turn by it, so an object that is not symmetric end to end (scissors, a spoon) is not
   predicted the wrong way round."""
   d = float(target_major_yaw_deg) - float(current_major_yaw_deg)

@@ -26,7 +26,6 @@ from tsjax import names
 from tsjax import config as config_lib
 from tsjax.config import ScorerConfig
 from tsjax.nn import checkpoint, optim, preprocess, resnet
-from tsjax.nn.preprocess import IMAGENET_MEAN, IMAGENET_STD  # noqa: F401 (public names)
 
 Array = jax.Array
 

@@ -1,5 +1,7 @@
 """Toys shared by the agent's tests: a scorer whose goal is known, a small config, a scene."""
 
+import dataclasses
+
 import jax.numpy as jnp
 
 from tsjax import agent
@@ -15,7 +17,19 @@ def left_half_score(rgb, mask):
   return (m * (jnp.arange(w) < w // 2)).sum((-1, -2)) / jnp.maximum(m.sum((-1, -2)), 1.0)
 
 
-CFG = agent.AgentConfig(batch=2, simulations=32, candidates=8, max_objects=3, max_steps=8)
+def with_search(config: agent.AgentConfig, **fields) -> agent.AgentConfig:
+  """``config`` with fields of its ``plan.search`` replaced."""
+  search = dataclasses.replace(config.plan.search, **fields)
+  return dataclasses.replace(config, plan=dataclasses.replace(config.plan, search=search))
+
+
+def with_plan(config: agent.AgentConfig, **fields) -> agent.AgentConfig:
+  """``config`` with fields of its ``plan`` (c, lam, stop_xi, depth_axis) replaced."""
+  return dataclasses.replace(config, plan=dataclasses.replace(config.plan, **fields))
+
+
+CFG = with_search(agent.AgentConfig(batch=2, max_objects=3, max_steps=8), num_simulations=32,
+                  num_candidates=8)
 
 
 def two_object_scene(y0=-0.2, y1=-0.2):

@@ -8,8 +8,8 @@ import jax
 import numpy as np
 import pytest
 
-from agent_toys import CFG, left_half_score, two_object_scene
-from tsjax import agent, camera, geometry, lowlevel
+from agent_toys import CFG, left_half_score, two_object_scene, with_plan, with_search
+from tsjax import agent, camera, geometry, robot
 from tsjax.agent import loop
 from tsjax.world import objects
 from tsjax.world.scene import PlacedObject, Scene
@@ -20,7 +20,7 @@ def test_toy_goal_reached_with_teleport():
          agent.Episode("b", "coffee", two_object_scene(-0.1, -0.25))]
   planner = agent.make_planner("uniform_prior", left_half_score, None, CFG)
   compiled = agent.compile_planner(planner, CFG, judge_fn=left_half_score)
-  agent.run_episodes(eps, compiled, CFG, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
+  agent.run_episodes(eps, compiled, CFG, robot.TeleportExecutor(), jax.random.PRNGKey(0))
   for e in eps:
     assert e.success and e.failure == "" and 1 <= e.steps <= CFG.max_steps
     assert e.final_score >= CFG.xi and e.judge_success(CFG.xi)
@@ -52,7 +52,7 @@ def _step_once(action_fn):
   e.frames.append(agent.Frame(obs.rgb, 0.0, 0.0, None, None, float("nan")))
   action = np.asarray(action_fn(ps), np.int32)
   loop._execute(e, obs, action, np.zeros(CFG.size + (3,), np.float32), 0.0, CFG,
-                 lowlevel.TeleportExecutor())
+                 robot.TeleportExecutor())
   return e
 
 
@@ -89,7 +89,7 @@ def test_pool_refills_rows_and_each_episode_is_independent_of_the_batch():
   own), each ends once, and with 2 rows the third episode starts in the row the first to
   end frees, so the pool plans fewer times than lockstep chunks would, which idle until
   their longest episode ends."""
-  small = dataclasses.replace(CFG, simulations=8, candidates=4)
+  small = with_search(CFG, num_simulations=8, num_candidates=4)
   planner = agent.make_planner("uniform_prior", left_half_score, None, small)
   runs, plans, done = [], [], []
   for b in (1, 2, 3):
@@ -97,7 +97,7 @@ def test_pool_refills_rows_and_each_episode_is_independent_of_the_batch():
     compiled = agent.compile_planner(planner, cfg, judge_fn=left_half_score)
     eps, count = _three_episodes(), []
     hooks = agent.Hooks(on_plan=lambda *a: count.append(a[1]), on_done=done.append)
-    agent.run_pool(eps, compiled, cfg, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0),
+    agent.run_pool(eps, compiled, cfg, robot.TeleportExecutor(), jax.random.PRNGKey(0),
                    hooks)
     assert all(e.success and e.done for e in eps)
     runs.append(_moves(eps))
@@ -122,7 +122,7 @@ def test_pool_refills_rows_and_each_episode_is_independent_of_the_batch():
     (0.95, 0.8, CFG.max_steps, ("done", False, "step_limit")),
 ])
 def test_stop_threshold(stop_xi, score, step, expect):
-  cfg = dataclasses.replace(CFG, stop_xi=stop_xi, batch=1)
+  cfg = dataclasses.replace(with_plan(CFG, stop_xi=stop_xi), batch=1)
   fixed = lambda rgb, mask: np.full((rgb.shape[0],), score, np.float32)
   compiled = agent.Compiled(plan=None, score=fixed, judge=None, predict=None)
   e = agent.Episode("x", "coffee", two_object_scene())
@@ -137,7 +137,8 @@ def test_stop_threshold(stop_xi, score, step, expect):
 def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
   """stop_xi 0.95, one step allowed and a table at 0.90 (tidy by ξ): a last move predicted
   to give no more is not played (the episode ends tidy); one predicted to give more is."""
-  cfg = dataclasses.replace(CFG, stop_xi=0.95, batch=1, max_steps=1, keep_frames=False)
+  cfg = dataclasses.replace(with_plan(CFG, stop_xi=0.95), batch=1, max_steps=1,
+                            keep_frames=False)
   row, col = camera.table_to_cell(0.15, -0.2, cfg.size, cfg.grid)  # the mug's own cell
   action = np.array([[0, int(row), int(col), 0]], np.int32)
   compiled = agent.Compiled(
@@ -146,7 +147,7 @@ def test_a_tidy_table_skips_a_last_move_that_promises_no_gain(predicted, moves):
       predict=lambda scenes, a: (np.zeros((1,) + cfg.size + (3,), np.float32),
                                  np.full((1,), predicted, np.float32)))
   e = agent.Episode("x", "coffee", two_object_scene())
-  agent.run_episodes([e], compiled, cfg, lowlevel.TeleportExecutor(), jax.random.PRNGKey(0))
+  agent.run_episodes([e], compiled, cfg, robot.TeleportExecutor(), jax.random.PRNGKey(0))
   assert e.steps == moves and e.success and e.failure == ""
   assert len(e.frames) == moves + 1 and e.frames[-1].action is None
   off = dataclasses.replace(cfg, stop_on_no_gain=False)
@@ -165,7 +166,7 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
   mug = objects.instances("mug")[0]  # its mask's axis is 22° off its footprint's there
   scene = physics.settle(Scene("office", (PlacedObject(mug, -0.15, 0.25, 0.0),)))
   for depth_axis in (False, True):
-    config = agent.AgentConfig(max_objects=2, depth_axis=depth_axis)
+    config = with_plan(agent.AgentConfig(max_objects=2), depth_axis=depth_axis)
     obs, ps = agent.observe(scene, config)
     mask = obs.seg == 1
     e = perception.fit_ellipse(mask, obs.depth if depth_axis else None)
@@ -212,7 +213,7 @@ class _MissingArm:
 
   def execute(self, scene, plan):
     self.plans.append(plan)
-    report = lowlevel.ExecutionReport(False, math.nan, math.nan, math.nan, math.nan, True,
+    report = robot.ExecutionReport(False, math.nan, math.nan, math.nan, math.nan, True,
                                       False, False, False, False, 0.0, 0.0, 0,
                                       plan.grasp.strategy, "grasp_missed")
     return scene, report
@@ -230,5 +231,5 @@ def test_a_missed_grasp_is_not_planned_again_for_the_same_object(retry):
   for _ in range(2):
     loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
   first, second = arm.plans[0].grasp, arm.plans[1].grasp
-  assert lowlevel.same_grasp(first, second) == (not retry)
+  assert robot.same_grasp(first, second) == (not retry)
   assert e.missed[0][0] == first

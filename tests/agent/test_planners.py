@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agent_toys import CFG, left_half_score, two_object_scene
+from agent_toys import CFG, left_half_score, two_object_scene, with_search
 from tsjax import agent, dynamics, mcts, names
 from tsjax.agent import planners
 
@@ -64,7 +64,7 @@ def test_greedy_and_random_choose_valid_actions():
 
 def test_keyed_rows_plan_each_row_by_its_own_key():
   """plan_rows: a row's move and tree depend on its scene and key, not its row."""
-  cfg = dataclasses.replace(CFG, simulations=8, candidates=4)
+  cfg = with_search(CFG, num_simulations=8, num_candidates=4)
   _, ps = agent.observe(two_object_scene(), cfg)
   _, ps2 = agent.observe(two_object_scene(-0.1, -0.25), cfg)
   planner = agent.make_planner("uniform_prior", left_half_score, None, cfg)
@@ -85,7 +85,7 @@ def test_keyed_rows_plan_each_row_by_its_own_key():
 def test_a_planner_with_lambda_zero_searches_without_rollouts():
   """λ = 0 (one setting): the plan traces no rollout policy calls, only the root's and the
   expansions'; with λ = 0.3 it traces the two rollout moves' as well."""
-  cfg = dataclasses.replace(CFG, simulations=4, candidates=2)
+  cfg = with_search(CFG, num_simulations=4, num_candidates=2)
   _, ps = agent.observe(two_object_scene(), cfg)
   uniform = functools.partial(mcts.uniform_prior, grid=cfg.grid)
   for lam, traced in ((0.0, 2), (0.3, 4)):
@@ -100,7 +100,8 @@ def test_a_planner_with_lambda_zero_searches_without_rollouts():
 def test_grouped_search_keeps_each_groups_parameters():
   """A c × λ sweep's batch (settings=S) equals each group searched alone with its own
   (c, λ) and its own key: the parameters stay with their rows."""
-  cfg = agent.AgentConfig(batch=2, simulations=8, candidates=4, max_objects=3)
+  cfg = with_search(agent.AgentConfig(batch=2, max_objects=3), num_simulations=8,
+                    num_candidates=4)
   _, ps = agent.observe(two_object_scene(), cfg)
   _, ps2 = agent.observe(two_object_scene(-0.1, -0.25), cfg)
   scenes = agent.stack([ps, ps2])

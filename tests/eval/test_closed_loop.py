@@ -1,6 +1,7 @@
 """The closed-loop evaluation and one scene tidied: bad input refused before any episode
 (one line, exit 2, nothing written), and short end-to-end runs on an untrained tiny run."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -8,6 +9,7 @@ import sys
 
 import pytest
 
+from tsjax import config as config_lib
 from tsjax.eval import closed_loop, metrics, networks
 from tsjax.eval.errors import EvaluationError
 
@@ -49,14 +51,31 @@ def test_cli_bad_input_exit_status(tmp_path):
 
 
 def test_bad_stop_threshold_and_fallback_are_refused_before_running(tmp_path):
-  for kwargs, needle in (({"stop_xi": 0.5}, "--stop-xi"), ({"fallback": "drop"}, "fallback"),
-                         ({"root_samples": 8, "simulations": 64}, "--root-samples"),
+  def plan(**search):
+    return config_lib.PlanConfig(search=config_lib.SearchConfig(**search))
+  for kwargs, needle in (({"fallback": "drop"}, "fallback"),
+                         ({"plan": plan(root_samples=8, num_candidates=8)}, "--root-samples"),
                          ({"pessimism": -1.0}, "--pessimism"),
-                         ({"leaves_per_step": 3, "simulations": 64}, "--W"),
-                         ({"final_move": "best"}, "--final-move"), ({"c": -1.0}, "--c"),
-                         ({"lam": 1.5}, "--lam")):
+                         ({"plan": plan(leaves_per_step=3)}, "--W"),
+                         ({"plan": plan(num_simulations=8, num_candidates=8)}, "--C"),
+                         ({"plan": plan(final_move="best")}, "--final-move"),
+                         ({"plan": plan(clearance=-1)}, "--clearance")):
     with pytest.raises(EvaluationError, match=needle):
       closed_loop.evaluate_run(str(tmp_path / "missing"), methods="random", **kwargs)
+
+
+@pytest.mark.parametrize("flags, needle", [
+    (["--stop-xi", "0.5"], "--stop-xi: expected in"), (["--c", "-1"], "--c: expected >= 0"),
+    (["--lam", "1.5"], "--lam: expected in"), (["--K", "8"], "--C must be in"),
+    (["--search", "paper", "--W", "3"], "--W must be"),
+])
+def test_bad_search_flags_are_one_line_naming_the_flag(tmp_path, capsys, flags, needle):
+  from experiments import evaluate as cli
+  out = tmp_path / "o.json"
+  assert cli.main(["--run", str(tmp_path), "--out", str(out)] + flags) == 2
+  err = capsys.readouterr().err
+  assert err.count("\n") == 1 and needle in err, err
+  assert not out.exists()
 
 
 def test_tidy_refuses_bad_input(tmp_path, capsys):
@@ -78,7 +97,8 @@ def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
   run = networks.untrained_run(str(tmp_path / "run"), "tiny")
   out = tmp_path / "res.json"
   assert cli.main(["--run", run, "--env", "coffee,mixed", "--scenarios", "1", "--K", "4",
-                   "--max-steps", "2", "--methods", "tsmcts,random", "--out", str(out)]) == 0
+                   "--C", "2", "--root-samples", "16", "--max-steps", "2",
+                   "--methods", "tsmcts,random", "--out", str(out)]) == 0
   res = json.loads(out.read_text())
   assert set(res["summary"]) == {"tsmcts", "random"}
   assert set(res["summary"]["tsmcts"]) == {"coffee", "mixed"}
@@ -88,8 +108,13 @@ def test_evaluate_end_to_end_on_an_untrained_tiny_run(tmp_path):
     assert 0 <= e["steps"] <= 2 and len(e["trace"]) == e["steps"] + 1
   assert (tmp_path / "res.md").exists()
   # A method's episodes depend on the seed, not on which other methods run beside it.
-  alone = closed_loop.evaluate_run(run, envs="coffee,mixed", scenarios=1, simulations=4,
-                                   max_steps=2, methods="random")
+  assert res["config"]["plan"] == config_lib.to_dict(dataclasses.replace(
+      config_lib.search_tuned(), search=dataclasses.replace(
+          config_lib.search_tuned().search, num_simulations=4, num_candidates=2,
+          root_samples=16)))  # the tuned preset, three fields overridden
+  assert res["provenance"]["command"].startswith("python -m experiments.evaluate --run")
+  alone = closed_loop.evaluate_run(run, envs="coffee,mixed", scenarios=1, max_steps=2,
+                                   methods="random", plan=config_lib.search_preset("tuned"))
   assert alone["episodes"] == [e for e in res["episodes"] if e["method"] == "random"]
 
 
@@ -103,7 +128,7 @@ def test_tidy_end_to_end(tmp_path):
       {"category": "mug", "x": -0.1, "y": -0.2, "yaw": 0}]}))
   out = tmp_path / "tidy"
   assert tidy.main(["--run", run, "--scene", str(scene), "--out", str(out), "--K", "4",
-                    "--max-steps", "2"]) == 0
+                    "--C", "2", "--max-steps", "2"]) == 0
   names = set(os.listdir(out))
   assert {"episode.json", "episode.gif", "episode.png", "step_00_observed.png"} <= names
   rec = json.loads((out / "episode.json").read_text())

@@ -1,15 +1,20 @@
 """The batched c × λ sweep: bad input refused, a short run end to end, and each setting's
 episodes against the same setting run alone."""
 
+import dataclasses
 import json
 
 import jax
 import pytest
 
-from tsjax import agent, lowlevel, mcts
-from tsjax.eval import closed_loop, metrics, networks, options, sweep
+from tsjax import agent, mcts, robot
+from tsjax import config as config_lib
+from tsjax.eval import closed_loop, metrics, networks, sweep
 
 K, SEED, MAX_STEPS, ENV, SCENES = 4, 0, 2, "office", 2
+PLAN = config_lib.PlanConfig()  # the library's plan; the sweep caps its C at K // 2
+PLAN_K = config_lib.PlanConfig(search=config_lib.SearchConfig(num_simulations=K,
+                                                              num_candidates=K // 2))
 CS, LAMS = (1.0,), (0.0, 1.0)  # two settings; λ = 0 run alone searches without rollouts
 GRID = [(c, lam) for c in CS for lam in LAMS]  # the sweep's order of settings
 
@@ -32,7 +37,8 @@ def swept(tiny_run):
   agent.run_episodes = spy
   try:
     res = sweep.sweep_run(tiny_run, CS, LAMS, (K,), envs=ENV, scenarios=SCENES,
-                          max_steps=MAX_STEPS, seed=SEED, progress=False, networks=nets)
+                          max_steps=MAX_STEPS, seed=SEED, progress=False, networks=nets,
+                          plan=PLAN)
   finally:
     agent.run_episodes = run_episodes
   (episodes,) = seen  # one K: one lockstep run of all S·E episodes
@@ -73,12 +79,11 @@ def test_each_setting_plays_as_it_would_alone(tiny_run, swept):
   base = closed_loop.sampled_episodes((ENV,), SCENES, SEED)
   e = len(base)
   assert len(episodes) == len(GRID) * e
-  cfg = nets.agent_config(max_steps=MAX_STEPS, batch=e, simulations=K,
-                          candidates=options.candidates_for(K),
+  cfg = nets.agent_config(PLAN_K, max_steps=MAX_STEPS, batch=e,
                           max_objects=max(len(b.scene.objects) for b in base),
                           keep_frames=False)
   key = jax.random.fold_in(jax.random.PRNGKey(SEED), K)  # the sweep's key of this K
-  runner = lowlevel.make_executor("teleport")
+  runner = robot.make_executor("teleport")
   for s, (c, lam) in enumerate(GRID):
     planner = agent.make_planner("tsmcts", nets.score_fn("tsmcts"), nets.policy, cfg,
                                  mcts.SearchParams(c, lam))
@@ -107,10 +112,11 @@ def test_sweep_and_evaluate_run_start_from_the_same_scenes(tiny_run, swept):
   and the scores of their first observation."""
   nets, _, episodes = swept
   c, lam = GRID[0]
+  plan = dataclasses.replace(PLAN_K, c=c, lam=lam)
   res = closed_loop.evaluate_run(tiny_run, envs=ENV, scenarios=SCENES, methods="tsmcts",
-                                 simulations=K, max_steps=MAX_STEPS, seed=SEED,
-                                 progress=False, networks=nets, c=c, lam=lam)
-  got = _records(episodes[:SCENES], res["config"]["xi"])
+                                 plan=plan, max_steps=MAX_STEPS, seed=SEED,
+                                 progress=False, networks=nets)
+  got = _records(episodes[:SCENES], res["config"]["plan"]["search"]["xi"])
   want = res["episodes"]
   assert [(g["env"], g["scene"]) for g in got] == [(w["env"], w["scene"]) for w in want]
   for g, w in zip(got, want):
@@ -124,11 +130,14 @@ def test_sweep_end_to_end(tmp_path, tiny_run):
   res_path = tmp_path / "sweep.json"
   assert cli.main(["--run", tiny_run, "--c", "0.5,2", "--lam", "0,1", "--K", "4",
                    "--env", "office", "--scenarios", "1", "--max-steps", "1",
-                   "--root-samples", "6", "--clearance", "1", "--final-move", "max",
-                   "--depth-axis", "--out", str(res_path)]) == 0
+                   "--search", "paper", "--root-samples", "6", "--clearance", "1",
+                   "--final-move", "max", "--depth-axis", "--out", str(res_path)]) == 0
   res = json.loads(res_path.read_text())
-  assert (res["config"]["clearance"], res["config"]["final_move"]) == (1, "max")
-  assert res["config"]["depth_axis"] is True
+  plan = res["config"]["plan"]
+  assert (plan["search"]["clearance"], plan["search"]["final_move"]) == (1, "max")
+  assert plan["depth_axis"] is True and plan["search"]["root_samples"] == 6
+  assert plan["stop_xi"] is None  # the paper preset's, not overridden
+  assert "--search paper" in res["provenance"]["command"]
   assert [(r["c"], r["lam"]) for r in res["settings"]] == [(0.5, 0), (0.5, 1), (2, 0), (2, 1)]
   assert (tmp_path / "sweep_K4.png").exists()
 

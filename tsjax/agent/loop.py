@@ -6,9 +6,9 @@ chunks (the sweeps', whose rows carry per-group search parameters). At each step
 unfinished episode is rendered, perceived (``tsjax.perception.observe``) and scored; one
 batched planning call (``tsjax.agent.planners``) chooses an action for all of them (idle
 rows are ignored), and each action is turned into a pick-and-place by the low-level
-planner (``tsjax.lowlevel.plan_action``: the cell centre and the bin's major-axis yaw
+planner (``tsjax.robot.plan_action``: the cell centre and the bin's major-axis yaw
 through ``tsjax.camera``) and executed (teleport or a simulated Panda). An episode ends
-when the planner's scorer gives Ψθ ≥ ξ (success if nothing failed; ``AgentConfig.stop_xi``
+when the planner's scorer gives Ψθ ≥ ξ (success if nothing failed; ``AgentConfig.plan.stop_xi``
 can ask for more before it stops), when a failure rule fires (``tsjax.agent.rules``: an
 object off the workspace, objects overlapping), or after ``max_steps`` moves. With
 ``stop_xi`` above ξ, a table already tidy (Ψθ ≥ ξ) is not moved a last time by a move
@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import geometry, lowlevel, perception, render
+from tsjax import geometry, perception, render, robot
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.planners import Compiled
 from tsjax.agent.rules import failures, off_workspace
@@ -67,7 +67,7 @@ class Episode:
   failure: str = ""  # "" | "off_workspace" | "overlap" | "step_limit" | "no_valid_action"
   collisions: int = 0  # overlap events + execution collisions
   out_of_workspace: int = 0  # objects off the workspace at the end
-  reports: list = dataclasses.field(default_factory=list)  # lowlevel.ExecutionReport
+  reports: list = dataclasses.field(default_factory=list)  # robot.ExecutionReport
   final_score: float = float("nan")  # Ψθ of the last observation (the planner's scorer)
   judge_score: float = float("nan")  # Ψ_judge of the last observation
   pending: bool = True  # the current state has not been observed yet
@@ -135,7 +135,7 @@ def observe(scene: Scene, config: AgentConfig):
   obs = render.render(scene, config.size, config.renderer)
   ps = perception.observe(obs.rgb, obs.seg, config.max_objects, config.num_bins,
                           config.patch, config.grid,
-                          depth=obs.depth if config.depth_axis else None)
+                          depth=obs.depth if config.plan.depth_axis else None)
   return obs, ps
 
 
@@ -144,13 +144,13 @@ def stack(scenes: Sequence[PatchScene]) -> PatchScene:
   return jax.tree.map(lambda *xs: jnp.stack(xs), *scenes)
 
 
-def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> lowlevel.PlacePlan:
+def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> robot.PlacePlan:
   """(object, row, col, bin) -> the low-level pick-and-place plan (paper §V-B), avoiding
-  the grasps ``avoid`` (``lowlevel.same_grasp``)."""
+  the grasps ``avoid`` (``robot.same_grasp``)."""
   a = Action(*(int(v) for v in action))
-  return lowlevel.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
-                              lowlevel.PlannerConfig(place_check=config.place_check,
-                                                     depth_axis=config.depth_axis), avoid)
+  return robot.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
+                              robot.PlannerConfig(place_check=config.place_check,
+                                                     depth_axis=config.plan.depth_axis), avoid)
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -177,7 +177,7 @@ class Hooks(NamedTuple):
 
 
 def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
-                 executor: lowlevel.Executor, key: Array, hooks: Hooks = Hooks()
+                 executor: robot.Executor, key: Array, hooks: Hooks = Hooks()
                  ) -> list[Episode]:
   """Run episodes to their end in lockstep chunks of ``config.batch``.
 
@@ -185,7 +185,7 @@ def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentC
     episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
     compiled: ``compile_planner``'s functions.
     config: the agent config.
-    executor: ``lowlevel.TeleportExecutor()`` or a physical arm.
+    executor: ``robot.TeleportExecutor()`` or a physical arm.
     key: PRNG key; chunk i and step t use ``fold_in(fold_in(key, i), t)``.
     hooks: optional callbacks.
 
@@ -231,7 +231,7 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
 
 
 def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
-               executor: lowlevel.Executor, key: Array, hooks: Hooks) -> None:
+               executor: robot.Executor, key: Array, hooks: Hooks) -> None:
   """Episode k of the chunk always plans in row k of the batch (so that per-group search
   parameters stay with their episodes); the rows of finished episodes repeat their last
   state and their actions are ignored."""
@@ -255,7 +255,7 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
 
 
 def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
-             executor: lowlevel.Executor, key: Array, hooks: Hooks = Hooks()
+             executor: robot.Executor, key: Array, hooks: Hooks = Hooks()
              ) -> list[Episode]:
   """Run episodes to their end on ``config.batch`` rows, each row taken by the next
   waiting episode as soon as its own ends, so no row plans for a finished episode while
@@ -269,7 +269,7 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
     compiled: ``compile_planner``'s functions, with ``plan_rows``.
     config: the agent config; ``batch`` rows.
-    executor: ``lowlevel.TeleportExecutor()`` or a physical arm.
+    executor: ``robot.TeleportExecutor()`` or a physical arm.
     key: PRNG key.
     hooks: optional callbacks; ``on_plan`` gets the plan count and the rows' episodes.
 
@@ -334,7 +334,7 @@ def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):
 
 def _act(episodes: dict[int, Episode], acting: dict[int, tuple], actions: np.ndarray,
          pred_rgb: np.ndarray, pred_psi: np.ndarray, config: AgentConfig,
-         executor: lowlevel.Executor, hooks: Hooks) -> None:
+         executor: robot.Executor, hooks: Hooks) -> None:
   """Each acting row's episode plays its row's move, or stops (``no_gain``)."""
   for r, e in episodes.items():
     if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
@@ -360,7 +360,7 @@ def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> 
 
 
 def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi: float,
-             config: AgentConfig, executor: lowlevel.Executor) -> None:
+             config: AgentConfig, executor: robot.Executor) -> None:
   """Carry out one chosen move of one episode and apply the failure rules."""
   if action[0] < 0:  # no valid action anywhere: a terminal state that is not tidy
     e.done, e.failure = True, "no_valid_action"
@@ -374,7 +374,7 @@ def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi
   try:
     avoid = e.missed.get(a[0], ()) if config.grasp_retry else ()
     plan = action_to_plan(obs, a, config, avoid)
-  except lowlevel.PlanError:
+  except robot.PlanError:
     e.reports.append(None)
     return
   e.scene, report = executor.execute(e.scene, plan)

@@ -14,6 +14,7 @@ prediction of the chosen move.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -24,6 +25,7 @@ import numpy as np
 
 from tsjax import camera, dynamics, mcts, names
 from tsjax.agent.config import AgentConfig, AgentError
+from tsjax.config import SearchConfig
 from tsjax.mcts.inspect import MASKED
 from tsjax.types import Array, PatchScene
 
@@ -95,12 +97,14 @@ def random_rows(keys: Array, scenes: PatchScene, poses: Array,
 def _planner(method: str, score_fn: ScoreFn, prior_fn: PriorFn | None, config: AgentConfig,
              params, notes: str) -> Planner:
   """The ``Planner`` of ``method`` with ``prior_fn`` as its policy, or the uniform prior
-  ``tsjax.mcts.uniform_prior`` when it is None; default ``SearchParams`` without
-  ``params``."""
+  ``tsjax.mcts.uniform_prior`` when it is None; without ``params``, the ``SearchParams``
+  of the config's plan (c, λ)."""
   prior = prior_fn
   if prior is None:
     prior = functools.partial(mcts.uniform_prior, grid=config.grid)
-  return Planner(method, score_fn, prior, mcts.SearchParams() if params is None else params,
+  if params is None:
+    params = mcts.SearchParams(config.plan.c, config.plan.lam)
+  return Planner(method, score_fn, prior, params,
                  notes)
 
 
@@ -160,11 +164,12 @@ def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,
   Args:
     method: one of ``names.METHODS``.
     score_fn: the method's own scorer (the binary one for ``tsmcts_binary``).
-    policy_fn: the IQL policy's ``prior_fn`` (``tsjax.iql.make_prior_fn``), or None when
+    policy_fn: the IQL policy's ``prior_fn`` (``tsjax.policy.make_prior_fn``), or None when
       there is no policy: the IQL methods then fall back to the uniform prior (and say so
       in ``notes``).
     config: the agent config (grid, K).
-    params: ``tsjax.mcts.SearchParams`` (c, λ); scalars, or [S] arrays for a sweep.
+    params: ``tsjax.mcts.SearchParams`` (c, λ); scalars, or [S] arrays for a sweep (None:
+      the config's ``plan.c`` and ``plan.lam``).
     notes: carried into the results.
 
   Raises:
@@ -178,15 +183,9 @@ def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,
 # -------------------------------------------------------------------- the jitted pieces
 
 
-def search_config(config: AgentConfig, **overrides):
-  """The ``tsjax.mcts.SearchConfig`` of the agent (K, W, grid, ξ), with overrides."""
-  return mcts.SearchConfig(**{"num_simulations": config.simulations, "grid": config.grid,
-                              "leaves_per_step": config.leaves_per_step,
-                              "num_candidates": config.candidates, "xi": config.xi,
-                              "clearance": config.clearance,
-                              "root_samples": config.root_samples,
-                              "allow_noop": config.allow_noop,
-                              "final_move": config.final_move, **overrides})
+def search_config(config: AgentConfig, **overrides) -> SearchConfig:
+  """The agent's ``SearchConfig`` (``config.plan.search``) with some fields replaced."""
+  return dataclasses.replace(config.plan.search, **overrides)
 
 
 def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = None,
@@ -200,7 +199,7 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   b's move depends on its scene and ``keys[b]`` alone (``run_pool``; not with settings).
   A planner whose λ is 0 (one setting) searches without rollouts.
   """
-  grid, gap = config.grid, config.clearance
+  grid, gap = config.grid, config.search.clearance
   if keyed_rows and settings is not None:
     raise AgentError("make_plan_fn: keyed_rows does not combine with settings")
   if planner.method == "random":

@@ -14,7 +14,8 @@ from tsjax.config.io import from_dict, override, parse_assignment, to_dict
 from tsjax.config.policy import (TRUNK_STAGES, IQLConfig, PolicyError, policy_paper,
                                  policy_preset, policy_quick, policy_tiny)
 from tsjax.config.search import (SEARCH_PRESETS, PlanConfig, SearchConfig, SearchConfigError,
-                                 search_paper, search_preset, search_tuned)
+                                 search_paper, search_preset, search_tuned,
+                                 with_simulations)
 from tsjax.config.train import (MAX_ENSEMBLE, PRESETS, DataConfig, ScorerConfig, TrainConfig,
                                 paper, preset, quick, tiny, with_seed)
 
@@ -24,5 +25,5 @@ __all__ = [
     "SearchConfig", "SearchConfigError", "TrainConfig", "from_dict", "override",
     "paper", "parse_assignment", "policy_paper", "policy_preset", "policy_quick",
     "policy_tiny", "preset", "quick", "search_paper", "search_preset", "search_tuned",
-    "tiny", "to_dict", "with_seed",
+    "tiny", "to_dict", "with_seed", "with_simulations",
 ]

@@ -103,10 +103,10 @@ def override(config, assignments, defaults: Mapping[str, Any] | None = None):
   Raises:
     ConfigError: an unknown key or a value of the wrong type (the message names the key).
   """
-  d = to_dict(config)
+  d, where = to_dict(config), type(config).__name__
   for key, value in assignments:
     parts = key.split(".")
-    node, where = d, type(config).__name__
+    node = d
     for k, part in enumerate(parts):
       if not isinstance(node, dict):
         raise ConfigError(f"{'.'.join(parts[:k])}: not a config with fields "

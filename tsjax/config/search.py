@@ -134,6 +134,14 @@ def search_paper() -> PlanConfig:
       c=PAPER_C, lam=0.3, stop_xi=None, depth_axis=False)
 
 
+def with_simulations(plan: PlanConfig, k: int) -> PlanConfig:
+  """``plan`` searching K = ``k`` simulations a move, its candidates per node capped at
+  k // 2 (C < K, or the search cannot compare them)."""
+  search = dataclasses.replace(plan.search, num_simulations=k,
+                               num_candidates=min(plan.search.num_candidates, k // 2))
+  return dataclasses.replace(plan, search=search)
+
+
 def search_preset(name: str) -> PlanConfig:
   """The search preset called ``name`` (one of ``SEARCH_PRESETS``)."""
   makers = {"tuned": search_tuned, "paper": search_paper}

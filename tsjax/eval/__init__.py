@@ -1,7 +1,7 @@
 """Evaluation: closed-loop episodes (paper §VI-B, Table II), sweeps, metrics and reports.
 
 Modules, one concept each: ``errors`` (the bad-input error), ``options`` (defaults, parsed
-lists, the search options' checks), ``metrics`` (records, summaries, intervals, a sign
+lists, the checks of a search setting), ``metrics`` (records, summaries, intervals, a sign
 test), ``report`` (tables and files), ``networks`` (a run's networks), ``closed_loop``
 (episodes, ``evaluate_run``), ``sweep`` (``sweep_run``) and ``plots``.
 
@@ -17,8 +17,7 @@ import importlib
 _HOMES = {
     "EvaluationError": "errors",
     "DEFAULT_BATCH": "options", "DEFAULT_SCENARIOS": "options",
-    "DEFAULT_SIMULATIONS": "options", "candidates_for": "options",
-    "check_search_options": "options", "parse_list": "options",
+    "check_plan": "options", "parse_list": "options",
     "EPISODE_KEYS": "metrics", "SUMMARY_KEYS": "metrics", "results": "metrics",
     "sign_test": "metrics", "summarize": "metrics", "wilson_ci": "metrics",
     "markdown_table": "report", "write_atomic": "report", "write_results": "report",

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import jax
 from tqdm.auto import tqdm
 
-from tsjax import agent, lowlevel, mcts, names
+from tsjax import agent, names, robot
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
@@ -23,12 +23,12 @@ from tsjax.eval import networks as networks_lib
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import results
 from tsjax.eval.networks import Networks
-from tsjax.eval.options import (DEFAULT_BATCH, DEFAULT_SCENARIOS, DEFAULT_SIMULATIONS,
-                                candidates_for, check_search_options, parse_names)
+from tsjax.config import PlanConfig
+from tsjax.eval.options import DEFAULT_BATCH, DEFAULT_SCENARIOS, check_plan, parse_names
 from tsjax.nn import checkpoint
 from tsjax.world import physics, spec
 
-# names.EXECUTORS -> the kind of ``lowlevel.make_executor``
+# names.EXECUTORS -> the kind of ``robot.make_executor``
 EXECUTOR_KIND = {"teleport": "teleport", "panda": "pybullet", "mujoco": "mujoco"}
 
 
@@ -36,8 +36,7 @@ def input_errors() -> tuple[type[Exception], ...]:
   """The exception types that mean bad input (one-line message, exit 2 in the CLIs)."""
   errors = [EvaluationError, agent.AgentError, scenarios_lib.ScenarioError, spec.SpecError,
             run_lib.RunError, config_lib.ConfigError, checkpoint.CheckpointError]
-  if networks_lib.iql is not None:
-    errors.append(networks_lib.iql.PolicyError)
+  errors.append(config_lib.PolicyError)
   return tuple(errors)
 
 
@@ -73,18 +72,13 @@ def progress_bar(total: int, enabled: bool, desc: str, unit: str = "episode"):
 
 
 def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
-                 scenarios: int = DEFAULT_SCENARIOS,
-                 scenes_file: str | None = None, methods: str | Sequence[str] = "all",
-                 simulations: int = DEFAULT_SIMULATIONS, batch: int = DEFAULT_BATCH,
-                 max_steps: int = names.MAX_STEPS, executor: str = "teleport", seed: int = 0,
-                 progress: bool = True, keep_frames: bool = False,
-                 networks: Networks | None = None, stop_xi: float | None = None,
-                 fallback: str | None = None, clearance: int = 0,
-                 root_samples: int = 0, pessimism: float = 0.0,
-                 place_check: bool = True, grasp_retry: bool = True,
-                 leaves_per_step: int = 1, allow_noop: bool = True,
-                 final_move: str = "visits", c: float = 1.0, lam: float = 0.3,
-                 depth_axis: bool = False) -> dict:
+                 scenarios: int = DEFAULT_SCENARIOS, scenes_file: str | None = None,
+                 methods: str | Sequence[str] = "all", plan: PlanConfig | None = None,
+                 batch: int = DEFAULT_BATCH, max_steps: int = names.MAX_STEPS,
+                 executor: str = "teleport", seed: int = 0, progress: bool = True,
+                 keep_frames: bool = False, networks: Networks | None = None,
+                 fallback: str | None = None, pessimism: float = 0.0,
+                 place_check: bool = True, grasp_retry: bool = True) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -95,28 +89,16 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     scenarios: sampled scenarios per environment (ignored with ``scenes_file``).
     scenes_file: a scene-spec JSON file whose scenes replace the sampled ones.
     methods: "all", a comma-separated string or a sequence of method names.
-    simulations: K per search; batch: rows of the batched search (``agent.run_pool``);
-      max_steps: moves per episode.
-    leaves_per_step: W leaves per tree per search step (``AgentConfig``; W divides K).
-    allow_noop: the searches may play a move that leaves its object where it is
-      (``AgentConfig``; False masks those moves).
-    final_move: the move played from each searched tree: "visits" (the paper), "value"
-      or "max" (``AgentConfig``).
-    c, lam: the search's UCT constant (Eq. 6) and rollout weight λ (Eq. 7).
-    depth_axis: each object's rotation axis is its footprint's ellipse, from depth
-      (``AgentConfig``); else its mask's.
+    plan: how every search method plans (``tsjax.config.PlanConfig``; None: the ``tuned``
+      preset, ``config.search_tuned()``).
+    batch: rows of the batched search (``agent.run_pool``); max_steps: moves per episode.
     executor: "teleport", "panda" (PyBullet Franka Panda) or "mujoco".
     seed: scenario sampling and search keys.
     progress: tqdm bars.
     keep_frames: keep per-step images in memory (not written to the JSON).
     networks: preloaded ``Networks`` of ``run_dir``.
-    stop_xi: episodes stop once the planner's Ψθ reaches this (None: ξ, the paper);
-      success is still Ψθ >= ξ at the end.
     fallback: with an arm, "teleport" moves the objects it finds no grasp for
-      (``lowlevel.make_executor``); None reports them as missed grasps.
-    clearance: pixels every planned placement keeps free from other objects and the
-      workspace's edge (``AgentConfig``).
-    root_samples: prior draws scored at each search's root (``AgentConfig``; 0: off).
+      (``robot.make_executor``); None reports them as missed grasps.
     pessimism: κ of the planner's ensemble score, mean - κ·std (``Networks``; 0: the mean).
     place_check: the arms' grasps are chosen so that the hand clears the other objects at
       the place (``AgentConfig``; no effect on the teleport executor).
@@ -124,31 +106,27 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       (``AgentConfig``; no effect on the teleport executor).
 
   Returns:
-    The results JSON object: {"summary", "episodes", "notes", "config"}.
+    The results JSON object: {"summary", "episodes", "notes", "config"}, the config with
+    the resolved ``plan``.
 
   Raises:
     The types of ``input_errors()`` on bad input, before any episode runs.
   """
+  plan = plan or config_lib.search_tuned()
   env_list = parse_names(envs, names.ENVIRONMENTS, "environment")
   method_list = parse_names(methods, names.METHODS, "method")
   if scenarios < 1:
     raise EvaluationError(f"--scenarios must be >= 1, got {scenarios}")
-  if simulations < 2 or batch < 1 or max_steps < 1:
-    raise EvaluationError("need K >= 2, batch >= 1 and max steps >= 1")
-  if leaves_per_step < 1 or simulations % leaves_per_step:
-    raise EvaluationError(f"--W must be >= 1 and divide --K {simulations}, got {leaves_per_step}")
+  if batch < 1 or max_steps < 1:
+    raise EvaluationError("need batch >= 1 and max steps >= 1")
   if executor not in names.EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
   if not pessimism >= 0:
     raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
-  check_search_options((simulations,), root_samples, stop_xi, clearance, final_move)
-  if not c >= 0 or not 0.0 <= lam <= 1.0:
-    raise EvaluationError(f"need --c >= 0 and --lam in [0, 1], got c={c:g}, lam={lam:g}")
+  check_plan(plan)
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
-  if not os.path.isdir(run_dir):
-    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
-                          "python -m experiments.train)")
+  check_run_dir(run_dir)
   if scenes_file is not None:
     episodes = file_episodes(scenes_file)
   else:
@@ -159,51 +137,46 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           f"{nets.pessimism:g}")
   method_list = nets.methods(method_list)
   n_obj = max(len(e.scene.objects) for e in episodes)
-  cfg = nets.agent_config(max_steps=max_steps, batch=min(batch, len(episodes)),
-                          simulations=simulations, candidates=candidates_for(simulations),
-                          leaves_per_step=leaves_per_step, allow_noop=allow_noop,
-                          max_objects=n_obj, keep_frames=keep_frames, stop_xi=stop_xi,
-                          clearance=clearance, root_samples=root_samples,
-                          place_check=place_check, grasp_retry=grasp_retry,
-                          final_move=final_move, depth_axis=depth_axis)
-  notes = list(nets.notes)
+  cfg = nets.agent_config(plan, max_steps=max_steps, batch=min(batch, len(episodes)),
+                          max_objects=n_obj, keep_frames=keep_frames,
+                          place_check=place_check, grasp_retry=grasp_retry)
   records = []
   kind = EXECUTOR_KIND[executor]
-  runner = lowlevel.make_executor(kind, fallback=None if kind == "teleport" else fallback)
+  runner = robot.make_executor(kind, fallback=None if kind == "teleport" else fallback)
   key = jax.random.PRNGKey(seed)
   try:
     for method in method_list:
       # Each method's key is fixed by its name, not by the other methods in the command.
       eps = run_method(nets, method, episodes, cfg, runner,
-                       jax.random.fold_in(key, names.METHODS.index(method)), progress, (c, lam))
+                       jax.random.fold_in(key, names.METHODS.index(method)), progress)
       records += [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):
       runner.close()
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
-            "K": simulations, "W": leaves_per_step, "batch": cfg.batch, "max_steps": max_steps,
-            "executor": executor, "fallback": fallback, "clearance": clearance,
-            "root_samples": root_samples, "pessimism": pessimism,
-            "place_check": place_check, "grasp_retry": grasp_retry,
-            "allow_noop": allow_noop, "final_move": final_move, "c": c, "lam": lam,
-            "depth_axis": depth_axis,
-            "seed": seed,
-            "xi": cfg.xi,
-            "stop_xi": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
-            "size": list(cfg.size),
-            "grid": list(cfg.grid), "num_bins": cfg.num_bins}
-  return results(records, notes=notes, config=config)
+            "plan": config_lib.to_dict(cfg.plan), "batch": cfg.batch,
+            "max_steps": max_steps, "executor": executor, "fallback": fallback,
+            "pessimism": pessimism, "place_check": place_check, "grasp_retry": grasp_retry,
+            "seed": seed, "stop": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
+            "size": list(cfg.size), "num_bins": cfg.num_bins}
+  return results(records, notes=list(nets.notes), config=config)
 
 
-def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress: bool = False,
-               c_lam: tuple[float, float] = (1.0, 0.3)):
+def check_run_dir(run_dir: str) -> None:
+  """Raise EvaluationError unless ``run_dir`` is a folder."""
+  if not os.path.isdir(run_dir):
+    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
+                          "python -m experiments.train)")
+
+
+def run_method(nets: Networks, method: str, episodes, cfg, runner, key,
+               progress: bool = False):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
   (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
-  searches with UCT constant and λ ``c_lam`` (λ = 0: no rollouts, ``agent.make_plan_fn``);
-  returns them."""
-  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg,
-                               mcts.SearchParams(*c_lam))
+  searches planned by ``cfg.plan`` (λ = 0: no rollouts, ``agent.make_plan_fn``); returns
+  them."""
+  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
   compiled = agent.compile_planner(planner, cfg, nets.judge)
   eps = copy_episodes(episodes)
   bar = progress_bar(len(eps), progress, method)
@@ -215,22 +188,23 @@ def run_method(nets: Networks, method: str, episodes, cfg, runner, key, progress
 
 
 def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
-               simulations: int = DEFAULT_SIMULATIONS, max_steps: int = names.MAX_STEPS,
+               plan: PlanConfig | None = None, max_steps: int = names.MAX_STEPS,
                executor: str = "teleport", seed: int = 0, index: int = 0,
                networks: Networks | None = None):
   """One episode on scene ``index`` of a scene-spec file, with every frame kept
-  (``experiments.tidy``). Returns (episode, notes).
+  (``experiments.tidy``), planned by ``plan`` (None: the ``tuned`` preset). Returns
+  (episode, notes).
 
   Raises:
     The types of ``input_errors()`` on bad input.
   """
+  plan = plan or config_lib.search_tuned()
   if method not in names.METHODS:
     raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
   if executor not in names.EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
-  if not os.path.isdir(run_dir):
-    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
-                          "python -m experiments.train)")
+  check_plan(plan)
+  check_run_dir(run_dir)
   episodes = file_episodes(scene_file)
   if not 0 <= index < len(episodes):
     raise EvaluationError(f"{scene_file}: no scene {index} (it holds {len(episodes)})")
@@ -238,10 +212,9 @@ def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
   if method not in nets.methods([method]):
     raise EvaluationError(f"{run_dir}: method {method!r} needs scorer_binary.ckpt")
   episode = episodes[index]
-  cfg = nets.agent_config(max_steps=max_steps, batch=1, simulations=simulations,
-                          candidates=candidates_for(simulations),
+  cfg = nets.agent_config(plan, max_steps=max_steps, batch=1,
                           max_objects=len(episode.scene.objects), keep_frames=True)
-  runner = lowlevel.make_executor(EXECUTOR_KIND[executor])
+  runner = robot.make_executor(EXECUTOR_KIND[executor])
   try:
     (done,) = run_method(nets, method, [episode], cfg, runner, jax.random.PRNGKey(seed))
   finally:
@@ -251,10 +224,12 @@ def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
 
 
 def short_evaluation(run_dir: str, seed: int = 0, scenarios: int = 1,
-                     methods: str | Sequence[str] = "all") -> dict:
+                     methods: str | Sequence[str] = "all",
+                     plan: PlanConfig | None = None) -> dict:
   """The summary of a small evaluation for ``experiments.train``'s last stage: every
-  environment, ``scenarios`` each (all five in one batch per method), K = 16, teleport."""
-  return evaluate_run(run_dir, scenarios=scenarios, methods=methods, simulations=16,
+  environment, ``scenarios`` each (all five in one batch per method), teleport, planned
+  by ``plan`` (None: the ``tuned`` preset)."""
+  return evaluate_run(run_dir, scenarios=scenarios, methods=methods, plan=plan,
                       batch=5 * scenarios, seed=seed, progress=False)["summary"]
 
 
@@ -271,14 +246,15 @@ class PlanStep(NamedTuple):
   prior_fn: Any  # the planner's prior (the policy, or uniform)
 
 
-def plan_once(nets: Networks, scene, method: str = "tsmcts",
-              simulations: int = DEFAULT_SIMULATIONS, seed: int = 0) -> PlanStep:
-  """Observe ``scene`` and run one search on it (no execution)."""
+def plan_once(nets: Networks, scene, method: str = "tsmcts", plan: PlanConfig | None = None,
+              seed: int = 0) -> PlanStep:
+  """Observe ``scene`` and run one search on it (no execution), planned by ``plan`` (None:
+  the ``tuned`` preset)."""
   if method not in names.SEARCH_METHODS:
     raise EvaluationError(f"plan_once: {method!r} does not search")
-  cfg = nets.agent_config(batch=1, simulations=simulations,
-                          candidates=candidates_for(simulations),
-                          max_objects=len(scene.objects))
+  plan = plan or config_lib.search_tuned()
+  check_plan(plan)
+  cfg = nets.agent_config(plan, batch=1, max_objects=len(scene.objects))
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
   obs, ps = agent.observe(scene, cfg)
   psi = agent.make_batch_score(planner.score_fn)(obs.rgb[None], obs.seg[None] > 0)

@@ -10,14 +10,10 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
-from tsjax import agent, camera, run, scorer
+from tsjax import agent, camera, policy, run, scorer
 from tsjax import config as config_lib
+from tsjax.config import PlanConfig
 from tsjax.eval.errors import EvaluationError
-
-try:
-  from tsjax import iql
-except ImportError:  # without the policy module the searches use the uniform prior
-  iql = None
 
 CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
                "judge": "judge.ckpt", "policy": "policy.ckpt"}
@@ -79,12 +75,12 @@ class Networks:
       self.notes.append("no judge.ckpt: judge_success is false and judge_score null")
     self.policy = None
     self.grid, self.num_bins = None, None
-    if iql is None or not os.path.exists(path("policy")):
-      self.notes.append("no policy checkpoint (tsjax.iql / policy.ckpt): tsmcts, "
-                        "tsmcts_binary and greedy_policy use the uniform prior")
+    if not os.path.exists(path("policy")):
+      self.notes.append("no policy.ckpt: tsmcts, tsmcts_binary and greedy_policy use the "
+                        "uniform prior")
     else:
-      net, pcfg = iql.load_policy(path("policy"))
-      self.policy = iql.make_prior_fn(net.params, net.bn, pcfg)
+      net, pcfg = policy.load_policy(path("policy"))
+      self.policy = policy.make_prior_fn(net.params, net.bn, pcfg)
       self.grid, self.num_bins = tuple(pcfg.grid), int(pcfg.num_bins)
 
   def score_fn(self, method: str):
@@ -95,15 +91,17 @@ class Networks:
     """``wanted`` less the methods whose networks the run lacks (tsmcts_binary)."""
     return tuple(m for m in wanted if m != "tsmcts_binary" or self.binary is not None)
 
-  def agent_config(self, **kwargs) -> agent.AgentConfig:
-    """An ``agent.AgentConfig`` at the networks' image size, grid and rotation bins."""
-    return agent.AgentConfig(size=self.size, grid=self.grid or camera.DEFAULT_GRID,
+  def agent_config(self, plan: PlanConfig = PlanConfig(), **kwargs) -> agent.AgentConfig:
+    """An ``agent.AgentConfig`` planning by ``plan`` at the networks' image size, grid and
+    rotation bins."""
+    search = dataclasses.replace(plan.search, grid=self.grid or camera.DEFAULT_GRID)
+    return agent.AgentConfig(plan=dataclasses.replace(plan, search=search), size=self.size,
                              num_bins=self.num_bins or 2, **kwargs)
 
 
 def untrained_run(run_dir: str, preset: str = "tiny", seed: int = 0) -> str:
   """A run folder of ``preset``'s networks at their initial weights (zero epochs of
-  ``scorer.fit``, a fresh ``iql.init``): what tests, the notebook's default and timing
+  ``scorer.fit``, a fresh ``policy.init``): what tests, the notebook's default and timing
   runs need when no trained run is at hand. Returns ``run_dir``.
   """
   cfg = config_lib.with_seed(config_lib.preset(preset), seed)
@@ -117,7 +115,7 @@ def untrained_run(run_dir: str, preset: str = "tiny", seed: int = 0) -> str:
                    ("judge", cfg.judge())):
     scorer.fit(dataclasses.replace(sc, epochs=0), rgb, seg, psi,
                os.path.join(run_dir, CHECKPOINTS[name]), name=name, progress=False)
-  pcfg = getattr(iql, preset, iql.IQLConfig)()
-  iql.save_state(os.path.join(run_dir, CHECKPOINTS["policy"]),
-                 iql.init(jax.random.PRNGKey(seed), pcfg), pcfg)
+  pcfg = config_lib.policy_preset(preset)
+  policy.save_state(os.path.join(run_dir, CHECKPOINTS["policy"]),
+                    policy.init(jax.random.PRNGKey(seed), pcfg), pcfg)
   return run_dir

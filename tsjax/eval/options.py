@@ -4,9 +4,8 @@ parse and check their arguments before any array library loads.
 
 Scale: the paper runs 150 scenarios per environment. ``DEFAULT_SCENARIOS`` = 4 per
 environment (100 episodes for the five methods) is what this 2-core CPU evaluates in
-well under an hour at K = 32 (measured: ~1.7-2.6 s per episode step of batched TSMCTS
-with the quick preset's networks at B = 16-8 on a loaded machine, plus ~1-2 min of
-compilation per method).
+about an hour with the tuned search (20 tsmcts episodes took ~3 min at K = 128, plus
+~1-2 min of compilation per method).
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from tsjax import names
 from tsjax.eval.errors import EvaluationError
 
 DEFAULT_SCENARIOS = 4  # per environment on this 2-core CPU (see the module docstring)
-DEFAULT_SIMULATIONS = 32
 DEFAULT_BATCH = 8
 
 
@@ -67,25 +65,24 @@ def parse_ints(text: str, what: str, minimum: int = 1) -> tuple[int, ...]:
   return tuple(int(v) for v in vals)
 
 
-def candidates_for(simulations: int) -> int:
-  """C, the candidates per node of a K-simulation search: 8, or K // 2 for a small K (C < K
-  or the search cannot compare its candidates)."""
-  return min(8, simulations // 2)
-
-
-def check_search_options(ks: Sequence[int], root_samples: int, stop_xi: float | None,
-                         clearance: int = 0, final_move: str = "visits") -> None:
-  """``--root-samples`` (0, or more than the candidates per node of every K),
-  ``--stop-xi`` (in [ξ, 1]), ``--clearance`` (>= 0) and ``--final-move`` (one of
-  ``names.FINAL_MOVES``); raises EvaluationError naming the flag."""
-  if root_samples and any(root_samples <= candidates_for(k) for k in ks):
-    c = max(candidates_for(k) for k in ks)
-    raise EvaluationError(f"--root-samples must be 0 or more than the {c} candidates per "
-                          f"node, got {root_samples}")
-  if stop_xi is not None and not names.XI <= stop_xi <= 1.0:
-    raise EvaluationError(f"--stop-xi must lie in [{names.XI}, 1], got {stop_xi}")
-  if clearance < 0:
-    raise EvaluationError(f"--clearance must be >= 0, got {clearance}")
-  if final_move not in names.FINAL_MOVES:
+def check_plan(plan) -> None:
+  """The search settings a closed loop can run (``tsjax.config.PlanConfig``): K >= 2, W
+  dividing K, 1 <= C < K (or the search cannot compare its candidates), root samples 0 or
+  more than C, clearance >= 0, a known final move; raises EvaluationError naming the flag."""
+  s = plan.search
+  if s.num_simulations < 2:
+    raise EvaluationError(f"--K must be >= 2, got {s.num_simulations}")
+  if s.leaves_per_step < 1 or s.num_simulations % s.leaves_per_step:
+    raise EvaluationError(f"--W must be >= 1 and divide --K {s.num_simulations}, "
+                          f"got {s.leaves_per_step}")
+  if not 1 <= s.num_candidates < s.num_simulations:
+    raise EvaluationError(f"--C must be in [1, K) = [1, {s.num_simulations}), got "
+                          f"{s.num_candidates} (set --C below --K)")
+  if s.root_samples and s.root_samples <= s.num_candidates:
+    raise EvaluationError(f"--root-samples must be 0 or more than the {s.num_candidates} "
+                          f"candidates per node, got {s.root_samples}")
+  if s.clearance < 0:
+    raise EvaluationError(f"--clearance must be >= 0, got {s.clearance}")
+  if s.final_move not in names.FINAL_MOVES:
     raise EvaluationError(f"--final-move must be one of {', '.join(names.FINAL_MOVES)}, "
-                          f"got {final_move!r}")
+                          f"got {s.final_move!r}")

@@ -117,14 +117,15 @@ def episodes(store: Store, setting: dict) -> dict[tuple[str, str], dict]:
   for rel in setting_files(setting):
     res = store.load(rel)
     cfg = res.get("config", {})
-    xi = cfg.get("xi", names.XI)
+    xi = cfg.get("xi") or cfg.get("plan", {}).get("search", {}).get("xi") or names.XI
+    stop = cfg.get("stop") or cfg.get("stop_xi") or xi  # the evaluation records either
     for e in res["episodes"]:
       if e["method"] != method or (envs and e["env"] not in envs):
         continue
       key = (e["env"], e["scene"])
       if key in out:
         raise EvaluationError(f"setting {setting['name']!r}: scene {key} twice ({rel})")
-      out[key] = dict(e, xi=xi, stop_xi=cfg.get("stop_xi") or xi)
+      out[key] = dict(e, xi=xi, stop_xi=stop)
   if not out:
     raise EvaluationError(f"setting {setting['name']!r}: no {method} episodes")
   return out

@@ -1,4 +1,4 @@
-"""Batched planning sweeps over the search's c × λ (paper Eq. 6-7): every setting on the
+"""Batched planning sweeps over the search's c × λ (paper Eqs. 8-9): every setting on the
 same scenarios, all in one vmapped search per planning step (``experiments.sweep``)."""
 
 from __future__ import annotations
@@ -9,27 +9,29 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
-from tsjax import agent, lowlevel, mcts, names
-from tsjax.eval.closed_loop import EXECUTOR_KIND, copy_episodes, progress_bar, sampled_episodes
+from tsjax import agent, mcts, names, robot
+from tsjax import config as config_lib
+from tsjax.config import PlanConfig
+from tsjax.eval.closed_loop import (EXECUTOR_KIND, check_run_dir, copy_episodes, progress_bar,
+                                    sampled_episodes)
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import summarize_group
 from tsjax.eval.networks import Networks
-from tsjax.eval.options import candidates_for, check_search_options, parse_names
+from tsjax.eval.options import check_plan, parse_names
 
 
 def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
               ks: Sequence[int], envs: str | Sequence[str] = "all", scenarios: int = 2,
               method: str = "tsmcts", max_steps: int = names.MAX_STEPS, executor: str = "teleport",
               seed: int = 0, progress: bool = True, networks: Networks | None = None,
-              stop_xi: float | None = None, root_samples: int = 0, clearance: int = 0,
-              final_move: str = "visits", depth_axis: bool = False) -> dict:
-  """Batched planning sweep over c × λ (paper Eq. 6-7), one K at a time.
+              plan: PlanConfig | None = None) -> dict:
+  """Batched planning sweep over c × λ (paper Eqs. 8-9), one K at a time.
 
   For each K every (c, λ) setting runs the same scenarios, all S·E episodes as ONE batch:
   one vmapped ``tsjax.mcts.search`` call per planning step, setting s searching its E
-  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). ``stop_xi``,
-  ``root_samples``, ``clearance``, ``final_move`` and ``depth_axis`` are
-  ``evaluate_run``'s, the same for every setting.
+  trees with its own (c, λ) (``agent.make_plan_fn(settings=S)``). Everything else is
+  ``plan``'s (None: the ``tuned`` preset), the same for every setting; its candidates per
+  node are capped at K // 2 for a small K, so that the search can compare them.
 
   Keys: the episodes of one K run in lockstep (``agent.run_episodes``) from the key
   ``fold_in(PRNGKey(seed), K)``; at planning step t, setting s searches with
@@ -42,6 +44,8 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
     "judge_success_rate", "tidiness", "length", "collisions"}], "grid": {"c", "lam", "K"},
     "notes", "config"}.
   """
+  plan = plan or config_lib.search_tuned()
+  plans = {k: config_lib.with_simulations(plan, k) for k in ks}
   env_list = parse_names(envs, names.ENVIRONMENTS, "environment")
   if method not in ("tsmcts", "tsmcts_binary", "uniform_prior"):
     raise EvaluationError(f"sweep: {method!r} does not search (use tsmcts, tsmcts_binary "
@@ -50,10 +54,9 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
     raise EvaluationError("sweep: need --scenarios >= 1 and every K >= 2")
   if executor not in names.EXECUTORS:
     raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
-  check_search_options(ks, root_samples, stop_xi, clearance, final_move)
-  if not os.path.isdir(run_dir):
-    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
-                          "python -m experiments.train)")
+  for p in plans.values():
+    check_plan(p)
+  check_run_dir(run_dir)
   base = sampled_episodes(env_list, scenarios, seed)
   nets = networks or Networks(run_dir)
   if method not in nets.methods([method]):
@@ -63,15 +66,12 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
   params = mcts.SearchParams(c=jnp.asarray([g[0] for g in grid], jnp.float32),
                              lam=jnp.asarray([g[1] for g in grid], jnp.float32))
   n_obj = max(len(e.scene.objects) for e in base)
-  runner = lowlevel.make_executor(EXECUTOR_KIND[executor])
+  runner = robot.make_executor(EXECUTOR_KIND[executor])
   rows = []
   try:
     for k in ks:
-      cfg = nets.agent_config(max_steps=max_steps, batch=s * len(base), simulations=k,
-                              candidates=candidates_for(k), max_objects=n_obj,
-                              keep_frames=False, stop_xi=stop_xi, root_samples=root_samples,
-                              clearance=clearance, final_move=final_move,
-                              depth_axis=depth_axis)
+      cfg = nets.agent_config(plans[k], max_steps=max_steps, batch=s * len(base),
+                              max_objects=n_obj, keep_frames=False)
       planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg, params)
       compiled = agent.compile_planner(planner, cfg, nets.judge, settings=s)
       eps = [e for _ in grid for e in copy_episodes(base)]
@@ -90,7 +90,6 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
       runner.close()
   config = {"run": os.fspath(run_dir), "method": method, "envs": list(env_list),
             "scenarios": scenarios, "max_steps": max_steps, "executor": executor,
-            "seed": seed, "stop_xi": stop_xi, "root_samples": root_samples,
-            "clearance": clearance, "final_move": final_move, "depth_axis": depth_axis}
+            "seed": seed, "plan": config_lib.to_dict(plan)}
   return {"settings": rows, "grid": {"c": list(cs), "lam": list(lams), "K": list(ks)},
           "notes": list(nets.notes), "config": config}

@@ -1,0 +1,113 @@
+"""Command-line flags shared by the entry points, defined once.
+
+``add_search_flags`` gives evaluate, sweep and tidy the same ``--search NAME`` (a named
+preset, ``tuned`` by default) and the single flags that each override one field of it;
+``plan_from_args`` resolves them into a ``tsjax.config.PlanConfig``; ``add_common`` adds
+the closed-loop commands' other shared flags. No JAX is imported here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from tsjax import config as config_lib
+from tsjax import names
+
+_UNSET = object()  # a single flag not given: the preset's value stands
+
+
+def _none_or_float(text: str) -> float | None:
+  return None if text.strip().lower() in ("none", "xi") else float(text)
+
+
+# flag -> (dotted PlanConfig field, parser, help). Each overrides that one field.
+SEARCH_FLAGS = {
+    "--K": ("search.num_simulations", int, "simulations per search"),
+    "--C": ("search.num_candidates", int, "candidate actions per node (C < K)"),
+    "--W": ("search.leaves_per_step", int,
+            "leaves per tree per search step, with a virtual loss (must divide K)"),
+    "--root-samples": ("search.root_samples", int,
+                       "prior draws scored at each search's root, the best C kept (0: off, "
+                       "the paper)"),
+    "--clearance": ("search.clearance", int,
+                    "pixels every placement keeps free from other objects and the "
+                    "workspace's edge (0: the paper's mask-level rule)"),
+    "--final-move": ("search.final_move", str,
+                     "the move played from each tree: visits (the paper: most visited), "
+                     "value (best mean value) or max (first move towards the best state)"),
+    "--rollout-steps": ("search.rollout_steps", int, "moves of each rollout (T_rollout)"),
+    "--c": ("c", float, "UCT exploration constant (Eq. 8)"),
+    "--lam": ("lam", float, "λ, the weight of the rollout outcome in a leaf's value (Eq. 9)"),
+    "--stop-xi": ("stop_xi", _none_or_float,
+                  "stop an episode once its scorer gives this ('xi': at ξ = 0.85, the "
+                  "paper); success is still score >= ξ"),
+}
+# --X / --no-X -> dotted boolean field
+SWITCHES = {
+    "noop": ("search.allow_noop", "the searches may play a move that leaves its object where "
+                                  "it is (same cell and rotation bin)"),
+    "depth-axis": ("depth_axis", "each object's rotation axis is its footprint's ellipse (its "
+                                 "mask back-projected with depth), for the patches and the "
+                                 "arm alike; else the mask's ellipse"),
+}
+
+
+def _dest(flag: str) -> str:
+  return "plan_" + flag.lstrip("-").replace("-", "_")
+
+
+def add_search_flags(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+  """``--search NAME`` and one flag per overridable field (``skip``: flags the command
+  defines otherwise, e.g. the sweep's lists of c, λ and K)."""
+  g = p.add_argument_group("search", "how each move is planned: a named preset, then single "
+                                     "fields of it")
+  g.add_argument("--search", default="tuned", choices=config_lib.SEARCH_PRESETS,
+                 help="the search preset (default tuned: the best measured; paper: the "
+                      "paper's text and the published code's budget)")
+  for flag, (field, kind, text) in SEARCH_FLAGS.items():
+    if flag not in skip:
+      g.add_argument(flag, type=kind, default=_UNSET, dest=_dest(flag),
+                     metavar=flag.lstrip("-").upper().replace("-", "_"),
+                     choices=names.FINAL_MOVES if flag == "--final-move" else None,
+                     help=f"{text} (default: the preset's)")
+  for name, (field, text) in SWITCHES.items():
+    g.add_argument(f"--{name}", dest=_dest(name), action="store_true", default=_UNSET,
+                   help=f"{text} (default: the preset's)")
+    g.add_argument(f"--no-{name}", dest=_dest(name), action="store_false")
+
+
+def plan_from_args(args: argparse.Namespace) -> config_lib.PlanConfig:
+  """The preset named by ``--search`` with every given single flag applied.
+
+  Raises:
+    ConfigError: a value the config refuses (the message names the field).
+  """
+  assignments = []
+  for flag, (field, _, _) in list(SEARCH_FLAGS.items()) + [
+      (f"--{n}", (f, None, None)) for n, (f, _) in SWITCHES.items()]:
+    value = getattr(args, _dest(flag), _UNSET)
+    if value is not _UNSET:
+      if isinstance(value, float) and not math.isfinite(value):
+        raise config_lib.ConfigError(f"{flag}: expected a finite number, got {value}")
+      assignments.append((field, value))
+  try:
+    return config_lib.override(config_lib.search_preset(args.search), assignments)
+  except config_lib.ConfigError as e:  # name the flag, not the field
+    text = str(e).removeprefix("PlanConfig.")
+    for flag, (field, _, _) in SEARCH_FLAGS.items():
+      for name in (field, field.rsplit(".", 1)[-1]):
+        if text.startswith(name + ":"):
+          raise config_lib.ConfigError(flag + text[len(name):]) from None
+    raise
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+  """Flags every closed-loop command shares: --run, --max-steps, --executor, --seed."""
+  p.add_argument("--run", required=True, help="run folder of experiments.train")
+  p.add_argument("--max-steps", type=int, default=names.MAX_STEPS,
+                 help="moves per episode (default %(default)s, the paper's)")
+  p.add_argument("--executor", default="teleport", choices=names.EXECUTORS,
+                 help="teleport (exact placement), panda (the Franka Panda in PyBullet) or "
+                      "mujoco (the Panda in MuJoCo)")
+  p.add_argument("--seed", type=int, default=0, help="scenarios and search keys")

@@ -5,7 +5,7 @@ import pytest
 
 from tsjax import names
 from tsjax import scenarios
-from tsjax.world import objects, physics, templates
+from tsjax.world import bounds, objects, physics, templates
 
 
 def _poses(scene):
@@ -30,7 +30,7 @@ def test_valid_settled_scenes(env):
     scene = sc.scene
     assert scene.environment == env
     assert cfg.min_objects <= len(scene.objects) <= cfg.max_objects
-    assert physics.off_table(scene) == []
+    assert bounds.off_workspace(scene) == []
     assert physics.overlapping_pairs(scene) == []
     for o in scene.objects:  # settled: resting on the table, orientation filled in
       assert o.quat is not None and abs(o.z) < 0.01
@@ -78,7 +78,7 @@ def test_a_crowded_draw_is_placed_largest_first_when_the_drawn_order_finds_no_ro
   placed = scenarios.draw_poses(rng, insts, cfg, largest_first=True)
   assert [o.instance for o in placed] == list(insts)  # in the drawn order all the same
   sc = scenarios.scenario(6, "mixed", 1)
-  assert physics.off_table(sc.scene) == [] and physics.overlapping_pairs(sc.scene) == []
+  assert bounds.off_workspace(sc.scene) == [] and physics.overlapping_pairs(sc.scene) == []
   # A draw that found room in the drawn order is what it was before the fallback existed.
   a = scenarios.scenario(0, "dining", 0, cfg)
   rng = scenarios.rng_for(0, "dining", 0)

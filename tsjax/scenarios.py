@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tsjax import names
-from tsjax.world import objects, physics, templates
+from tsjax.world import bounds, objects, physics, templates
 from tsjax.world.scene import PlacedObject, Scene
 
 BASE_ENVIRONMENTS = ("coffee", "dining", "office", "bathroom")
@@ -166,8 +166,9 @@ def draw_poses(rng: np.random.Generator, instances, config: ScenarioConfig = Sce
 
 
 def is_valid(scene: Scene) -> bool:
-  """No object off the table and no overlapping pair (``tsjax.world.physics``)."""
-  return not physics.off_table(scene) and not physics.overlapping_pairs(scene)
+  """No object off the table (``tsjax.world.bounds.off_workspace``, tolerance 0) and no
+  overlapping pair (``tsjax.world.physics.overlapping_pairs``)."""
+  return not bounds.off_workspace(scene) and not physics.overlapping_pairs(scene)
 
 
 def scenario(seed: int, env: str, index: int,

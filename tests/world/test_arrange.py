@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tsjax import geometry
-from tsjax.world import arrange, objects, physics, templates
+from tsjax.world import arrange, bounds, objects, physics, templates
 from tsjax.world.scene import PlacedObject, Scene
 
 # one template of every environment, with and without on-pairs, small and big
@@ -51,7 +51,7 @@ def tidy_scenes():
 def test_tidy_scenes_are_on_the_table_without_overlaps(tidy_scenes):
   for tpl, scene in tidy_scenes:
     assert tuple(o.instance.category for o in scene.objects) == tpl.categories
-    assert physics.off_table(scene) == []
+    assert bounds.off_workspace(scene) == []
     assert arrange.overlapping(scene) == [], tpl.id
     assert arrange.supports(scene) == [s.support for s in tpl.layout], tpl.id
     for o, s in zip(scene.objects, tpl.layout):

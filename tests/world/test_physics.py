@@ -45,15 +45,6 @@ def test_polygons_intersect_known_cases():
   assert not physics.polygons_intersect(sq, diamond + [0.95, 0.95])  # the AABBs overlap
 
 
-def test_off_table():
-  box = _box(0.1, 0.06)
-  scene = Scene("mixed", (PlacedObject(box, 0.0, 0.0, 0.0),
-                          PlacedObject(box, 0.26, 0.0, 0.0),  # reaches x = 0.31
-                          PlacedObject(box, 0.0, 0.36, 0.0),  # y to 0.39: inside
-                          PlacedObject(box, 0.0, 0.36, 90.0)))  # y to 0.41: off
-  assert physics.off_table(scene) == [1, 3]
-
-
 def test_settle_keeps_resting_objects_in_place():
   layout = [("mug", 0, 0.02, 0.0, 20.0), ("plate", 1, -0.15, -0.2, 0.0),
             ("fork", 0, -0.18, 0.12, 90.0), ("book", 0, 0.17, -0.22, 10.0),

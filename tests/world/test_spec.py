@@ -8,7 +8,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from tsjax import render  # noqa: E402
-from tsjax.world import objects, spec  # noqa: E402
+from tsjax.world import bounds, objects, physics, spec  # noqa: E402
+from tsjax.world.scene import PlacedObject  # noqa: E402
 from tsjax.world.spec import SpecError  # noqa: E402
 
 
@@ -98,6 +99,27 @@ def test_each_error_names_the_problem(tmp_path, mutate, message):
   full = message if message.startswith("scene") else "scene 0.*" + message
   with pytest.raises(SpecError, match=re.escape(f"{path}: ") + full):
     spec.load_scenes(path)
+
+
+def test_off_the_table_is_judged_on_the_body_not_the_footprint_box():
+  """A plate turned by 45° with its rim 1 mm inside the edge x = 0.3: its footprint box's
+  corner passes the edge by more than 2 cm, and the spec is accepted (the body is on the
+  table); with its rim 1 mm past the edge it is refused, naming the plate."""
+  plate = objects.get_instance("plate", 0)
+  rim = bounds.body_points(PlacedObject(plate, 0.0, 0.0, 45.0))[:, 0].max()
+  box = physics.footprint_polygon(PlacedObject(plate, 0.0, 0.0, 45.0))[:, 0].max()
+  assert box > rim + 0.02
+
+  def one_plate(x):
+    return {"environment": "dining", "objects": [
+        {"category": "plate", "x": x, "y": 0.0, "yaw": 45}]}
+
+  x_on = 0.3 - rim - 0.001
+  assert physics.footprint_polygon(PlacedObject(plate, x_on, 0.0, 45.0))[:, 0].max() > 0.3
+  assert spec.scene_from_spec(one_plate(x_on)).objects[0].x == x_on
+  with pytest.raises(SpecError, match=r'scene 0, object 0 \("plate"\): off the table '
+                                      r'\(body x \[.*, 0\.301\]'):
+    spec.scene_from_spec(one_plate(0.3 - rim + 0.001))
 
 
 def test_too_many_objects(tmp_path):

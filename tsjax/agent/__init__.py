@@ -17,9 +17,10 @@ from tsjax.agent.planners import (PLANNERS, Compiled, Planner, PriorFn, ScoreFn,
                                   compile_planner, greedy_actions, make_batch_score,
                                   make_plan_fn, make_planner, make_predict, random_actions,
                                   random_rows, search_config, uniform_prior_fn)
-from tsjax.agent.rules import STACKED_Z, Failures, body_points, failures, off_workspace
+from tsjax.agent.rules import STACKED_Z, Failures, failures
 from tsjax.mcts.inspect import (MASKED, BranchNode, best_branch, branch_images,
                                 prior_top_actions, to_uint8, top_branches, tree_summary)
+from tsjax.world.bounds import body_points, off_workspace
 
 __all__ = [
     "MASKED", "PLANNERS", "STACKED_Z", "STATE_OK",

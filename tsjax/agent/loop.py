@@ -32,9 +32,10 @@ import numpy as np
 from tsjax import geometry, lowlevel, perception, render
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.planners import Compiled
-from tsjax.agent.rules import failures, off_workspace
+from tsjax.agent.rules import failures
 from tsjax.mcts.inspect import to_uint8
 from tsjax.types import Action, Array, PatchScene
+from tsjax.world.bounds import off_workspace
 from tsjax.world.scene import Scene
 
 # Episode endings that leave the final state gradable by the judge (no state rule broken).

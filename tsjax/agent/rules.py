@@ -2,22 +2,19 @@
 objects that collide and overlap.
 
 The rules judge a simulated state (a ``tsjax.world.scene.Scene`` after a move), on the
-objects' true shapes: ``body_points`` are the convex-hull points of an object's parts at
-its full pose, so a round plate turned by 45° is off the table only where its rim is, not
-where its footprint box's corner would be. ``off_workspace`` is the off-table rule of the
-closed loop: both the failure that ends an episode and the episode's final
-``out_of_workspace`` count are this rule.
+objects' true shapes. An object is off the workspace by the one off-table rule of tsjax,
+``tsjax.world.bounds.off_workspace`` (the convex-hull points of its parts at its full pose,
+so a round plate turned by 45° is off the table only where its rim is, not where its
+footprint box's corner would be), here with the closed loop's tolerance: both the failure
+that ends an episode and the episode's final ``out_of_workspace`` count are this rule.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-import numpy as np
-
-from tsjax import geometry
 from tsjax.world import physics
-from tsjax.world.objects import part_points
+from tsjax.world.bounds import off_workspace
 from tsjax.world.scene import Scene
 
 STACKED_Z = 0.01  # metres: a body origin this far above the table rests on something
@@ -33,28 +30,6 @@ class Failures(NamedTuple):
   @property
   def overlap(self) -> bool:
     return bool(self.overlapping or self.stacked)
-
-
-def body_points(obj) -> np.ndarray:
-  """[K, 3] points whose convex hull bounds a placed object, in the table frame (the
-  parts' hull points of ``tsjax.world.objects`` at the object's full pose)."""
-  quat = obj.quat if obj.quat is not None else geometry.quat_from_yaw(obj.yaw)
-  pts = np.concatenate([part_points(p) for p in obj.instance.parts])
-  return pts @ geometry.quat_to_matrix(quat).T + np.array([obj.x, obj.y, obj.z])
-
-
-def off_workspace(scene: Scene, tolerance: float = 0.0) -> list[int]:
-  """Objects with a point more than ``tolerance`` outside the workspace (the scene's
-  table_x × table_y), measured on the object's true shape, not its footprint box (a
-  plate's box at 45° reaches 41 % further than the plate)."""
-  (x0, x1), (y0, y1) = scene.table_x, scene.table_y
-  out = []
-  for i, obj in enumerate(scene.objects):
-    p = body_points(obj)
-    if (p[:, 0].min() < x0 - tolerance or p[:, 0].max() > x1 + tolerance
-        or p[:, 1].min() < y0 - tolerance or p[:, 1].max() > y1 + tolerance):
-      out.append(i)
-  return out
 
 
 def failures(scene: Scene, off_tolerance: float = 0.0, overlap_tolerance: float = 0.0

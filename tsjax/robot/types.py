@@ -10,9 +10,9 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from tsjax.geometry import object_yaw, quat_from_yaw, quat_to_matrix, wrap_deg
+from tsjax.geometry import object_yaw, wrap_deg
+from tsjax.world.bounds import body_points
 from tsjax.world.scene import PlacedObject, Scene
-from tsjax.world.shapes import part_points
 
 # Grasp.strategy: "centroid" (top-down at the mask centroid, across the minor axis), "rim"
 # (fingers straddling a wall or rim, the object continuing beyond one finger), "part" (a
@@ -97,10 +97,9 @@ class Executor(Protocol):
 
 
 def top_height(obj: PlacedObject) -> float:
-  """Height of the object's highest point above the table at its (full 3-D) pose."""
-  quat = obj.quat if obj.quat is not None else quat_from_yaw(obj.yaw)
-  pts = np.concatenate([part_points(p) for p in obj.instance.parts])
-  return float((pts @ quat_to_matrix(quat).T)[:, 2].max() + obj.z)
+  """Height of the object's highest point above the table at its (full 3-D) pose (the
+  highest of its ``tsjax.world.bounds.body_points``)."""
+  return float(body_points(obj)[:, 2].max())
 
 
 def rotate_xy(v, yaw_deg: float) -> np.ndarray:

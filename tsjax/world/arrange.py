@@ -11,7 +11,8 @@ the frames in tidying order with the moves that undo the scattering: move t take
 s_{t+1} by placing one object where it is in s_{t+1}.
 
 Footprints are oriented rectangles (``Instance.footprint`` along the body axes, rotated by
-the yaw) in the table frame of ``tsjax.camera``.
+the yaw) in the table frame of ``tsjax.camera``; a settled scene leaves the table by the
+one off-table rule, on the objects' true shapes (``tsjax.world.bounds.off_workspace``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from tsjax.geometry import object_yaw, quat_from_yaw, wrap_deg
-from tsjax.world import objects, physics
+from tsjax.world import bounds, objects, physics
 from tsjax.world.scene import PlacedObject, Scene
 from tsjax.world.templates import Template
 
@@ -229,7 +230,7 @@ def place_template(rng: np.random.Generator, template: Template, split: str = "t
 
 
 def _settled_ok(before: Scene, after: Scene, sup: Sequence[int]) -> bool:
-  if physics.off_table(after):
+  if bounds.off_workspace(after):
     return False
   for o, p, s in zip(before.objects, after.objects, sup):
     if math.hypot(o.x - p.x, o.y - p.y) > SETTLE_TOLERANCE:

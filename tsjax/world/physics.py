@@ -1,10 +1,12 @@
-"""Physics helpers on PyBullet DIRECT: settle a scene, find overlapping and off-table objects.
+"""Physics helpers on PyBullet DIRECT: settle a scene, find overlapping objects.
 
 ``settle`` is what makes a generated scene physically plausible: every object is dropped from
 ``DROP`` above its resting height at its (x, y, yaw) and simulated until all are at rest (or a
 step budget runs out); the returned scene has z and the full orientation filled in.
 Footprints (``footprint_polygon``) are the instance's footprint rectangle rotated by its yaw;
-they serve the cheap 2-D tests (off the table, overlapping starts in scene specs).
+they serve the cheap 2-D overlap tests (a scene spec's start, a scenario's draw). Whether an object is off
+the table is ``tsjax.world.bounds.off_workspace``, on its true shape; ``off_table`` is that
+rule under the name tests/render/test_render.py still calls.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import pybullet as pb
 
 from tsjax.geometry import yaw_from_quat
 from tsjax.render import pybullet as rpb
+from tsjax.world.bounds import off_workspace as off_table  # noqa: F401
 from tsjax.world.scene import PlacedObject, Scene
 
 DROP = 0.002  # metres above the resting height an object is released from
@@ -50,17 +53,6 @@ def polygons_intersect(a: np.ndarray, b: np.ndarray) -> bool:
     if np.any((pa.max(0) <= pb_.min(0) + 1e-12) | (pb_.max(0) <= pa.min(0) + 1e-12)):
       return False
   return True
-
-
-def off_table(scene: Scene) -> list[int]:
-  """Indices of objects whose footprint is not entirely within table_x × table_y."""
-  (x0, x1), (y0, y1) = scene.table_x, scene.table_y
-  out = []
-  for i, obj in enumerate(scene.objects):
-    p = footprint_polygon(obj)
-    if p[:, 0].min() < x0 or p[:, 0].max() > x1 or p[:, 1].min() < y0 or p[:, 1].max() > y1:
-      out.append(i)
-  return out
 
 
 def footprint_overlaps(scene: Scene, margin: float = 0.0) -> list[tuple[int, int]]:

@@ -23,7 +23,7 @@ import os
 from typing import Any
 
 from tsjax import camera
-from tsjax.world import objects
+from tsjax.world import bounds, objects
 from tsjax.world.physics import footprint_polygon, polygons_intersect
 from tsjax.world.scene import Instance, PlacedObject, Scene
 
@@ -31,6 +31,7 @@ DEFAULT_MAX_OBJECTS = 12
 SCALE_RANGE = (0.5, 2.0)
 SCENE_KEYS = {"environment", "table", "objects", "name"}
 OBJECT_KEYS = {"category", "size", "instance", "color", "x", "y", "yaw"}
+EDGE_SLACK = 1e-9  # metres an object's body may pass the table edge by (rounding)
 
 
 class SpecError(ValueError):
@@ -107,6 +108,11 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
                     index: int = 0) -> Scene:
   """Validate one scene spec (a dict) and build its ``Scene`` (objects resting, z = 0).
 
+  An object is off the table by the one off-table rule, on its true shape
+  (``tsjax.world.bounds``), not its footprint box: an object whose box corner passes the
+  edge while its body stays on the table is accepted. Starts overlap when the footprint
+  rectangles intersect (``physics.polygons_intersect``).
+
   Raises:
     SpecError: malformed spec, unknown environment/category/colour/instance, more than
       ``max_objects`` objects, an object off the table or overlapping another one.
@@ -152,14 +158,14 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
         raise SpecError(f"{owhere}: {key!r} must be a finite number, got {obj[key]!r}")
     inst = _instance(obj, owhere)
     p = PlacedObject(inst, float(obj["x"]), float(obj["y"]), float(obj["yaw"]))
-    poly = footprint_polygon(p)
-    (x0, x1), (y0, y1) = table_x, table_y
-    if (poly[:, 0].min() < x0 - 1e-9 or poly[:, 0].max() > x1 + 1e-9
-        or poly[:, 1].min() < y0 - 1e-9 or poly[:, 1].max() > y1 + 1e-9):
+    body = bounds.body_points(p)
+    if bounds.leaves_table(body, table_x, table_y, EDGE_SLACK):
+      (x0, x1), (y0, y1) = table_x, table_y
       raise SpecError(
-          f"{owhere}: off the table (footprint x [{poly[:, 0].min():.3f}, "
-          f"{poly[:, 0].max():.3f}], y [{poly[:, 1].min():.3f}, {poly[:, 1].max():.3f}]; "
+          f"{owhere}: off the table (body x [{body[:, 0].min():.3f}, "
+          f"{body[:, 0].max():.3f}], y [{body[:, 1].min():.3f}, {body[:, 1].max():.3f}]; "
           f"table x [{x0}, {x1}], y [{y0}, {y1}])")
+    poly = footprint_polygon(p)
     for k, q in enumerate(placed):
       if polygons_intersect(poly, footprint_polygon(q)):
         raise SpecError(f'{owhere}: overlaps object {k} ("{q.instance.category}") '

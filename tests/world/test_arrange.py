@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tsjax import geometry
-from tsjax.world import arrange, bounds, objects, physics, templates
+from tsjax.world import arrange, bounds, objects, templates
 from tsjax.world.scene import PlacedObject, Scene
 
 # one template of every environment, with and without on-pairs, small and big

@@ -13,14 +13,14 @@ import sys
 import numpy as np
 
 from tsjax import names
-from tsjax.data import ttu
+from tsjax.data import schema, store
 
 
 def compute(data_dir: str) -> dict:
   """{"environments": {env: row}, "total": row, "splits": {...}} where a row holds
   categories, instances, templates, templates_available, trajectories, frames."""
-  m = ttu.read_manifest(data_dir)
-  lab = ttu.load_labels(data_dir)
+  m = store.read_manifest(data_dir)
+  lab = store.load_labels(data_dir)
   t_len = int(m["T"])
   tpl_env = [t["environment"] for t in m["templates"]]
 
@@ -43,7 +43,7 @@ def compute(data_dir: str) -> dict:
     if keep.any():
       envs[env] = row(keep, {env})
   total = row(np.ones(len(lab["index"]), bool), set(envs))
-  splits = {s: int((lab["split"] == k).sum()) for k, s in enumerate(ttu.SPLITS)}
+  splits = {s: int((lab["split"] == k).sum()) for k, s in enumerate(schema.SPLITS)}
   return {"data_dir": data_dir, "environments": envs, "total": total, "splits": splits}
 
 
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
   args = p.parse_args(argv)
   try:
     stats = compute(args.data_dir)
-  except ttu.DatasetError as e:
+  except schema.DatasetError as e:
     print(f"experiments.dataset_stats: error: {e}", file=sys.stderr)
     return 1
   print(json.dumps(stats, indent=1) if args.json else format_table(stats))

@@ -15,7 +15,7 @@ import sys
 import time
 
 from tsjax import names
-from tsjax.data import ttu
+from tsjax.data import preview, ttu
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
                      workers=args.workers, shard_size=args.shard_size,
                      progress=not args.no_progress)
     if args.preview:
-      ttu.preview(args.out, os.path.join(args.out, "preview.png"))
+      preview.preview(args.out, os.path.join(args.out, "preview.png"))
   except ValueError as e:  # DatasetError and the kit's / renderer's bad-input errors
     print(f"experiments.generate: error: {e}", file=sys.stderr)
     return 1

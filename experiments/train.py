@@ -38,7 +38,7 @@ from tsjax import names
 from tsjax import config as config_lib  # noqa: E402
 from tsjax import run as run_lib  # noqa: E402
 from tsjax import scorer  # noqa: E402
-from tsjax.data import ttu  # noqa: E402
+from tsjax.data import schema, store, ttu  # noqa: E402
 from tsjax.nn import checkpoint  # noqa: E402
 
 SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
@@ -50,7 +50,7 @@ def _optional_error(module: str, name: str):
     return getattr(importlib.import_module(module), name, None)
   except ModuleNotFoundError:
     return None
-_ERRORS = tuple(e for e in (ttu.DatasetError, run_lib.RunError, config_lib.ConfigError,
+_ERRORS = tuple(e for e in (schema.DatasetError, run_lib.RunError, config_lib.ConfigError,
                             checkpoint.CheckpointError, scorer.TrainingDiverged,
                             _optional_error("tsjax.iql", "PolicyError"))
                 if e is not None)
@@ -86,13 +86,13 @@ class Context:
   run_dir: str
   make_data: bool  # generate data_dir if it is missing or unfinished
   progress: bool = True
-  _traj: ttu.Trajectories | None = None
+  _traj: store.Trajectories | None = None
   _frames: dict = dataclasses.field(default_factory=dict)
 
-  def trajectories(self) -> ttu.Trajectories:
+  def trajectories(self) -> store.Trajectories:
     if self._traj is None:
       check_dataset(self.data_dir, self.config)
-      self._traj = ttu.load(self.data_dir, "all")
+      self._traj = store.load(self.data_dir, "all")
     return self._traj
 
   def frames(self, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -100,7 +100,7 @@ class Context:
     training split) or "val"."""
     if part not in self._frames:
       traj = self.trajectories()
-      self._frames[part] = ttu.frames(_select(traj, self.part(part)))
+      self._frames[part] = store.frames(_select(traj, self.part(part)))
     return self._frames[part]
 
   def environments(self, part: str) -> np.ndarray:
@@ -148,8 +148,8 @@ def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
   raise ValueError(f"unknown part {part!r}")
 
 
-def _select(traj: ttu.Trajectories, keep: np.ndarray) -> ttu.Trajectories:
-  return ttu.Trajectories(*(a[keep] for a in traj))
+def _select(traj: store.Trajectories, keep: np.ndarray) -> store.Trajectories:
+  return store.Trajectories(*(a[keep] for a in traj))
 
 
 def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
@@ -158,13 +158,13 @@ def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
   Raises:
     DatasetError: missing/empty folder, other schema version, unfinished, other size.
   """
-  m = ttu.read_manifest(data_dir)
+  m = store.read_manifest(data_dir)
   if not m.get("complete", False):
-    raise ttu.DatasetError(f"{data_dir}: the dataset is unfinished; finish it with "
+    raise schema.DatasetError(f"{data_dir}: the dataset is unfinished; finish it with "
                            "python -m experiments.generate (same settings)")
   size = tuple(m["image_size"])
   if size != tuple(config.scorer.size):
-    raise ttu.DatasetError(f"{data_dir}: images are {size[0]}x{size[1]}, the "
+    raise schema.DatasetError(f"{data_dir}: images are {size[0]}x{size[1]}, the "
                            f"{config.preset} preset needs {config.scorer.size[0]}x"
                            f"{config.scorer.size[1]}")
   return m
@@ -188,8 +188,8 @@ def data_stage(ctx: Context) -> dict:
     kwargs = dict(env=d.env, trajectories=_num_trajectories(d), renderer=d.renderer,
                   seed=d.seed, size=d.size)
     wanted = ttu.check_config(ttu.GenerateConfig(**kwargs)).settings()
-    manifest = os.path.join(ctx.data_dir, ttu.MANIFEST)
-    existing = ttu.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
+    manifest = os.path.join(ctx.data_dir, schema.MANIFEST)
+    existing = store.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
     if not (existing.get("complete") and existing.get("settings") == wanted):
       ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
   m = check_dataset(ctx.data_dir, ctx.config)

@@ -17,7 +17,7 @@ Q has the same form, Q(s, a) being its map at a; V is a ResNet-18 with one outpu
 image of the whole scene.
 
 Training (eqs. 5-7, ``tsjax.losses``): transitions s_t -> s_{t+1} of the TTU trajectories
-(``ttu.transitions``) with the recorded action (object, row, col, bin) and the sparse reward
+(``store.transitions``) with the recorded action (object, row, col, bin) and the sparse reward
 r = 1 when s_{t+1} is the tidy frame (done). One step, in the order of Kostrikov et al.'s
 reference: V by expectile regression on the target critic, pi by advantage-weighted
 regression with the new V, Q by TD on the new V(s'), then a Polyak step of the target.
@@ -746,7 +746,7 @@ def prepare_data(traj, config: IQLConfig, validity: bool = False, progress: bool
   """Observe every state of a split once and cache what training needs (numpy arrays).
 
   Args:
-    traj: ``tsjax.data.ttu.Trajectories`` (one split).
+    traj: ``tsjax.data.store.Trajectories`` (one split).
     config: grid, bins, patch size and pooling of the cache.
     validity: also cache ``dynamics.valid_actions`` of every state (for evaluation; ~0.1 s
       a state on 2 cores, training does not need it).
@@ -758,9 +758,9 @@ def prepare_data(traj, config: IQLConfig, validity: bool = False, progress: bool
   """
   from tqdm import tqdm  # pylint: disable=import-outside-toplevel
 
-  from tsjax.data import ttu  # pylint: disable=import-outside-toplevel
+  from tsjax.data import store  # pylint: disable=import-outside-toplevel
 
-  tr = ttu.transitions(traj)
+  tr = store.transitions(traj)
   e = tr["action"].shape[0]
   if e == 0:
     raise PolicyError("prepare_data: the split holds no transitions")
@@ -973,12 +973,12 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
     {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
     "train_transitions", "val_transitions", "final_losses"}.
   """
-  from tsjax.data import ttu  # pylint: disable=import-outside-toplevel
+  from tsjax.data import store  # pylint: disable=import-outside-toplevel
 
   t0 = time.perf_counter()
   key = jax.random.PRNGKey(config.seed) if key is None else key
-  train = prepare_data(ttu.load(data_dir, "train"), config, progress=progress)
-  val = prepare_data(ttu.load(data_dir, "val"), config, validity=True, progress=progress)
+  train = prepare_data(store.load(data_dir, "train"), config, progress=progress)
+  val = prepare_data(store.load(data_dir, "val"), config, validity=True, progress=progress)
   t_data = time.perf_counter() - t0
   state, last = fit(config, train, run_dir, key, progress)
   metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)

@@ -1,7 +1,6 @@
-"""The TTU-style dataset: layout and labels, byte-determinism (seeds, workers, resume), the
-loader's errors, frames/transitions views, the CLIs and the preview."""
+"""Making the TTU-style dataset: layout and labels, byte-determinism (seeds, workers,
+resume), the npz writer, the CLIs and the preview."""
 
-import hashlib
 import json
 import os
 import shutil
@@ -12,41 +11,27 @@ import pytest
 
 from experiments import dataset_stats
 from experiments import generate as generate_cli
-from tsjax import names
-from tsjax import perception
-from tsjax.data import ttu
-from tsjax import camera
+from tiny_dataset import N_TRAJ, digest, generate
+from tsjax import camera, names, perception
+from tsjax.data import schema, store, ttu
 from tsjax.world import objects
-
-N_TRAJ, SHARD = 6, 2
-
-
-def _digest(d):
-  return {f: hashlib.sha256(open(os.path.join(d, f), "rb").read()).hexdigest()
-          for f in sorted(os.listdir(d))}
-
-
-def _gen(d, **kw):
-  args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, progress=False)
-  args.update(kw)
-  return ttu.generate(str(d), **args)
 
 
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory):
   d = tmp_path_factory.mktemp("ttu") / "ds"
-  _gen(d)
+  generate(d)
   return str(d)
 
 
 @pytest.fixture(scope="module")
 def traj(data_dir):
-  return ttu.load(data_dir)
+  return store.load(data_dir)
 
 
 def test_manifest_and_shards(data_dir):
-  m = ttu.read_manifest(data_dir)
-  assert m["schema_version"] == ttu.SCHEMA_VERSION and m["complete"]
+  m = store.read_manifest(data_dir)
+  assert m["schema_version"] == schema.SCHEMA_VERSION and m["complete"]
   assert m["image_size"] == [96, 128] and m["T"] == 5 and m["grid"] == [12, 16]
   assert m["max_objects"] == ttu.MAX_OBJECTS and m["renderer"] == "pybullet"
   assert m["categories"] == list(objects.CATEGORY_NAMES)
@@ -59,9 +44,9 @@ def test_manifest_and_shards(data_dir):
 
 
 def test_arrays_shapes_dtypes_and_labels(traj, data_dir):
-  m = ttu.read_manifest(data_dir)
+  m = store.read_manifest(data_dir)
   n, t, big_n = N_TRAJ, 5, ttu.MAX_OBJECTS
-  for name, (dtype, _) in ttu.ARRAYS.items():
+  for name, (dtype, _) in schema.ARRAYS.items():
     assert getattr(traj, name).dtype == np.dtype(dtype), name
   assert traj.rgb.shape == (n, t, 96, 128, 3) and traj.seg.shape == (n, t, 96, 128)
   assert traj.poses.shape == (n, t, big_n, 7) and traj.actions.shape == (n, t - 1, 4)
@@ -76,7 +61,7 @@ def test_arrays_shapes_dtypes_and_labels(traj, data_dir):
     assert tpl["environment"] == names.BASE_ENVIRONMENTS[traj.environment[i]]
     assert sorted(tpl["categories"]) == sorted(m["categories"][c]
                                                for c in traj.categories[i, :k])
-    assert traj.split[i] == ttu.SPLITS.index(tpl["split"])
+    assert traj.split[i] == schema.SPLITS.index(tpl["split"])
     ids = set(np.unique(traj.seg[i]))
     assert ids <= set(range(-1, k + 1)) and 0 in ids
     assert ((traj.depth[i] > 0.8) & (traj.depth[i] < 1.3)).mean() > 0.99  # metres
@@ -104,42 +89,17 @@ def test_actions_undo_the_scattering(traj):
       assert abs(int(cr) - row) <= 2 and abs(int(cc) - col) <= 2
 
 
-def test_frames_and_transitions(traj):
-  rgb, seg, scores = ttu.frames(traj)
-  assert rgb.shape == (N_TRAJ * 5, 96, 128, 3) and seg.shape == (N_TRAJ * 5, 96, 128)
-  np.testing.assert_array_equal(rgb[7], traj.rgb[1, 2])
-  np.testing.assert_array_equal(scores[:5], [0, 0.25, 0.5, 0.75, 1])
-  tr = ttu.transitions(traj)
-  e = N_TRAJ * 4
-  assert tr["s_rgb"].shape == (e, 96, 128, 3) and tr["action"].shape == (e, 4)
-  assert tr["s2_seg"].shape == (e, 96, 128)
-  np.testing.assert_array_equal(tr["reward"][:8], [0, 0, 0, 1, 0, 0, 0, 1])
-  np.testing.assert_array_equal(tr["done"], tr["reward"] == 1)
-  assert tr["reward"].dtype == np.float32 and tr["reward"].sum() == N_TRAJ
-  # s' of transition k is s of transition k + 1 within a trajectory, and s' of the last
-  # is the tidy frame
-  np.testing.assert_array_equal(tr["s2_rgb"][0], tr["s_rgb"][1])
-  np.testing.assert_array_equal(tr["s2_rgb"][3], traj.rgb[0, 4])
-  np.testing.assert_array_equal(tr["action"][5], traj.actions[1, 1])
-
-
-def test_split_filter(data_dir, traj):
-  train, val = ttu.load(data_dir, "train"), ttu.load(data_dir, "val")
-  assert len(train.index) + len(val.index) == N_TRAJ
-  assert (train.split == 0).all() and (val.split == 1).all()
-
-
 def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path, data_dir):
-  _gen(tmp_path / "again")
-  assert _digest(tmp_path / "again") == _digest(data_dir)
-  _gen(tmp_path / "other", seed=4, trajectories=2)
-  assert (_digest(tmp_path / "other")["shard_00000.npz"]
-          != _digest(data_dir)["shard_00000.npz"])
+  generate(tmp_path / "again")
+  assert digest(tmp_path / "again") == digest(data_dir)
+  generate(tmp_path / "other", seed=4, trajectories=2)
+  assert (digest(tmp_path / "other")["shard_00000.npz"]
+          != digest(data_dir)["shard_00000.npz"])
 
 
 def test_two_workers_write_the_same_bytes(tmp_path, data_dir):
-  _gen(tmp_path / "w2", workers=2)
-  assert _digest(tmp_path / "w2") == _digest(data_dir)
+  generate(tmp_path / "w2", workers=2)
+  assert digest(tmp_path / "w2") == digest(data_dir)
 
 
 def test_resume_after_a_lost_shard_and_a_leftover_tmp(tmp_path, data_dir):
@@ -152,67 +112,18 @@ def test_resume_after_a_lost_shard_and_a_leftover_tmp(tmp_path, data_dir):
   m["complete"] = False
   m.pop("counts")
   (d / "manifest.json").write_text(json.dumps(m))
-  with pytest.raises(ttu.DatasetError, match="other settings"):
-    _gen(d, seed=9)
-  _gen(d)
-  assert _digest(d) == _digest(data_dir)
+  with pytest.raises(schema.DatasetError, match="other settings"):
+    generate(d, seed=9)
+  generate(d)
+  assert digest(d) == digest(data_dir)
 
 
 def test_resume_refuses_a_foreign_shard(tmp_path, data_dir):
   d = tmp_path / "foreign"
   shutil.copytree(data_dir, d)
   np.savez(d / "shard_00001.npz", x=np.zeros(3))
-  with pytest.raises(ttu.DatasetError, match="shard_00001.npz"):
-    _gen(d)
-
-
-def test_loader_errors(tmp_path, data_dir):
-  with pytest.raises(ttu.DatasetError, match="no such dataset folder"):
-    ttu.load(tmp_path / "missing")
-  (tmp_path / "empty").mkdir()
-  with pytest.raises(ttu.DatasetError, match="no manifest.json"):
-    ttu.load(tmp_path / "empty")
-  with pytest.raises(ttu.DatasetError, match="unknown split"):
-    ttu.load(data_dir, "test")
-
-  def copy(name):
-    d = tmp_path / name
-    shutil.copytree(data_dir, d)
-    return d
-
-  def edit_manifest(d, **kw):
-    m = json.loads((d / "manifest.json").read_text())
-    m.update(kw)
-    (d / "manifest.json").write_text(json.dumps(m))
-
-  d = copy("schema")
-  edit_manifest(d, schema_version=ttu.SCHEMA_VERSION + 1)
-  with pytest.raises(ttu.DatasetError, match="schema version"):
-    ttu.load(d)
-  d = copy("size")
-  edit_manifest(d, image_size=[48, 64])
-  with pytest.raises(ttu.DatasetError, match=r"shard_00000.npz: images are 96x128"):
-    ttu.load(d)
-  d = copy("truncated")
-  raw = (d / "shard_00001.npz").read_bytes()
-  (d / "shard_00001.npz").write_bytes(raw[: len(raw) // 2])
-  with pytest.raises(ttu.DatasetError, match=r"shard_00001.npz: truncated") as e:
-    ttu.load(d)
-  assert "\n" not in str(e.value)
-  d = copy("foreign")
-  np.savez(d / "shard_00002.npz", rgb=np.zeros((1, 5, 96, 128, 3), np.uint8))
-  with pytest.raises(ttu.DatasetError, match=r"shard_00002.npz: not a dataset shard"):
-    ttu.load(d)
-  d = copy("noshards")
-  for f in os.listdir(d):
-    if f.endswith(".npz"):
-      os.remove(d / f)
-  with pytest.raises(ttu.DatasetError, match="no shards"):
-    ttu.load(d)
-  with pytest.raises(ttu.DatasetError, match="not empty and holds no manifest"):
-    (tmp_path / "junk").mkdir()
-    (tmp_path / "junk" / "notes.txt").write_text("x")
-    _gen(tmp_path / "junk")
+  with pytest.raises(schema.DatasetError, match="shard_00001.npz"):
+    generate(d)
 
 
 def test_npz_writer_is_deterministic_and_numpy_readable(tmp_path):
@@ -270,9 +181,9 @@ def test_benchmark_reports_both_keys():
 
 @pytest.mark.slow
 def test_mujoco_renderer_dataset_agrees_with_pybullet(tmp_path, data_dir):
-  _gen(tmp_path / "mj", renderer="mujoco", trajectories=2)
-  a, b = ttu.load(tmp_path / "mj"), ttu.load(data_dir)
-  assert ttu.read_manifest(tmp_path / "mj")["renderer"] == "mujoco"
+  generate(tmp_path / "mj", renderer="mujoco", trajectories=2)
+  a, b = store.load(tmp_path / "mj"), store.load(data_dir)
+  assert store.read_manifest(tmp_path / "mj")["renderer"] == "mujoco"
   np.testing.assert_array_equal(a.poses, b.poses[:2])  # the same scenes
   assert (a.seg != b.seg[:2]).mean() < 0.01  # drawn nearly alike
 
@@ -282,5 +193,5 @@ def test_tidiness_labels_are_eq_2():
   np.testing.assert_array_equal(ttu.tidiness_labels(5), [0.0, 0.25, 0.5, 0.75, 1.0])
   np.testing.assert_array_equal(ttu.tidiness_labels(2), [0.0, 1.0])
   assert ttu.tidiness_labels(3).dtype == np.float32
-  with pytest.raises(ttu.DatasetError, match="T >= 2"):
+  with pytest.raises(schema.DatasetError, match="T >= 2"):
     ttu.tidiness_labels(1)

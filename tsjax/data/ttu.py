@@ -1,24 +1,16 @@
-"""The TTU-style dataset (paper §III): generation, shards, manifest, loader and views.
+"""Making a TTU-style dataset (paper §III): trajectories, shards and the manifest.
 
 A dataset is a folder with ``manifest.json`` and ``shard_XXXXX.npz`` files of ``shard_size``
-whole trajectories each. Trajectory i is a messy-to-tidy sequence s_1 .. s_T (T = 5) of one
-template of one environment, labelled psi_t = (t - 1) / (T - 1) (Eq. 2, ``tidiness_labels``), with the tidying
-move between consecutive frames stored on the default grid and in metres.
+whole trajectories each (the format is ``tsjax.data.schema``; ``tsjax.data.store`` reads
+it). Trajectory i is a messy-to-tidy sequence s_1 .. s_T (T = 5) of one template of one
+environment, labelled psi_t = (t - 1) / (T - 1) (Eq. 2, ``tidiness_labels``), with the
+tidying move between consecutive frames stored on the default grid and in metres.
 
 Determinism: trajectory i draws all of its randomness from ``np.random.default_rng([seed,
 i])``, and shards are written with fixed zip metadata, so the bytes of a dataset depend only
 on its settings (not on the number of worker processes, nor on interruptions: a rerun keeps
 the whole shards already written and makes only the missing ones). Shards are written to
 ``name.tmp`` and renamed.
-
-Per-shard arrays (n trajectories, T frames, N = ``max_objects``, padded):
-  rgb [n,T,H,W_,3] uint8, depth [n,T,H,W_] float16 (metres), seg [n,T,H,W_] int8 (-1 nothing,
-  0 table, i + 1 object i), scores [n,T] float32, poses [n,T,N,7] float32 (x, y, z, qx, qy,
-  qz, qw; zeros for padding), categories [n,N] int16 (index into the manifest's
-  ``categories``; -1 padding), instance_ids [n,N] int16, num_objects [n] int16,
-  actions [n,T-1,4] int32 (object, grid row, grid col, rotation bin: the move from frame t to
-  t + 1), actions_metric [n,T-1,3] float32 (x, y metres, yaw degrees of the place pose),
-  template [n] int32, environment [n] int8, split [n] int8 (0 train, 1 val), index [n] int64.
 """
 
 from __future__ import annotations
@@ -30,65 +22,20 @@ import math
 import multiprocessing
 import os
 import zipfile
-from typing import NamedTuple
 
 import numpy as np
 
-from tsjax import geometry, names
-from tsjax import perception
-from tsjax import camera
+from tsjax import camera, geometry, names, perception
+from tsjax.data import store
+from tsjax.data.schema import (ARRAYS, FORMAT, MANIFEST, SCHEMA_VERSION, SPLITS, DatasetError,
+                               array_shape, shard_name)
 
-SCHEMA_VERSION = 1
-FORMAT = "tsjax-ttu"
 T_DEFAULT = 5
 MAX_OBJECTS = 9  # the largest template has 9 objects
 NUM_BINS = 2  # rotation bins of the stored grid actions (the published code's R)
-SPLITS = ("train", "val")  # ``split`` codes 0, 1
 RENDERERS = ("pybullet", "mujoco")
 DEFAULT_TRAJECTORIES = 800  # about a minute on 2 shared CPU cores
 DEFAULT_SHARD_SIZE = 32
-MANIFEST = "manifest.json"
-
-# name -> (dtype, shape after the leading n, in terms of T, N, H, W)
-ARRAYS = {
-    "rgb": (np.uint8, ("T", "H", "W", 3)),
-    "depth": (np.float16, ("T", "H", "W")),
-    "seg": (np.int8, ("T", "H", "W")),
-    "scores": (np.float32, ("T",)),
-    "poses": (np.float32, ("T", "N", 7)),
-    "categories": (np.int16, ("N",)),
-    "instance_ids": (np.int16, ("N",)),
-    "num_objects": (np.int16, ()),
-    "actions": (np.int32, ("T-1", 4)),
-    "actions_metric": (np.float32, ("T-1", 3)),
-    "template": (np.int32, ()),
-    "environment": (np.int8, ()),
-    "split": (np.int8, ()),
-    "index": (np.int64, ()),
-}
-
-
-class DatasetError(ValueError):
-  """A dataset folder, shard or generation request that cannot be used (one-line message)."""
-
-
-class Trajectories(NamedTuple):
-  """Trajectories of a dataset, concatenated over shards (n of them)."""
-
-  rgb: np.ndarray  # [n, T, H, W_, 3] uint8
-  depth: np.ndarray  # [n, T, H, W_] float16 metres
-  seg: np.ndarray  # [n, T, H, W_] int8: -1 nothing, 0 table, i + 1 object i
-  scores: np.ndarray  # [n, T] float32 psi_t = (t - 1) / (T - 1)
-  poses: np.ndarray  # [n, T, N, 7] float32 (x, y, z, qx, qy, qz, qw)
-  categories: np.ndarray  # [n, N] int16 index into manifest["categories"], -1 padding
-  instance_ids: np.ndarray  # [n, N] int16
-  num_objects: np.ndarray  # [n] int16
-  actions: np.ndarray  # [n, T-1, 4] int32 (object, grid row, grid col, rotation bin)
-  actions_metric: np.ndarray  # [n, T-1, 3] float32 (x, y metres, yaw degrees)
-  template: np.ndarray  # [n] int32 Template.index
-  environment: np.ndarray  # [n] int8 index into names.BASE_ENVIRONMENTS
-  split: np.ndarray  # [n] int8 0 train, 1 val
-  index: np.ndarray  # [n] int64 global trajectory index
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,10 +66,6 @@ class GenerateConfig:
             "renderer": self.renderer, "seed": self.seed, "image_size": list(self.size),
             "shard_size": self.shard_size, "T": self.T, "max_objects": self.max_objects,
             "grid": list(self.grid), "rotation_bins": self.num_bins}
-
-
-def shard_name(k: int) -> str:
-  return f"shard_{k:05d}.npz"
 
 
 def check_config(cfg: GenerateConfig) -> GenerateConfig:
@@ -201,10 +144,8 @@ def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
   n, big_n, t_len = len(tidy.objects), cfg.max_objects, cfg.T
   if n > big_n:
     raise DatasetError(f"template {tpl.id} has {n} objects, more than max_objects={big_n}")
-  h, w = cfg.size
-  out = {name: np.zeros(tuple({"T": t_len, "T-1": t_len - 1, "N": big_n, "H": h, "W": w}
-                              .get(d, d) for d in shape), dtype)
-         for name, (dtype, shape) in ARRAYS.items()}
+  out = {name: np.zeros(array_shape(name, t_len, big_n, cfg.size), dtype)
+         for name, (dtype, _) in ARRAYS.items()}
   for t, scene in enumerate(scenes):
     obs = renderer.render(scene)
     out["rgb"][t] = obs.rgb
@@ -364,7 +305,7 @@ def generate(out_dir: str, env: str = "all", trajectories: int = DEFAULT_TRAJECT
   manifest_path = os.path.join(out_dir, MANIFEST)
   if os.path.isdir(out_dir):
     if os.path.exists(manifest_path):
-      old = read_manifest(out_dir)
+      old = store.read_manifest(out_dir)
       if old.get("settings") != cfg.settings():
         diff = [f"{k} {old.get('settings', {}).get(k)!r} != {v!r}"
                 for k, v in cfg.settings().items() if old.get("settings", {}).get(k) != v]
@@ -410,188 +351,3 @@ def generate(out_dir: str, env: str = "all", trajectories: int = DEFAULT_TRAJECT
   manifest = _manifest(cfg, complete=True, counts=_counts(out_dir, cfg))
   _write_json(manifest_path, manifest)
   return manifest
-
-
-# ---------------------------------------------------------------------------------------
-# Reading.
-
-def read_manifest(data_dir: str) -> dict:
-  """The manifest of a dataset folder, validated (format and schema version)."""
-  data_dir = os.fspath(data_dir)
-  if not os.path.isdir(data_dir):
-    raise DatasetError(f"{data_dir}: no such dataset folder")
-  path = os.path.join(data_dir, MANIFEST)
-  if not os.path.exists(path):
-    raise DatasetError(f"{data_dir}: no {MANIFEST} (not a dataset folder, or empty)")
-  try:
-    with open(path, encoding="utf-8") as f:
-      m = json.load(f)
-  except (OSError, ValueError) as e:
-    raise DatasetError(f"{path}: unreadable manifest ({type(e).__name__})") from None
-  if not isinstance(m, dict) or m.get("format") != FORMAT:
-    raise DatasetError(f"{path}: not a {FORMAT} manifest")
-  if m.get("schema_version") != SCHEMA_VERSION:
-    raise DatasetError(f"{path}: schema version {m.get('schema_version')!r}, this tsjax "
-                       f"reads version {SCHEMA_VERSION}")
-  for key in ("image_size", "T", "max_objects", "shards", "categories"):
-    if key not in m:
-      raise DatasetError(f"{path}: missing {key!r}")
-  return m
-
-
-def _expected_shape(name: str, m: dict) -> tuple:
-  h, w = m["image_size"]
-  dims = {"T": m["T"], "T-1": m["T"] - 1, "N": m["max_objects"], "H": h, "W": w}
-  return tuple(dims.get(d, d) for d in ARRAYS[name][1])
-
-
-def load_shard(path: str, m: dict) -> dict[str, np.ndarray]:
-  """One shard's arrays, checked against the manifest (names, dtypes, shapes)."""
-  try:
-    with np.load(path, allow_pickle=False) as z:
-      missing = [name for name in ARRAYS if name not in z.files]
-      if missing:
-        raise DatasetError(f"{path}: not a dataset shard (no {missing[0]!r} array)")
-      arrays = {name: z[name] for name in ARRAYS}
-  except DatasetError:
-    raise
-  except Exception as e:  # truncated zip, bad member, foreign file
-    raise DatasetError(f"{path}: truncated or unreadable shard ({type(e).__name__})") from None
-  n = arrays["index"].shape[0] if arrays["index"].ndim == 1 else -1
-  for name, (dtype, _) in ARRAYS.items():
-    a = arrays[name]
-    want = (n,) + _expected_shape(name, m)
-    if a.dtype != np.dtype(dtype) or a.shape != want:
-      if name == "rgb" and a.ndim == 5 and a.shape[2:4] != tuple(m["image_size"]):
-        raise DatasetError(f"{path}: images are {a.shape[2]}x{a.shape[3]} but the manifest "
-                           f"says {m['image_size'][0]}x{m['image_size'][1]}")
-      raise DatasetError(f"{path}: array {name!r} is {a.dtype}{list(a.shape)}, expected "
-                         f"{np.dtype(dtype).name}{list(want)}")
-  return arrays
-
-
-def shard_paths(data_dir: str, m: dict | None = None) -> list[str]:
-  """The whole shards present in a dataset folder, in order."""
-  m = read_manifest(data_dir) if m is None else m
-  return [os.path.join(data_dir, s) for s in m["shards"]
-          if os.path.exists(os.path.join(data_dir, s))]
-
-
-def _manifest_and_shards(data_dir: str, what: str) -> tuple[dict, list[str]]:
-  """The manifest and the whole shards of a folder; DatasetError if there are none."""
-  m = read_manifest(data_dir)
-  paths = shard_paths(data_dir, m)
-  if not paths:
-    raise DatasetError(f"{data_dir}: no shards {what}")
-  return m, paths
-
-
-def load(data_dir: str, split: str = "all") -> Trajectories:
-  """All trajectories of a dataset folder (or of one split: "train" or "val"/"unseen").
-
-  Raises DatasetError (one line) for a missing or empty folder, a wrong schema version, a
-  truncated or foreign shard, or images whose size disagrees with the manifest.
-  """
-  if split not in ("all", "train", "val", "unseen"):
-    raise DatasetError(f"unknown split {split!r}; expected all, train or val")
-  m, paths = _manifest_and_shards(data_dir, "(run experiments.generate first)")
-  parts = []
-  for p in paths:
-    a = load_shard(p, m)
-    if split != "all":
-      keep = a["split"] == (0 if split == "train" else 1)
-      a = {k: v[keep] for k, v in a.items()}
-    parts.append(a)
-  return Trajectories(**{name: np.concatenate([a[name] for a in parts])
-                         for name in Trajectories._fields})
-
-
-LABELS = tuple(name for name in ARRAYS if name not in ("rgb", "depth", "seg"))
-
-
-def load_labels(data_dir: str) -> dict[str, np.ndarray]:
-  """The small arrays of every whole shard (all of ``ARRAYS`` but rgb, depth and seg),
-  concatenated, without decompressing any image."""
-  _, paths = _manifest_and_shards(data_dir, "(run experiments.generate first)")
-  parts = []
-  for p in paths:
-    try:
-      with np.load(p, allow_pickle=False) as z:
-        parts.append({name: z[name] for name in LABELS})
-    except Exception as e:  # truncated zip, missing member, foreign file
-      raise DatasetError(f"{p}: truncated or unreadable shard ({type(e).__name__})") from None
-  return {name: np.concatenate([a[name] for a in parts]) for name in LABELS}
-
-
-def frames(traj: Trajectories) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-  """Every frame with its tidiness label: rgb [F,H,W_,3], seg [F,H,W_], scores [F], F = n*T."""
-  n, t = traj.scores.shape
-  h, w = traj.rgb.shape[2:4]
-  return (traj.rgb.reshape(n * t, h, w, 3), traj.seg.reshape(n * t, h, w),
-          traj.scores.reshape(n * t))
-
-
-def transitions(traj: Trajectories) -> dict[str, np.ndarray]:
-  """Offline-RL transitions (s_t, a_t, s_{t+1}, r_t) in the tidying direction (paper §IV-B).
-
-  Returns a dict of E = n * (T - 1) transitions: s_rgb [E,H,W_,3], s_seg [E,H,W_], action
-  [E,4] (object, row, col, bin), s2_rgb, s2_seg, reward [E] float32 (1 when s' is the tidy
-  frame s_T, else 0), done [E] bool (the same), and num_objects [E].
-  """
-  n, t = traj.scores.shape
-  h, w = traj.rgb.shape[2:4]
-  e = n * (t - 1)
-  last = np.zeros((n, t - 1), bool)
-  last[:, -1] = True
-  return {
-      "s_rgb": traj.rgb[:, :-1].reshape(e, h, w, 3),
-      "s_seg": traj.seg[:, :-1].reshape(e, h, w),
-      "action": traj.actions.reshape(e, 4),
-      "s2_rgb": traj.rgb[:, 1:].reshape(e, h, w, 3),
-      "s2_seg": traj.seg[:, 1:].reshape(e, h, w),
-      "reward": last.reshape(e).astype(np.float32),
-      "done": last.reshape(e),
-      "num_objects": np.repeat(traj.num_objects, t - 1),
-  }
-
-
-def preview(data_dir: str, out_png: str, k: int = 4) -> str:
-  """A PNG grid of frames t = 1 .. T (columns) of the first k trajectories (rows), each
-  titled with its psi_t; the moved object's place cell is marked with a cross."""
-  import matplotlib  # pylint: disable=import-outside-toplevel
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
-
-  m, paths = _manifest_and_shards(data_dir, "to preview")
-  rows = []
-  for p in paths:
-    a = load_shard(p, m)
-    rows += [{name: a[name][i] for name in ARRAYS} for i in range(len(a["index"]))]
-    if len(rows) >= k:
-      break
-  rows = rows[:k]
-  t_len = m["T"]
-  size = tuple(m["image_size"])
-  fig, axes = plt.subplots(len(rows), t_len, figsize=(2.6 * t_len, 2.2 * len(rows)),
-                           squeeze=False)
-  for r, tr in enumerate(rows):
-    env = names.BASE_ENVIRONMENTS[int(tr["environment"])]
-    tid = m["templates"][int(tr["template"])]["id"]
-    for t in range(t_len):
-      ax = axes[r, t]
-      ax.imshow(tr["rgb"][t])
-      ax.set_xticks([])
-      ax.set_yticks([])
-      ax.set_title(f"t={t + 1}  \u03c8={tr['scores'][t]:.2f}", fontsize=8)
-      if t > 0:  # the move that made this frame: where the object was placed
-        o, gr, gc, b = (int(v) for v in tr["actions"][t - 1])
-        pr, pc = camera.cell_center_pixel(gr, gc, size, tuple(m["grid"]))
-        ax.plot([pc], [pr], "x", color="red", ms=6, mew=1.5)
-        ax.set_xlabel(f"move obj {o} -> ({gr},{gc}) r{b}", fontsize=7)
-    axes[r, 0].set_ylabel(f"#{int(tr['index'])} {env}\n{tid}", fontsize=7)
-  fig.tight_layout()
-  tmp = out_png + ".tmp.png"
-  fig.savefig(tmp, dpi=90)
-  plt.close(fig)
-  os.replace(tmp, out_png)
-  return out_png

@@ -1,0 +1,20 @@
+"""A tiny dataset shared by the data tests: six trajectories in three shards, and a digest
+of a folder's files."""
+
+import hashlib
+import os
+
+from tsjax.data import ttu
+
+N_TRAJ, SHARD = 6, 2
+
+
+def digest(d):
+  return {f: hashlib.sha256(open(os.path.join(d, f), "rb").read()).hexdigest()
+          for f in sorted(os.listdir(d))}
+
+
+def generate(d, **kw):
+  args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, progress=False)
+  args.update(kw)
+  return ttu.generate(str(d), **args)

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsjax import dynamics, iql, losses, perception
+from tsjax import dynamics, iql, losses, perception, validity
 from tsjax.nn import checkpoint
 from tsjax.types import PatchScene
 
@@ -50,7 +50,7 @@ def test_policy_logits_shape_and_masking(actor):
   scene = blob_scene(0)
   logits = _logits(params, bn, scene, scene.poses, None, CFG)
   assert logits.shape == (3, *GRID, 2)
-  valid = dynamics.valid_actions(scene, scene.poses, grid=GRID)
+  valid = validity.valid_actions(scene, scene.poses, grid=GRID)
   assert not bool(valid[2].any())  # the padding slot has no action
   assert int(valid.sum()) > 10
   p = jax.nn.softmax(logits.reshape(-1)).reshape(logits.shape)
@@ -246,7 +246,7 @@ def test_prepare_data_caches_removed_images_and_transitions():
   assert float(jnp.mean(jnp.abs(full - ref))) < 0.02
   np.testing.assert_allclose(data.scene[2] / 255.0, dynamics.composite(
       iql.pool_scene(scene, 2), scene.poses, None, GRID)[0], atol=0.5 / 255 + 1e-6)
-  ref_valid = dynamics.valid_actions(scene, scene.poses, grid=GRID)
+  ref_valid = validity.valid_actions(scene, scene.poses, grid=GRID)
   np.testing.assert_array_equal(data.valid[2], ref_valid)
   # A bad action is refused with the transition named.
   bad = traj._replace(actions=traj.actions.copy())

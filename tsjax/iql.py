@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import dynamics, losses, perception
+from tsjax import dynamics, losses, perception, validity
 from tsjax.nn import checkpoint, layers, optim, resnet
 from tsjax import camera
 from tsjax.scorer import IMAGENET_MEAN, IMAGENET_STD
@@ -368,7 +368,7 @@ class PolicyCache(NamedTuple):
   """What a policy evaluation needs of a PatchScene that no move changes (compute once)."""
 
   features: Array  # [N, D] object features F(P(o_i)), eval-mode BN
-  footprints: Any  # dynamics.Footprints of the scene (validity masks), or None
+  footprints: Any  # validity.Footprints of the scene (validity masks), or None
 
 
 def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLConfig(),
@@ -383,7 +383,7 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
   """
   feats, _ = object_features(params, bn, patch_input(scene.patches[:, 0], config.patch_size),
                              False)
-  return PolicyCache(feats, dynamics.footprints(scene, config.grid) if footprints else None)
+  return PolicyCache(feats, validity.footprints(scene, config.grid) if footprints else None)
 
 
 def removed_images(scenes: PatchScene, poses: Array,
@@ -490,7 +490,7 @@ def policy_logits(params: dict, bn: dict, scene: PatchScene, poses: Array,
     cache: ``prepare(params, bn, scene, config)`` if already computed: the object features
       (and footprints) never change during a search, so compute them once per root.
     config: the policy's config (static: grid, patch size, pooling).
-    mask: MASKED where ``dynamics.valid_actions`` is False, so a softmax over the flattened
+    mask: MASKED where ``validity.valid_actions`` is False, so a softmax over the flattened
       map is zero there and sums to 1 over the valid actions; False masks only the padding
       objects (for a caller that masks with its own footprints, like ``tsjax.mcts``).
 
@@ -503,7 +503,7 @@ def policy_logits(params: dict, bn: dict, scene: PatchScene, poses: Array,
     cache = prepare(params, bn, scene, config, footprints=mask)
   valid = None
   if mask:
-    valid = dynamics.valid_actions(scene, poses, cache.footprints, config.grid)[None]
+    valid = validity.valid_actions(scene, poses, cache.footprints, config.grid)[None]
   one = jax.tree_util.tree_map(lambda x: x[None], scene)
   return batch_logits(params, bn, one, poses[None], cache.features[None], config, valid)[0]
 
@@ -521,8 +521,8 @@ def make_prior_fn(params: dict, bn: dict, config: IQLConfig = IQLConfig(), mask:
   def prior_fn(scenes: PatchScene, poses: Array) -> Array:
     valid = None
     if mask:
-      fp = dynamics.footprints_batch(scenes, config.grid)
-      valid = jax.vmap(lambda s, f, q: dynamics.valid_actions(s, q, f, config.grid))(
+      fp = validity.footprints_batch(scenes, config.grid)
+      valid = jax.vmap(lambda s, f, q: validity.valid_actions(s, q, f, config.grid))(
           scenes, fp, poses)
     return batch_logits(params, bn, scenes, poses, None, config, valid)
 
@@ -540,7 +540,7 @@ class OfflineData(NamedTuple):
   scene: Array  # [F, H', W', 3] uint8, the composite of every object (V's input)
   patches: Array  # [F, N, p, p, 4] uint8 RGBA bin-0 patches resized to p = patch_size
   objects: Array  # [F, N] bool, real (observed) objects of frame f
-  valid: Array | None  # [F, N, Hg, Wg, R] bool dynamics.valid_actions of frame f, or None
+  valid: Array | None  # [F, N, Hg, Wg, R] bool validity.valid_actions of frame f, or None
   next_frame: Array  # [F] int32, the frame of s' (f itself when done)
   action: Array  # [F, 4] int32 (object, row, col, bin) recorded from f to s'
   reward: Array  # [F] float32, 1 when s' is the tidy frame
@@ -732,8 +732,8 @@ def _frame_arrays(scenes: PatchScene, config: IQLConfig, validity: bool) -> dict
   out = {"images": to_u8(images), "scene": to_u8(full),
          "patches": to_u8(p), "objects": scenes.valid}
   if validity:
-    fp = dynamics.footprints_batch(scenes, config.grid)
-    out["valid"] = jax.vmap(lambda s, f: dynamics.valid_actions(s, s.poses, f, config.grid))(
+    fp = validity.footprints_batch(scenes, config.grid)
+    out["valid"] = jax.vmap(lambda s, f: validity.valid_actions(s, s.poses, f, config.grid))(
         scenes, fp)
   return out
 
@@ -748,7 +748,7 @@ def prepare_data(traj, config: IQLConfig, validity: bool = False, progress: bool
   Args:
     traj: ``tsjax.data.store.Trajectories`` (one split).
     config: grid, bins, patch size and pooling of the cache.
-    validity: also cache ``dynamics.valid_actions`` of every state (for evaluation; ~0.1 s
+    validity: also cache ``validity.valid_actions`` of every state (for evaluation; ~0.1 s
       a state on 2 cores, training does not need it).
     progress: a tqdm bar over the states.
     chunk: states observed and composited per jitted call.

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.benchmarks import cli
-from tsjax import dynamics, mcts, perception
+from tsjax import dynamics, mcts, perception, validity
 from tsjax.mcts.reference import reference_search
 
 SIZE = (96, 128)
@@ -55,7 +55,7 @@ def synthetic_observation(rng: np.random.Generator, num_objects: int, size=SIZE)
   h, w = size
   rgb = np.full((h, w, 3), 90, np.uint8)
   seg = np.full((h, w), -1, np.int16)
-  r0, r1, c0, c1 = dynamics.workspace_pixels(size)
+  r0, r1, c0, c1 = validity.workspace_pixels(size)
   table = np.array([150, 120, 90]) + rng.integers(-10, 10, 3)
   shade = np.linspace(-8, 8, c1 - c0 + 1)[None, :, None]
   rgb[r0:r1 + 1, c0:c1 + 1] = np.clip(table + shade + rng.normal(0, 2, (r1 - r0 + 1, c1 - c0 + 1, 3)),
@@ -150,12 +150,12 @@ def dynamics_alone(scenes, config: mcts.SearchConfig):
   counts: layers and footprints once, then per step W descents' worth of moves, the
   leaf and rollout-end composites and 1 + (rollout_steps - 1) validity masks."""
   steps = config.num_simulations // config.leaves_per_step
-  masks = jax.vmap(jax.vmap(lambda s, f, q: dynamics.valid_actions(s, q, f, GRID),
+  masks = jax.vmap(jax.vmap(lambda s, f, q: validity.valid_actions(s, q, f, GRID),
                             (None, None, 0)))
 
   def run(scenes, key):
     lay = jax.vmap(dynamics.layers)(scenes)
-    fp = dynamics.footprints_batch(scenes, GRID)
+    fp = validity.footprints_batch(scenes, GRID)
 
     def step(t, acc):
       poses = _random_poses(jax.random.fold_in(key, t), (B, W, NUM_OBJECTS))

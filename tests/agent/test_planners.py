@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agent_toys import CFG, left_half_score, two_object_scene
-from tsjax import agent, dynamics, mcts, names
+from tsjax import agent, mcts, names, validity
 from tsjax.agent import planners
 
 
@@ -51,7 +51,7 @@ def test_greedy_and_random_choose_valid_actions():
   first_valid = np.asarray(greedy(scenes, no_policy))  # unmasked zeros: masking is greedy's
   rand = jax.jit(lambda k, s: agent.random_actions(k, s, s.poses, CFG.grid))
   rand = np.asarray(rand(jax.random.PRNGKey(1), scenes))
-  valid = jax.jit(jax.vmap(lambda s, p: dynamics.valid_actions(s, p, None, CFG.grid)))
+  valid = jax.jit(jax.vmap(lambda s, p: validity.valid_actions(s, p, None, CFG.grid)))
   valid = np.asarray(valid(scenes, scenes.poses))
   for b in range(2):
     assert valid[b][tuple(rand[b])] and valid[b][tuple(first_valid[b])]

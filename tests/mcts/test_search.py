@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsjax import dynamics, mcts
+from tsjax import dynamics, mcts, validity
 from tsjax.mcts import tree as tree_lib
 from tsjax.mcts.reference import reference_search
 from tsjax.mcts.search import _Candidates, action_masks, rank_candidates
@@ -207,8 +207,8 @@ def test_candidates_and_moves_are_valid():
   scene = make_scene(6)
   out = jitted(RANDOM, counting_score, uniform)(stack([scene, scene]), jax.random.PRNGKey(3),
                                                 PARAMS)
-  fp = dynamics.footprints(scene, GRID)
-  valid_of = jax.jit(jax.vmap(lambda q: dynamics.valid_actions(scene, q, fp, GRID)))
+  fp = validity.footprints(scene, GRID)
+  valid_of = jax.jit(jax.vmap(lambda q: validity.valid_actions(scene, q, fp, GRID)))
   t = jax.tree.map(np.asarray, out.tree)
   for b in range(2):
     used = np.nonzero((t.parent[b] >= 0) | (np.arange(t.parent.shape[1]) == ROOT))[0]
@@ -361,7 +361,7 @@ def test_bad_config_is_a_clear_error():
 
 def test_no_noop_masks_exactly_each_objects_own_pose_and_the_tree_never_plays_one():
   scene = make_scene(6)
-  fp = dynamics.footprints(scene, GRID)
+  fp = validity.footprints(scene, GRID)
   keep, _ = action_masks(scene, fp, scene.poses, GRID)
   drop, _ = action_masks(scene, fp, scene.poses, GRID, allow_noop=False)
   keep, drop = np.asarray(keep), np.asarray(drop)

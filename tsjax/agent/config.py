@@ -35,7 +35,7 @@ class AgentConfig:
   leaves_per_step: int = 1  # W leaves per tree per search step (virtual loss); W divides K
   candidates: int = 8  # C candidate actions per node (C < K, or the search cannot compare)
   clearance: int = 0  # pixels a placement keeps free from the others and the workspace's
-  #                     edge (dynamics.footprints); 0: the paper's mask-level validity
+  #                     edge (validity.footprints); 0: the paper's mask-level validity
   root_samples: int = 0  # > candidates: prior draws scored at each root, the best C kept
   #                        (``tsjax.mcts.SearchConfig.root_samples``); 0: the paper's root
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails

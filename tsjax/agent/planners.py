@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import camera, dynamics, mcts, names
+from tsjax import camera, dynamics, mcts, names, validity
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.mcts.inspect import MASKED
 from tsjax.types import Array, PatchScene
@@ -49,7 +49,7 @@ def uniform_prior_fn(grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int
   """Logits 0 on every valid action, MASKED elsewhere (the ``uniform_prior`` method)."""
 
   def one(scene: PatchScene, poses: Array) -> Array:
-    valid = dynamics.valid_actions(scene, poses, None, grid, clearance)
+    valid = validity.valid_actions(scene, poses, None, grid, clearance)
     return jnp.where(valid, 0.0, MASKED)
 
   return jax.vmap(one)
@@ -68,7 +68,7 @@ def greedy_actions(prior_fn: PriorFn, scenes: PatchScene, poses: Array,
                    grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
   """[B, 4]: the argmax of the policy's logits over the valid actions (the
   ``greedy_policy`` method)."""
-  valid = jax.vmap(lambda s, p: dynamics.valid_actions(s, p, None, grid, clearance))(
+  valid = jax.vmap(lambda s, p: validity.valid_actions(s, p, None, grid, clearance))(
       scenes, poses)
   logits = jnp.where(valid, prior_fn(scenes, poses), MASKED)
   return jax.vmap(lambda l: _flat_choice(l, jnp.argmax))(logits)

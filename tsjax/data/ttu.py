@@ -135,7 +135,8 @@ def make_trajectory(index: int, cfg: GenerateConfig, renderer, world=None
   from tsjax.world import arrange, objects, templates  # pylint: disable=import-outside-toplevel
 
   rng = np.random.default_rng([cfg.seed, index])
-  env = names.BASE_ENVIRONMENTS[index % len(names.BASE_ENVIRONMENTS)] if cfg.env == "all" else cfg.env
+  env = (names.BASE_ENVIRONMENTS[index % len(names.BASE_ENVIRONMENTS)] if cfg.env == "all"
+         else cfg.env)
   pool = templates.templates_for(env)
   tpl = pool[int(rng.integers(len(pool)))]
   tidy = arrange.tidy_scene(rng, tpl, tpl.split, world=world)

@@ -2,7 +2,7 @@
 
 Both have the signature of the IQL policy that plugs in later (paper §V-A/§V-C):
 ``fn(scenes (batched PatchScene [B, ...]), poses [B, N, 3]) -> logits [B, N, Hg, Wg, R]``.
-The search masks invalid actions (``dynamics.valid_actions``) before sampling, so uniform
+The search masks invalid actions (``validity.valid_actions``) before sampling, so uniform
 logits mean "uniform over the valid actions".
 """
 

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import dynamics
+from tsjax import dynamics, validity
 from tsjax.mcts.search import (SearchConfig, SearchParams, action_masks, check_config,
                                sample_action)
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT
@@ -46,7 +46,7 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
 
   @jax.jit
   def prepare(scene):
-    return dynamics.layers(scene), dynamics.footprints(scene, grid)
+    return dynamics.layers(scene), validity.footprints(scene, grid)
 
   @jax.jit
   def leaf(scene, lay, fp, poses, key, lam):

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from tsjax import names
-from tsjax import dynamics
+from tsjax import dynamics, validity
 from tsjax.mcts import selection, tree as tree_lib
 from tsjax.mcts.tree import NO_ACTION, Tree
 from tsjax import camera
@@ -68,7 +68,7 @@ class SearchConfig:
       equals) and rollouts take the first best action. For tests against ``reference``.
     grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
     clearance: pixels a placement keeps free from other objects and from the workspace's
-      edge (``dynamics.footprints``); 0 is the paper's mask-level rule.
+      edge (``validity.footprints``); 0 is the paper's mask-level rule.
     root_samples: S > C widens the root (0: off, the paper): S candidates are drawn from
       the prior, their successor states scored by Ψθ in one network call, and the C best
       become the root's candidates (best first). A weak prior's C draws often miss every
@@ -146,12 +146,12 @@ def decode_action(index: Array, shape: tuple[int, int, int, int]) -> Array:
   return jnp.stack(jnp.unravel_index(index, shape), -1).astype(jnp.int32)
 
 
-def action_masks(scene: PatchScene, fp: dynamics.Footprints, poses: Array,
+def action_masks(scene: PatchScene, fp: validity.Footprints, poses: Array,
                  grid: tuple[int, int], allow_noop: bool = True) -> tuple[Array, Array]:
   """(valid, in_workspace), both [N, Hg, Wg, R] bool, of one state; without
   ``allow_noop`` an object's move to its own pose (cell and bin) is not valid."""
-  ws = dynamics.in_workspace(scene, fp)
-  valid = ws & ~dynamics.collisions(scene, poses, fp, grid)
+  ws = validity.in_workspace(scene, fp)
+  valid = ws & ~validity.collisions(scene, poses, fp, grid)
   if not allow_noop:
     n = valid.shape[0]
     at = jnp.zeros_like(valid).at[jnp.arange(n), poses[:, 0], poses[:, 1], poses[:, 2]].set(
@@ -367,7 +367,7 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
   c, lam = jnp.asarray(params.c, jnp.float32), jnp.asarray(params.lam, jnp.float32)
 
   lay = jax.vmap(dynamics.layers)(scenes)
-  fp = dynamics.footprints_batch(scenes, grid, clearance=config.clearance)
+  fp = validity.footprints_batch(scenes, grid, clearance=config.clearance)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop),
                             (None, None, 0)))
   draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))

@@ -1,4 +1,5 @@
-"""Templates: the published set's shape, relations that agree with the layouts, fitting."""
+"""Templates: the published set's shape, relations that agree with the layouts, fitting (and
+the recipes of ``tsjax.world.recipes`` they are realised from)."""
 
 import collections
 import math
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from tsjax import names
-from tsjax.world import objects, templates as T
+from tsjax.world import objects, recipes, templates as T
 
 
 @pytest.fixture(scope="module")
@@ -138,16 +139,16 @@ def test_on_pairs_of_the_rules():
 def test_realise_errors():
   fp = lambda c: (0.3, 0.3)  # noqa: E731
   with pytest.raises(T.TemplateError, match="does not fit"):
-    T.realise([T._e("a")] + [T._e("a", "right", k) for k in range(4)], fp)
+    T.realise([recipes._e("a")] + [recipes._e("a", "right", k) for k in range(4)], fp)
   with pytest.raises(T.TemplateError, match="unknown relation"):
-    T.realise([T._e("a"), T._e("b", "above", 0)], fp)
+    T.realise([recipes._e("a"), recipes._e("b", "above", 0)], fp)
   with pytest.raises(T.TemplateError, match="unknown environment"):
     T.templates_for("kitchen")
 
 
 def test_realise_raises_distance_to_clearance():
   fp = {"a": (0.2, 0.2), "b": (0.1, 0.1)}.get
-  layout = T.realise([T._e("a"), T._e("b", "left", 0, 0.05)], fp)
+  layout = T.realise([recipes._e("a"), recipes._e("b", "left", 0, 0.05)], fp)
   # 0.1 + 0.05 half widths + GAP
   assert layout[1].y - layout[0].y == pytest.approx(0.15 + T.GAP, abs=1e-4)
   assert T.inverse("left-front") == "right-behind" and T.inverse("on") == "under"

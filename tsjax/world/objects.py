@@ -29,7 +29,8 @@ import zlib
 import numpy as np
 
 from tsjax import names
-from tsjax.world.kit import CATEGORY_LIST, Category
+from tsjax.world.kit import CATEGORY_LIST
+from tsjax.world.kit.category import Category
 from tsjax.world.scene import Instance, Part
 from tsjax.world.shapes import (COLORS, ObjectKitError, hull_faces, part_points, part_volume,
                                 rgba, translate)

@@ -12,18 +12,6 @@ from tiny_dataset import N_TRAJ, generate
 from tsjax.data import schema, store
 
 
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory):
-  d = tmp_path_factory.mktemp("store") / "ds"
-  generate(d)
-  return str(d)
-
-
-@pytest.fixture(scope="module")
-def traj(data_dir):
-  return store.load(data_dir)
-
-
 def test_frames_and_transitions(traj):
   rgb, seg, scores = store.frames(traj)
   assert rgb.shape == (N_TRAJ * 5, 96, 128, 3) and seg.shape == (N_TRAJ * 5, 96, 128)

@@ -17,18 +17,6 @@ from tsjax.data import schema, store, ttu
 from tsjax.world import objects
 
 
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory):
-  d = tmp_path_factory.mktemp("ttu") / "ds"
-  generate(d)
-  return str(d)
-
-
-@pytest.fixture(scope="module")
-def traj(data_dir):
-  return store.load(data_dir)
-
-
 def test_manifest_and_shards(data_dir):
   m = store.read_manifest(data_dir)
   assert m["schema_version"] == schema.SCHEMA_VERSION and m["complete"]

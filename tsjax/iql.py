@@ -39,7 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import dynamics, losses, perception, validity
+from tsjax import dynamics, losses, perception
+from tsjax import validity as validity_lib  # ``validity`` names prepare_data's flag
 from tsjax.nn import checkpoint, layers, optim, resnet
 from tsjax import camera
 from tsjax.scorer import IMAGENET_MEAN, IMAGENET_STD
@@ -383,7 +384,7 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
   """
   feats, _ = object_features(params, bn, patch_input(scene.patches[:, 0], config.patch_size),
                              False)
-  return PolicyCache(feats, validity.footprints(scene, config.grid) if footprints else None)
+  return PolicyCache(feats, validity_lib.footprints(scene, config.grid) if footprints else None)
 
 
 def removed_images(scenes: PatchScene, poses: Array,
@@ -503,7 +504,7 @@ def policy_logits(params: dict, bn: dict, scene: PatchScene, poses: Array,
     cache = prepare(params, bn, scene, config, footprints=mask)
   valid = None
   if mask:
-    valid = validity.valid_actions(scene, poses, cache.footprints, config.grid)[None]
+    valid = validity_lib.valid_actions(scene, poses, cache.footprints, config.grid)[None]
   one = jax.tree_util.tree_map(lambda x: x[None], scene)
   return batch_logits(params, bn, one, poses[None], cache.features[None], config, valid)[0]
 
@@ -521,8 +522,8 @@ def make_prior_fn(params: dict, bn: dict, config: IQLConfig = IQLConfig(), mask:
   def prior_fn(scenes: PatchScene, poses: Array) -> Array:
     valid = None
     if mask:
-      fp = validity.footprints_batch(scenes, config.grid)
-      valid = jax.vmap(lambda s, f, q: validity.valid_actions(s, q, f, config.grid))(
+      fp = validity_lib.footprints_batch(scenes, config.grid)
+      valid = jax.vmap(lambda s, f, q: validity_lib.valid_actions(s, q, f, config.grid))(
           scenes, fp, poses)
     return batch_logits(params, bn, scenes, poses, None, config, valid)
 
@@ -732,8 +733,8 @@ def _frame_arrays(scenes: PatchScene, config: IQLConfig, validity: bool) -> dict
   out = {"images": to_u8(images), "scene": to_u8(full),
          "patches": to_u8(p), "objects": scenes.valid}
   if validity:
-    fp = validity.footprints_batch(scenes, config.grid)
-    out["valid"] = jax.vmap(lambda s, f: validity.valid_actions(s, s.poses, f, config.grid))(
+    fp = validity_lib.footprints_batch(scenes, config.grid)
+    out["valid"] = jax.vmap(lambda s, f: validity_lib.valid_actions(s, s.poses, f, config.grid))(
         scenes, fp)
   return out
 

@@ -161,12 +161,12 @@ def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
   m = store.read_manifest(data_dir)
   if not m.get("complete", False):
     raise schema.DatasetError(f"{data_dir}: the dataset is unfinished; finish it with "
-                           "python -m experiments.generate (same settings)")
+                              "python -m experiments.generate (same settings)")
   size = tuple(m["image_size"])
   if size != tuple(config.scorer.size):
     raise schema.DatasetError(f"{data_dir}: images are {size[0]}x{size[1]}, the "
-                           f"{config.preset} preset needs {config.scorer.size[0]}x"
-                           f"{config.scorer.size[1]}")
+                              f"{config.preset} preset needs {config.scorer.size[0]}x"
+                              f"{config.scorer.size[1]}")
   return m
 
 

@@ -4,9 +4,9 @@
 ``DROP`` above its resting height at its (x, y, yaw) and simulated until all are at rest (or a
 step budget runs out); the returned scene has z and the full orientation filled in.
 Footprints (``footprint_polygon``) are the instance's footprint rectangle rotated by its yaw;
-they serve the cheap 2-D overlap tests (a scene spec's start, a scenario's draw). Whether an object is off
-the table is ``tsjax.world.bounds.off_workspace``, on its true shape; ``off_table`` is that
-rule under the name tests/render/test_render.py still calls.
+they serve the cheap 2-D overlap tests (a scene spec's start, a scenario's draw). Whether an
+object is off the table is ``tsjax.world.bounds.off_workspace``, on its true shape;
+``off_table`` is that rule, by the name tests/render/test_render.py calls.
 """
 
 from __future__ import annotations

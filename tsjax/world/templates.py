@@ -10,10 +10,10 @@ Table frame (``tsjax.camera``): "left" is +y and "front" is -x, so "behind" is +
 
 The templates are built deterministically from per-environment rules written as short
 recipes (``tsjax.world.recipes``): each object is placed relative to an earlier one ("fork
-left of the plate at 0.17 m", "bowl on the plate"); a distance is raised to the smallest one that keeps the
-objects' footprints (the largest instance of each category, plus a gap) apart. The
-relations are then read off the realised layout, so the two always agree. About 1 in 7
-templates of each environment is held out as the "val" split.
+left of the plate at 0.17 m", "bowl on the plate"); a distance is raised to the smallest
+one that keeps the objects' footprints (the largest instance of each category, plus a gap)
+apart. The relations are then read off the realised layout, so the two always agree. About
+1 in 7 templates of each environment is held out as the "val" split.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ def blob_scene(seed: int, n: int = 3, valid=(True, True, False), patch: int = 16
 
 
 class FakeTrajectories(NamedTuple):
-  """The fields of ``ttu.Trajectories`` that ``ttu.transitions`` reads."""
+  """The fields of ``store.Trajectories`` that ``store.transitions`` reads."""
 
   rgb: np.ndarray
   seg: np.ndarray

@@ -4,6 +4,7 @@ import pytest
 
 from policy_cases import CFG, GRID, SIZE, fake_trajectories
 from tsjax import dynamics, perception
+from tsjax import validity
 from tsjax.config import PolicyError
 from tsjax.policy import data as data_lib
 from tsjax.policy import prior
@@ -41,7 +42,7 @@ def test_prepare_data_caches_removed_images_and_transitions():
   assert float(jnp.mean(jnp.abs(full - ref))) < 0.02
   np.testing.assert_allclose(data.scene[2] / 255.0, dynamics.composite(
       prior.pool_scene(scene, 2), scene.poses, None, GRID)[0], atol=0.5 / 255 + 1e-6)
-  ref_valid = dynamics.valid_actions(scene, scene.poses, grid=GRID)
+  ref_valid = validity.valid_actions(scene, scene.poses, grid=GRID)
   np.testing.assert_array_equal(data.valid[2], ref_valid)
   # A bad action is refused with the transition named.
   bad = traj._replace(actions=traj.actions.copy())

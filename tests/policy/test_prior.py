@@ -7,6 +7,7 @@ import pytest
 
 from policy_cases import CFG, GRID, SIZE, blob_scene
 from tsjax import dynamics
+from tsjax import validity
 from tsjax.config import PolicyError
 from tsjax.policy import iql, prior
 
@@ -25,7 +26,7 @@ def test_policy_logits_shape_and_masking(actor):
   scene = blob_scene(0)
   logits = _logits(params, bn, scene, scene.poses, None, CFG)
   assert logits.shape == (3, *GRID, 2)
-  valid = dynamics.valid_actions(scene, scene.poses, grid=GRID)
+  valid = validity.valid_actions(scene, scene.poses, grid=GRID)
   assert not bool(valid[2].any())  # the padding slot has no action
   assert int(valid.sum()) > 10
   p = jax.nn.softmax(logits.reshape(-1)).reshape(logits.shape)

@@ -9,7 +9,7 @@ import pytest  # noqa: E402
 from tsjax import render  # noqa: E402
 from tsjax import camera  # noqa: E402
 from tsjax.render import mujoco as rmj  # noqa: E402
-from tsjax.world import objects  # noqa: E402
+from tsjax.world import bounds, objects  # noqa: E402
 from tsjax.world.scene import Instance, Part, PlacedObject, Scene  # noqa: E402
 
 BACKENDS = ("pybullet", "mujoco")
@@ -45,7 +45,7 @@ SCENES = [
 def test_scenes_are_valid():
   from tsjax.world import physics
   for scene in SCENES:
-    assert physics.footprint_overlaps(scene) == [] and physics.off_table(scene) == []
+    assert physics.footprint_overlaps(scene) == [] and bounds.off_workspace(scene) == []
 
 
 @pytest.fixture(scope="module")

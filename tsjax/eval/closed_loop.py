@@ -19,7 +19,6 @@ from tsjax import agent, names, robot
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
-from tsjax.eval import networks as networks_lib
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import results
 from tsjax.eval.networks import Networks

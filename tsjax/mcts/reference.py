@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tsjax import dynamics
+from tsjax import dynamics, validity
 from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchParams, action_masks,
                                check_config, sample_action)
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT
@@ -55,7 +55,7 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
 
   @jax.jit
   def prepare(scene):
-    return dynamics.layers(scene), dynamics.footprints(scene, grid, clearance=config.clearance)
+    return dynamics.layers(scene), validity.footprints(scene, grid, clearance=config.clearance)
 
   @jax.jit
   def score_states(lay, poses):

@@ -1,6 +1,6 @@
 """The policy's offline data: transitions (s_t, a_t, s_{t+1}, r_t) of the TTU trajectories.
 
-Transitions come from ``ttu.transitions`` in the tidying direction, with the recorded action
+Transitions come from ``store.transitions`` in the tidying direction, with the recorded action
 (object, row, col, bin) and the sparse reward r_t (``sparse_reward``, paper eq. 4). Every
 state of a split is observed once (``prepare_data``: ``perception.observe``, then the
 I_{-o_i} images, the scene image and the patches cached as uint8 arrays), so a training step
@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax import dynamics, perception
+from tsjax.data import store
+from tsjax import validity as validity_lib  # ``validity`` names a flag here
 from tsjax.config import IQLConfig, PolicyError
 from tsjax.policy.prior import pool_scene, removed_images
 from tsjax.types import Array, PatchScene
@@ -30,7 +32,7 @@ class OfflineData(NamedTuple):
   scene: Array  # [F, H', W', 3] uint8, the composite of every object (V's input)
   patches: Array  # [F, N, p, p, 4] uint8 RGBA bin-0 patches resized to p = patch_size
   objects: Array  # [F, N] bool, real (observed) objects of frame f
-  valid: Array | None  # [F, N, Hg, Wg, R] bool dynamics.valid_actions of frame f, or None
+  valid: Array | None  # [F, N, Hg, Wg, R] bool validity_lib.valid_actions of frame f, or None
   next_frame: Array  # [F] int32, the frame of s' (f itself when done)
   action: Array  # [F, 4] int32 (object, row, col, bin) recorded from f to s'
   reward: Array  # [F] float32 r_t, 1 when s' is the tidy frame (``sparse_reward``)
@@ -76,8 +78,8 @@ def _frame_arrays(scenes: PatchScene, config: IQLConfig, validity: bool) -> dict
   out = {"images": to_u8(images), "scene": to_u8(full),
          "patches": to_u8(p), "objects": scenes.valid}
   if validity:
-    fp = dynamics.footprints_batch(scenes, config.grid)
-    out["valid"] = jax.vmap(lambda s, f: dynamics.valid_actions(s, s.poses, f, config.grid))(
+    fp = validity_lib.footprints_batch(scenes, config.grid)
+    out["valid"] = jax.vmap(lambda s, f: validity_lib.valid_actions(s, s.poses, f, config.grid))(
         scenes, fp)
   return out
 
@@ -90,9 +92,9 @@ def prepare_data(traj, config: IQLConfig, validity: bool = False, progress: bool
   """Observe every state of a split once and cache what training needs (numpy arrays).
 
   Args:
-    traj: ``tsjax.data.ttu.Trajectories`` (one split).
+    traj: ``tsjax.data.store.Trajectories`` (one split).
     config: grid, bins, patch size and pooling of the cache.
-    validity: also cache ``dynamics.valid_actions`` of every state (for evaluation; ~0.1 s
+    validity: also cache ``validity_lib.valid_actions`` of every state (for evaluation; ~0.1 s
       a state on 2 cores, training does not need it).
     progress: a tqdm bar over the states.
     chunk: states observed and composited per jitted call.
@@ -102,9 +104,7 @@ def prepare_data(traj, config: IQLConfig, validity: bool = False, progress: bool
   """
   from tqdm import tqdm  # pylint: disable=import-outside-toplevel
 
-  from tsjax.data import ttu  # pylint: disable=import-outside-toplevel
-
-  tr = ttu.transitions(traj)
+  tr = store.transitions(traj)
   e = tr["action"].shape[0]
   if e == 0:
     raise PolicyError("prepare_data: the split holds no transitions")

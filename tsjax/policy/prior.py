@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from tsjax import camera, dynamics
+from tsjax import validity
 from tsjax.config import IQLConfig, PolicyError
 from tsjax.nn.preprocess import to_unit
 from tsjax.policy.network import all_object_maps, object_features, patch_input
@@ -82,7 +83,7 @@ class PolicyCache(NamedTuple):
   """What a policy evaluation needs of a PatchScene that no move changes (compute once)."""
 
   features: Array  # [N, D] object features F(P(o_i)), eval-mode BN
-  footprints: Any  # dynamics.Footprints of the scene (validity masks), or None
+  footprints: Any  # validity.Footprints of the scene (validity masks), or None
 
 
 def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLConfig(),
@@ -97,7 +98,7 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
   """
   feats, _ = object_features(params, bn, patch_input(scene.patches[:, 0], config.patch_size),
                              False)
-  return PolicyCache(feats, dynamics.footprints(scene, config.grid) if footprints else None)
+  return PolicyCache(feats, validity.footprints(scene, config.grid) if footprints else None)
 
 
 def removed_images(scenes: PatchScene, poses: Array,
@@ -204,7 +205,7 @@ def policy_logits(params: dict, bn: dict, scene: PatchScene, poses: Array,
     cache: ``prepare(params, bn, scene, config)`` if already computed: the object features
       (and footprints) never change during a search, so compute them once per root.
     config: the policy's config (static: grid, patch size, pooling).
-    mask: MASKED where ``dynamics.valid_actions`` is False, so a softmax over the flattened
+    mask: MASKED where ``validity.valid_actions`` is False, so a softmax over the flattened
       map is zero there and sums to 1 over the valid actions; False masks only the padding
       objects (for a caller that masks with its own footprints, like ``tsjax.mcts``).
 
@@ -217,7 +218,7 @@ def policy_logits(params: dict, bn: dict, scene: PatchScene, poses: Array,
     cache = prepare(params, bn, scene, config, footprints=mask)
   valid = None
   if mask:
-    valid = dynamics.valid_actions(scene, poses, cache.footprints, config.grid)[None]
+    valid = validity.valid_actions(scene, poses, cache.footprints, config.grid)[None]
   one = jax.tree_util.tree_map(lambda x: x[None], scene)
   return batch_logits(params, bn, one, poses[None], cache.features[None], config, valid)[0]
 
@@ -235,8 +236,8 @@ def make_prior_fn(params: dict, bn: dict, config: IQLConfig = IQLConfig(), mask:
   def prior_fn(scenes: PatchScene, poses: Array) -> Array:
     valid = None
     if mask:
-      fp = dynamics.footprints_batch(scenes, config.grid)
-      valid = jax.vmap(lambda s, f, q: dynamics.valid_actions(s, q, f, config.grid))(
+      fp = validity.footprints_batch(scenes, config.grid)
+      valid = jax.vmap(lambda s, f, q: validity.valid_actions(s, q, f, config.grid))(
           scenes, fp, poses)
     return batch_logits(params, bn, scenes, poses, None, config, valid)
 

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax.config import IQLConfig, PolicyError
+from tsjax.data import store
 from tsjax.nn import checkpoint
 from tsjax.policy.data import OfflineData, batch_indices, prepare_data
 from tsjax.policy.iql import IQLState, init, train_step
@@ -212,12 +213,10 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
     {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
     "train_transitions", "val_transitions", "final_losses"}.
   """
-  from tsjax.data import ttu  # pylint: disable=import-outside-toplevel
-
   t0 = time.perf_counter()
   key = jax.random.PRNGKey(config.seed) if key is None else key
-  train = prepare_data(ttu.load(data_dir, "train"), config, progress=progress)
-  val = prepare_data(ttu.load(data_dir, "val"), config, validity=True, progress=progress)
+  train = prepare_data(store.load(data_dir, "train"), config, progress=progress)
+  val = prepare_data(store.load(data_dir, "val"), config, validity=True, progress=progress)
   t_data = time.perf_counter() - t0
   state, last = fit(config, train, run_dir, key, progress)
   metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)

@@ -84,9 +84,9 @@ def test_search_tuned_replays_the_tuned_command_line(tmp_path):
   """``--search tuned`` is the setting RESULTS.md's tuned figures were made with: the
   episodes recorded in ``fixtures/replay_tuned.json`` by the evaluation of its explicit
   flags at commit ec75b05, before ``--search`` existed (``--K 128 --root-samples 128
-  --stop-xi 0.95 --clearance 1 --final-move max
-  --lam 0 --depth-axis``, tsmcts and uniform_prior, one coffee and one office scene, seed 3,
-  3 moves, tiny networks at their initial weights) replay from the preset alone."""
+  --stop-xi 0.95 --clearance 1 --final-move max --lam 0 --depth-axis``; tsmcts and
+  uniform_prior, one coffee and one office scene, seed 3, 3 moves, tiny networks at their
+  initial weights) replay from the preset alone."""
   with open(TUNED_FIXTURE) as f:
     want = json.load(f)
   run = networks.untrained_run(str(tmp_path / "run"), "tiny")

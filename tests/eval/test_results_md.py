@@ -25,8 +25,7 @@ def test_results_md_is_rebuilt_byte_for_byte():
 
 
 def test_every_results_file_has_its_provenance():
-  files = [f for f in glob.glob(os.path.join(ROOT, "results", "**", "*.json"), recursive=True)
-           if os.path.basename(f) != "experiment.json"]
+  files = glob.glob(os.path.join(ROOT, "results", "**", "*.json"), recursive=True)
   assert files
   for path in files:
     with open(path) as f:
@@ -50,10 +49,30 @@ def _results(episodes, stop_xi=0.95):
 
 
 def _write(root, rel, obj):
+  """``obj`` as JSON, or a string as it is (an ``experiment.toml``)."""
   path = os.path.join(root, rel)
   os.makedirs(os.path.dirname(path), exist_ok=True)
   with open(path, "w") as f:
-    json.dump(obj, f)
+    f.write(obj) if isinstance(obj, str) else json.dump(obj, f)
+
+
+MADE_UP = """order = 1
+title = "Made up"
+description = ["One paragraph."]
+
+[[settings]]
+name = "old"
+files = ["exp/old_seed{1..2}.json"]
+
+[[settings]]
+name = "new"
+files = ["exp/new.json"]
+
+[[tables]]
+kind = "closed_loop"
+settings = ["old", "new"]
+reference = "old"
+"""
 
 
 @pytest.fixture
@@ -71,11 +90,7 @@ def made_up(tmp_path):
   _write(root, "exp/old_seed1.json", _results(old[:3]))
   _write(root, "exp/old_seed2.json", _results(old[3:]))
   _write(root, "exp/new.json", _results(new))
-  _write(root, "exp/experiment.json", {
-      "order": 1, "title": "Made up", "description": ["One paragraph."],
-      "settings": [{"name": "old", "files": ["exp/old_seed{1..2}.json"]},
-                   {"name": "new", "files": ["exp/new.json"]}],
-      "tables": [{"kind": "closed_loop", "settings": ["old", "new"], "reference": "old"}]})
+  _write(root, "exp/experiment.toml", MADE_UP)
   return root
 
 
@@ -106,11 +121,7 @@ def test_closed_loop_table_by_hand(made_up):
 
 
 def test_without_common_scenes_each_setting_keeps_all_its_episodes(made_up):
-  path = os.path.join(made_up, "exp", "experiment.json")
-  with open(path) as f:
-    exp = json.load(f)
-  exp["tables"][0]["common"] = False
-  _write(made_up, "exp/experiment.json", exp)
+  _write(made_up, "exp/experiment.toml", MADE_UP + "common = false\n")
   text = results_md.render(made_up)
   assert "| old | 6 | 4/6 (66.7 %) |" in text  # d9 counts for the rates, not for the pairs
   assert "| 2–1 | 1 |" in text
@@ -130,10 +141,22 @@ def test_stop_thresholds_and_score_bands_by_hand(tmp_path):
   eps = [_episode("coffee", "a", True, True, 2, trace=t1),
          _episode("coffee", "b", False, False, 10, "step_limit", trace=t2)]
   _write(root, "s/r.json", _results(eps))
-  _write(root, "s/experiment.json", {
-      "title": "Stops", "settings": [{"name": "x", "files": ["s/r.json"]}],
-      "tables": [{"kind": "stop_thresholds", "setting": "x", "thresholds": [0.85, 0.9, 0.95]},
-                 {"kind": "score_bands", "setting": "x", "edges": [0.85, 0.9, 0.95]}]})
+  _write(root, "s/experiment.toml", """title = "Stops"
+
+[[settings]]
+name = "x"
+files = ["s/r.json"]
+
+[[tables]]
+kind = "stop_thresholds"
+setting = "x"
+thresholds = [0.85, 0.9, 0.95]
+
+[[tables]]
+kind = "score_bands"
+setting = "x"
+edges = [0.85, 0.9, 0.95]
+""")
   text = results_md.render(root)
   # Stop at 0.85: a stops at 0.87 (judge 0.80, fails), b at 0.91 (0.86, passes): 1/2.
   # At 0.90: a at its last state (judged tidy), b at 0.91: 2/2. At 0.95: a's end, b never

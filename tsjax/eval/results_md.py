@@ -1,11 +1,19 @@
 """RESULTS.md from the results files: per experiment, rates with Wilson intervals, paired sign
 tests and per-environment tables, every figure computed from ``results/<experiment>/*.json``.
 
-Each experiment folder holds an ``experiment.json`` that says what the files are::
+Each experiment folder holds an ``experiment.toml`` that says what the files are::
 
-  {"order": 1, "title": str, "description": [paragraph, ...],
-   "settings": [{"name": str, "files": [pattern, ...], "method": "tsmcts", "envs": [env, ...]}],
-   "tables": [table, ...]}
+  order = 1
+  title = "..."
+  description = ["a paragraph", ...]
+
+  [[settings]]                 # one per setting
+  name = "..."
+  files = ["pattern", ...]
+  method = "tsmcts"            # optional, and envs = [...]
+
+  [[tables]]                   # one per table, with the keys of its kind
+  kind = "closed_loop"
 
 A pattern is a path under ``results/`` where ``{a..b}`` stands for each integer a, ..., b; a
 setting may name files of another experiment's folder. The kinds of table:
@@ -32,6 +40,7 @@ import json
 import os
 import re
 import textwrap
+import tomllib
 from typing import Any, Callable
 
 from tsjax import names
@@ -42,7 +51,7 @@ HEADER = """# Results
 
 Made by `python -m experiments.report` from the files under `results/`: every figure on this
 page is computed from them, and `tests/eval/test_results_md.py` rebuilds the page and compares
-it byte for byte, so edit the files' `experiment.json` and rerun the command rather than this
+it byte for byte, so edit the files' `experiment.toml` and rerun the command rather than this
 page. Each results JSON carries its provenance (commit, command, config); the files listed
 under each section say which commit wrote them and how.
 
@@ -62,6 +71,7 @@ under each section say which commit wrote them and how.
 REASONS = {"collision": "collisions", "grasp_missed": "missed grasps",
            "no_grasp": "no grasp found", "dropped": "dropped", "ik_failed": "no IK solution",
            "toppled": "toppled"}
+EXPERIMENT = "experiment.toml"  # per experiment folder: its title, description, settings, tables
 _RANGE = re.compile(r"\{(\d+)\.\.(\d+)\}")
 
 
@@ -95,13 +105,16 @@ class Store:
     return self._files[rel]
 
   def experiments(self) -> list[dict]:
-    """Every ``<folder>/experiment.json``, with its ``folder``, by ``order`` then folder."""
+    """Every ``<folder>/experiment.toml``, with its ``folder``, by ``order`` then folder."""
     found = []
     for name in sorted(os.listdir(self.root)):
-      path = os.path.join(self.root, name, "experiment.json")
+      path = os.path.join(self.root, name, EXPERIMENT)
       if os.path.isfile(path):
-        with open(path) as f:
-          found.append(dict(json.load(f), folder=name))
+        with open(path, "rb") as f:
+          try:
+            found.append(dict(tomllib.load(f), folder=name))
+          except tomllib.TOMLDecodeError as e:
+            raise EvaluationError(f"{path}: not valid TOML ({e})") from None
     return sorted(found, key=lambda e: (e.get("order", 1000), e["folder"]))
 
 
@@ -404,7 +417,7 @@ def render(root: str) -> str:
   store = Store(root)
   exps = store.experiments()
   if not exps:
-    raise EvaluationError(f"no results/<experiment>/experiment.json under {root}")
+    raise EvaluationError(f"no results/<experiment>/{EXPERIMENT} under {root}")
   lines = [HEADER, "Sections:", ""] + [f"- {e['title']}" for e in exps] + [""]
   for exp in exps:
     lines += section(store, exp)

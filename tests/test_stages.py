@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from experiments import train
+from tsjax import stages
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scorer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SINGLE = ("scorer", "scorer_binary", "judge")
-SCORER_STAGES = [s for s in train.STAGES if s.name in ("data",) + SINGLE]  # no policy here
+SCORER_STAGES = [s for s in stages.STAGES if s.name in ("data",) + SINGLE]  # no policy here
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +26,8 @@ def tiny_run(tmp_path_factory):
   cfg = config_lib.tiny()
   metrics = run_lib.open_run(run_dir, config_lib.to_dict(cfg))
   metrics.update(preset=cfg.preset, config=config_lib.to_dict(cfg))
-  ctx = train.Context(cfg, data_dir, run_dir, make_data=True, progress=False)
-  metrics = train.run_stages(ctx, metrics, SCORER_STAGES)
+  ctx = stages.Context(cfg, data_dir, run_dir, make_data=True, progress=False)
+  metrics = stages.run_stages(ctx, metrics, SCORER_STAGES)
   return data_dir, run_dir, metrics
 
 
@@ -45,17 +46,17 @@ def test_part_masks_are_disjoint_and_cover_the_training_split():
   index = np.arange(16)
   env = index % 4
   split = np.isin(index, [5, 10]).astype(int)  # two val trajectories
-  main = train.part_mask(split, index, "main", 2, env)
-  judge = train.part_mask(split, index, "judge", 2, env)
+  main = stages.part_mask(split, index, "main", 2, env)
+  judge = stages.part_mask(split, index, "judge", 2, env)
   np.testing.assert_array_equal(np.flatnonzero(judge), [4, 6, 7, 9, 12, 15])
   np.testing.assert_array_equal(np.flatnonzero(main), [0, 1, 2, 3, 8, 11, 13, 14])
-  np.testing.assert_array_equal(train.part_mask(split, index, "val", 2, env), split == 1)
+  np.testing.assert_array_equal(stages.part_mask(split, index, "val", 2, env), split == 1)
   assert set(env[main]) == set(env[judge]) == {0, 1, 2, 3}
-  third = train.part_mask(split, index, "judge", 3, env)
+  third = stages.part_mask(split, index, "judge", 3, env)
   np.testing.assert_array_equal(np.flatnonzero(third), [8, 11, 13, 14])
   # The order of the rows does not matter, only the indices.
   perm = np.random.default_rng(0).permutation(16)
-  np.testing.assert_array_equal(train.part_mask(split[perm], index[perm], "judge", 2, env[perm]),
+  np.testing.assert_array_equal(stages.part_mask(split[perm], index[perm], "judge", 2, env[perm]),
                                 judge[perm])
 
 
@@ -111,10 +112,10 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
     shutil.copy(os.path.join(base_run, name), run_dir)
   metrics["stages_done"] = ["scorer", "judge"]
   metrics["scorer"], metrics["judge"] = base["scorer"], base["judge"]
-  ctx = train.Context(cfg, data_dir, run_dir, make_data=False, progress=False)
+  ctx = stages.Context(cfg, data_dir, run_dir, make_data=False, progress=False)
   wanted = ("data", "scorer", "scorer_e1", "scorer_e2", "scorer_ensemble", "judge",
             "judge_e1", "judge_ensemble")
-  metrics = train.run_stages(ctx, metrics, [s for s in train.STAGES if s.name in wanted])
+  metrics = stages.run_stages(ctx, metrics, [s for s in stages.STAGES if s.name in wanted])
   assert metrics["stages_done"] == ["scorer", "judge", "data", "scorer_e1", "scorer_ensemble",
                                     "judge_e1", "judge_ensemble"]
   assert metrics["scorer_e1"]["train_frames"] == base["scorer"]["train_frames"]
@@ -140,8 +141,8 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
 def test_rerun_skips_finished_stages(tiny_run):
   data_dir, run_dir, metrics = tiny_run
   before = run_lib.load_metrics(run_dir)
-  ctx = train.Context(config_lib.tiny(), data_dir, run_dir, make_data=True, progress=False)
-  after = train.run_stages(ctx, dict(before), SCORER_STAGES)
+  ctx = stages.Context(config_lib.tiny(), data_dir, run_dir, make_data=True, progress=False)
+  after = stages.run_stages(ctx, dict(before), SCORER_STAGES)
   for name in SINGLE:
     assert after[name] == before[name] and after["seconds"][name] == before["seconds"][name]
 
@@ -218,8 +219,8 @@ def test_the_planner_and_the_judge_can_have_ensembles_of_different_sizes():
   import dataclasses
   cfg = dataclasses.replace(config_lib.tiny(), ensemble=3, judge_ensemble=1)
   assert (cfg.members("scorer"), cfg.members("judge")) == (3, 1)
-  ctx = train.Context(cfg, "unused", "unused", make_data=False, progress=False)
-  names = {s.name for s in train.STAGES if s.available(ctx)}
+  ctx = stages.Context(cfg, "unused", "unused", make_data=False, progress=False)
+  names = {s.name for s in stages.STAGES if s.available(ctx)}
   assert {"scorer_e1", "scorer_e2", "scorer_ensemble"} <= names
   assert not names & {"scorer_e3", "judge_e1", "judge_ensemble"}
   both = dataclasses.replace(cfg, judge_ensemble=None)  # None: as many as the planner's

@@ -1,0 +1,328 @@
+"""The main job's stages (``python -m experiments.train``), each resumable::
+
+  data -> scorer [-> scorer_e1 ..] -> scorer_binary -> judge [-> judge_e1 ..] -> policy
+       -> evaluation
+
+``run_stages`` runs every stage of a ``Context`` not yet done, saving ``metrics.json``
+after each (``tsjax.run``), so a rerun continues where an interrupted one stopped.
+``policy`` trains the tidying policy (``tsjax.policy.train_policy``), ``evaluation`` a short
+closed-loop run of every method with the tuned search unless the config's ``evaluation`` is
+0. Writes ``RUN/scorer.ckpt`` (and its ensemble members), ``RUN/scorer_binary.ckpt``,
+``RUN/judge.ckpt``, ``RUN/policy.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the plots
+``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
+
+Data split of the scorers: within each environment, every ``judge_every``-th training
+trajectory (in index order) goes to the judge and the rest to the main and binary scorers
+(disjoint parts, every environment in both); the judge has seed + 1; all are validated on
+the val split (unseen objects and templates).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import Callable, NamedTuple
+
+import jax
+import numpy as np
+
+from tsjax import config as config_lib
+from tsjax import names, policy, scorer
+from tsjax import run as run_lib
+from tsjax.data import schema, store, ttu
+
+SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
+
+
+@dataclasses.dataclass
+class Context:
+  """What the stages share: the config, the folders and the (lazily loaded) dataset."""
+
+  config: config_lib.TrainConfig
+  data_dir: str
+  run_dir: str
+  make_data: bool  # generate data_dir if it is missing or unfinished
+  progress: bool = True
+  _traj: store.Trajectories | None = None
+  _frames: dict = dataclasses.field(default_factory=dict)
+
+  def trajectories(self) -> store.Trajectories:
+    if self._traj is None:
+      check_dataset(self.data_dir, self.config)
+      self._traj = store.load(self.data_dir, "all")
+    return self._traj
+
+  def frames(self, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """rgb, seg, ψ of the frames of ``part``: "main" / "judge" (disjoint parts of the
+    training split) or "val"."""
+    if part not in self._frames:
+      traj = self.trajectories()
+      self._frames[part] = store.frames(_select(traj, self.part(part)))
+    return self._frames[part]
+
+  def environments(self, part: str) -> np.ndarray:
+    """[F] the environment name of every frame of ``part`` (in ``frames``' order)."""
+    traj = self.trajectories()
+    env = traj.environment[self.part(part)]
+    return np.repeat(np.asarray(names.BASE_ENVIRONMENTS)[env], self.num_frames)
+
+  def part(self, name: str) -> np.ndarray:
+    """[n] bool: the trajectories of part ``name`` ("main", "judge" or "val")."""
+    traj = self.trajectories()
+    return part_mask(traj.split, traj.index, name, self.config.judge_every, traj.environment)
+
+  def release(self) -> None:
+    """Drop the loaded dataset (it is reloaded on demand)."""
+    self._traj, self._frames = None, {}
+
+  @property
+  def num_frames(self) -> int:
+    return int(self.trajectories().scores.shape[1])
+
+
+def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
+              environment: np.ndarray) -> np.ndarray:
+  """[n] bool: trajectories of "main", "judge" or "val".
+
+  The judge gets every ``judge_every``-th training trajectory of each environment, counted
+  in index order. (Not ``index % judge_every`` alone: the dataset deals environments out
+  by ``index % 4``, so with ``judge_every = 2`` parity would hand the judge dining and
+  bathroom only and the main scorers coffee and office only.)
+  """
+  split, index, env = np.asarray(split), np.asarray(index), np.asarray(environment)
+  train = split == 0
+  rank = np.zeros(index.shape, np.int64)
+  for e in np.unique(env[train]):
+    at = np.flatnonzero(train & (env == e))
+    rank[at[np.argsort(index[at], kind="stable")]] = np.arange(at.size)
+  judge = train & (rank % judge_every == judge_every - 1)
+  if part == "main":
+    return (split == 0) & ~judge
+  if part == "judge":
+    return (split == 0) & judge
+  if part == "val":
+    return split == 1
+  raise ValueError(f"unknown part {part!r}")
+
+
+def _select(traj: store.Trajectories, keep: np.ndarray) -> store.Trajectories:
+  return store.Trajectories(*(a[keep] for a in traj))
+
+
+def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
+  """The manifest of ``data_dir`` if it is a finished dataset of the config's image size.
+
+  Raises:
+    DatasetError: missing/empty folder, other schema version, unfinished, other size.
+  """
+  m = store.read_manifest(data_dir)
+  if not m.get("complete", False):
+    raise schema.DatasetError(f"{data_dir}: the dataset is unfinished; finish it with "
+                              "python -m experiments.generate (same settings)")
+  size = tuple(m["image_size"])
+  if size != tuple(config.scorer.size):
+    raise schema.DatasetError(f"{data_dir}: images are {size[0]}x{size[1]}, the "
+                              f"{config.preset} preset needs {config.scorer.size[0]}x"
+                              f"{config.scorer.size[1]}")
+  return m
+
+
+# ------------------------------------------------------------------------------ stages
+
+
+class Stage(NamedTuple):
+  """One resumable step of the job: ``run(ctx) -> dict`` becomes ``metrics[name]``."""
+
+  name: str
+  run: Callable[[Context], dict]
+  available: Callable[[Context], bool] = lambda ctx: True
+
+
+def data_stage(ctx: Context) -> dict:
+  """Make (or finish) the dataset when it is the run's own, then check it."""
+  d = ctx.config.data
+  if ctx.make_data:
+    kwargs = dict(env=d.env, trajectories=_num_trajectories(d), renderer=d.renderer,
+                  seed=d.seed, size=d.size)
+    wanted = ttu.check_config(ttu.GenerateConfig(**kwargs)).settings()
+    manifest = os.path.join(ctx.data_dir, schema.MANIFEST)
+    existing = store.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
+    if not (existing.get("complete") and existing.get("settings") == wanted):
+      ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
+  m = check_dataset(ctx.data_dir, ctx.config)
+  traj = ctx.trajectories()
+  masks = {p: ctx.part(p) for p in ("main", "judge", "val")}
+  parts = {p: int(mask.sum()) for p, mask in masks.items()}
+  parts_by_env = {names.BASE_ENVIRONMENTS[int(e)]: {
+      p: int((masks[p] & (traj.environment == e)).sum()) for p in ("main", "judge")}
+      for e in np.unique(traj.environment)}
+  return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],
+          "trajectories": int(len(traj.index)), "T": ctx.num_frames,
+          "trajectories_by_part": parts, "trajectories_by_part_and_env": parts_by_env,
+          "counts": m.get("counts")}
+
+
+def _num_trajectories(d: config_lib.DataConfig) -> int:
+  return 4 * d.trajectories_per_env if d.env == "all" else d.trajectories_per_env
+
+
+def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig],
+                                                         config_lib.ScorerConfig]) -> Stage:
+  """A stage that trains one scorer on ``part`` and validates it on the val split."""
+
+  def run(ctx: Context) -> dict:
+    cfg = recipe(ctx.config)
+    rgb, seg, psi = ctx.frames(part)
+    t0 = time.perf_counter()
+    params, state, history = scorer.fit(cfg, rgb, seg, psi,
+                                        os.path.join(ctx.run_dir, f"{name}.ckpt"), name=name,
+                                        progress=ctx.progress)
+    t_train = time.perf_counter() - t0
+    v_rgb, v_seg, v_psi = ctx.frames("val")
+    scores = scorer.predict(params, state, v_rgb, v_seg, cfg.eval_batch, ctx.progress,
+                            desc=f"{name} val")
+    res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames,
+                          groups=ctx.environments("val"))
+    res.update(train_frames=int(len(psi)), train_loss=history,
+               train_seconds=round(t_train, 1),
+               val_seconds=round(time.perf_counter() - t0 - t_train, 1))
+    return res
+
+  return Stage(name, run)
+
+
+def member_name(family: str, k: int) -> str:
+  """Stage (and checkpoint) name of member k >= 1 of ``family`` ("scorer" or "judge");
+  ``tsjax.eval.networks`` loads ``{family}_e{k}.ckpt``."""
+  return f"{family}_e{k}"
+
+
+def ensemble_stage(family: str) -> Stage:
+  """The val metrics of the mean of ``family`` and its members (the planner's Ψθ, or the
+  judge)."""
+
+  def run(ctx: Context) -> dict:
+    names = [family] + [member_name(family, k) for k in range(1, ctx.config.members(family))]
+    v_rgb, v_seg, v_psi = ctx.frames("val")
+    batch = ctx.config.scorer.eval_batch
+    scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
+                                     v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val")
+                      for n in names], axis=0)
+    res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames,
+                          groups=ctx.environments("val"))
+    res["members"] = names
+    return res
+
+  return Stage(f"{family}_ensemble", run, lambda ctx: ctx.config.members(family) > 1)
+
+
+def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
+  """The stages of members 1 .. MAX_ENSEMBLE - 1 of ``family`` (each runs when the
+  config's ensemble is larger than its k)."""
+  return tuple(
+      scorer_stage(member_name(family, k), part, lambda c, k=k: recipe(c, k))._replace(
+          available=lambda ctx, k=k: ctx.config.members(family) > k)
+      for k in range(1, config_lib.MAX_ENSEMBLE))
+
+
+def policy_stage(ctx: Context) -> dict:
+  """IQL policy (``tsjax.policy.train_policy``) on the same dataset."""
+  ctx.release()  # train_policy loads the dataset itself
+  cfg = ctx.config.policy
+  if cfg is None:
+    cfg = config_lib.policy_preset(ctx.config.preset)
+  key = jax.random.PRNGKey(cfg.seed)
+  res = policy.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress)
+  return {**res, "config": config_lib.to_dict(cfg)}
+
+
+def _evaluation_scenarios(config: config_lib.TrainConfig) -> int:
+  """Scenarios per environment of the closing evaluation: ``config.evaluation`` (an int;
+  None means 1, 0 skips the stage)."""
+  return 1 if config.evaluation is None else int(config.evaluation)
+
+
+def evaluation_stage(ctx: Context) -> dict:
+  """A short closed-loop evaluation (``tsjax.eval.short_evaluation``, the ``tuned`` search):
+  every method on every environment, graded by the run's scorers and its independent
+  judge."""
+  from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel (JAX, sims)
+  ctx.release()
+  return closed_loop.short_evaluation(ctx.run_dir, seed=ctx.config.scorer.seed,
+                                      scenarios=_evaluation_scenarios(ctx.config))
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("data", data_stage),
+    scorer_stage("scorer", "main", lambda c: c.scorer),
+    *member_stages("scorer", "main", lambda c, k: c.member(k)),
+    ensemble_stage("scorer"),
+    scorer_stage("scorer_binary", "main", lambda c: c.binary()),
+    scorer_stage("judge", "judge", lambda c: c.judge()),
+    *member_stages("judge", "judge", lambda c, k: c.judge_member(k)),
+    ensemble_stage("judge"),
+    Stage("policy", policy_stage),
+    Stage("evaluation", evaluation_stage, lambda ctx: _evaluation_scenarios(ctx.config) > 0),
+)
+
+
+# -------------------------------------------------------------------------------- driver
+
+
+def write_plots(run_dir: str, metrics: dict) -> None:
+  results = {n: metrics[n] for n in SCORERS if n in metrics and "pr_curve" in metrics[n]}
+  if results:
+    scorer.plot_precision_recall(results, os.path.join(run_dir, "scorer_pr.png"))
+    scorer.plot_score_by_t(results, os.path.join(run_dir, "scorer_by_t.png"))
+
+
+def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
+  """Run every available stage not yet done (``data`` always: it checks the dataset),
+  saving ``metrics.json`` after each; wall seconds per stage and in total (all sessions)."""
+  t_start = time.perf_counter()
+  seconds = metrics.setdefault("seconds", {})
+  before = seconds.get("total", 0.0)
+  done = metrics.setdefault("stages_done", [])
+  load = metrics.setdefault("load_average", {})
+  load.setdefault("start", round(os.getloadavg()[0], 2))
+  active = [s for s in stages if s.available(ctx)]
+  metrics["finished"] = False
+  for stage in active:
+    if stage.name in done and stage.name != "data":
+      continue
+    t0 = time.perf_counter()
+    metrics[stage.name] = stage.run(ctx)
+    if stage.name not in done:
+      seconds[stage.name] = round(time.perf_counter() - t0, 1)
+      done.append(stage.name)
+    load[stage.name] = round(os.getloadavg()[0], 2)
+    if stage.name in SCORERS:
+      write_plots(ctx.run_dir, metrics)
+    seconds["total"] = round(before + time.perf_counter() - t_start, 1)
+    run_lib.save_metrics(ctx.run_dir, metrics)
+  seconds["total"] = round(before + time.perf_counter() - t_start, 1)
+  metrics["finished"] = all(s.name in done for s in active)
+  run_lib.save_metrics(ctx.run_dir, metrics)
+  return metrics
+
+
+def summary(metrics: dict) -> str:
+  lines = [scorer.SUMMARY_HEADER + "   seconds"]
+  for name in SCORERS:
+    if name in metrics:
+      lines.append(scorer.summary_row(name, metrics[name], metrics["seconds"].get(name)))
+  if "policy" in metrics:
+    p = metrics["policy"]
+    lines.append("policy         " + "  ".join(f"{k} {p[k]:.3f}" for k in
+                                               ("top1", "top5", "chance_top5", "object_top1")
+                                               if isinstance(p.get(k), (int, float))))
+  for method, by_env in (metrics.get("evaluation") or {}).items():
+    rates = [v["success_rate"] for v in by_env.values() if isinstance(v, dict)]
+    judged = [v["judge_success_rate"] for v in by_env.values() if isinstance(v, dict)]
+    if rates:
+      lines.append(f"eval {method:<15} success {np.mean(rates):.2f}  "
+                   f"judge {np.mean(judged):.2f}  ({len(rates)} environments)")
+  s = metrics["seconds"]
+  lines.append("seconds: " + ", ".join(f"{k} {v}" for k, v in s.items()))
+  return "\n".join(lines)

@@ -17,10 +17,8 @@ import argparse
 import sys
 
 from experiments import flags
-from tsjax import config as config_lib
 from tsjax import names
 from tsjax.eval import options, report
-from tsjax.eval.errors import EvaluationError
 from tsjax.provenance import provenance
 
 
@@ -56,11 +54,8 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
-  try:
-    plan = flags.plan_from_args(args)
-    options.check_plan(plan)
-  except (config_lib.ConfigError, EvaluationError) as e:
-    print(f"evaluate: {e}", file=sys.stderr)
+  plan = flags.checked_plan(args, "evaluate")
+  if plan is None:
     return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel

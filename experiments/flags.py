@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from tsjax import config as config_lib
 from tsjax import names
+from tsjax.eval import options
+from tsjax.eval.errors import EvaluationError
 
 _UNSET = object()  # a single flag not given: the preset's value stands
 
@@ -100,6 +103,18 @@ def plan_from_args(args: argparse.Namespace) -> config_lib.PlanConfig:
         if text.startswith(name + ":"):
           raise config_lib.ConfigError(flag + text[len(name):]) from None
     raise
+
+
+def checked_plan(args: argparse.Namespace, prog: str) -> config_lib.PlanConfig | None:
+  """``plan_from_args`` checked as a closed loop runs it (``tsjax.eval.options.check_plan``);
+  None, with the one-line reason printed on stderr, when it cannot run."""
+  try:
+    plan = plan_from_args(args)
+    options.check_plan(plan)
+  except (config_lib.ConfigError, EvaluationError) as e:
+    print(f"{prog}: {e}", file=sys.stderr)
+    return None
+  return plan
 
 
 def add_common(p: argparse.ArgumentParser) -> None:

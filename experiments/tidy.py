@@ -14,10 +14,7 @@ import argparse
 import sys
 
 from experiments import flags
-from tsjax import config as config_lib
 from tsjax import names
-from tsjax.eval import options
-from tsjax.eval.errors import EvaluationError
 
 
 def parser() -> argparse.ArgumentParser:
@@ -34,11 +31,8 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
-  try:
-    plan = flags.plan_from_args(args)
-    options.check_plan(plan)
-  except (config_lib.ConfigError, EvaluationError) as e:
-    print(f"tidy: {e}", file=sys.stderr)
+  plan = flags.checked_plan(args, "tidy")
+  if plan is None:
     return 2
   # JAX loads here, once the flags are checked (--help needs none).
   from tsjax.eval import closed_loop, plots  # pylint: disable=import-outside-toplevel

@@ -101,6 +101,20 @@ def test_jitted_step_keeps_state_structure_and_dtypes(name):
   step(new_params, new_state)
 
 
+def _against_torch(torch, topt, xt, opt, a, steps: int, label: str) -> None:
+  """``steps`` steps of torch's optimizer on 0.5·Σ a·x² from xt and of ours from the same
+  start (gradient a·x) end at the same point."""
+  x = jnp.asarray([1.0, -2.0, 3.0])
+  state = opt.init(x)
+  for _ in range(steps):
+    topt.zero_grad()
+    (0.5 * torch.from_numpy(a) * xt ** 2).sum().backward()
+    topt.step()
+    updates, state = opt.update(a * x, state, x)
+    x = optim.apply_updates(x, updates)
+  np.testing.assert_allclose(x, xt.detach().numpy(), rtol=1e-5, err_msg=label)
+
+
 def test_sgd_matches_torch():
   torch = pytest.importorskip("torch")
   a = np.array([1.0, 4.0, -0.5], np.float32)
@@ -108,16 +122,7 @@ def test_sgd_matches_torch():
     xt = torch.tensor([1.0, -2.0, 3.0], requires_grad=True)
     topt = torch.optim.SGD([xt], lr=0.1, momentum=momentum, nesterov=nesterov)
     opt = optim.sgd(0.1, momentum, nesterov)
-    x = jnp.asarray([1.0, -2.0, 3.0])
-    state = opt.init(x)
-    for _ in range(4):
-      topt.zero_grad()
-      (0.5 * torch.from_numpy(a) * xt ** 2).sum().backward()
-      topt.step()
-      updates, state = opt.update(a * x, state, x)
-      x = optim.apply_updates(x, updates)
-    np.testing.assert_allclose(x, xt.detach().numpy(), rtol=1e-5, err_msg=f"{momentum} "
-                               f"{nesterov}")
+    _against_torch(torch, topt, xt, opt, a, 4, f"{momentum} {nesterov}")
 
 
 def test_adam_and_adamw_match_torch():
@@ -130,15 +135,7 @@ def test_adam_and_adamw_match_torch():
     else:
       topt, opt = torch.optim.AdamW([xt], lr=0.1, weight_decay=0.5), optim.adamw(0.1,
                                                                                    weight_decay=0.5)
-    x = jnp.asarray([1.0, -2.0, 3.0])
-    state = opt.init(x)
-    for _ in range(5):
-      topt.zero_grad()
-      (0.5 * torch.from_numpy(a) * xt ** 2).sum().backward()
-      topt.step()
-      updates, state = opt.update(a * x, state, x)
-      x = optim.apply_updates(x, updates)
-    np.testing.assert_allclose(x, xt.detach().numpy(), rtol=1e-5, err_msg=name)
+    _against_torch(torch, topt, xt, opt, a, 5, name)
 
 
 def test_adamw_decay_is_decoupled():

@@ -97,64 +97,49 @@ def random_rows(keys: Array, scenes: PatchScene, poses: Array,
 def _planner(method: str, score_fn: ScoreFn, prior_fn: PriorFn | None, config: AgentConfig,
              params, notes: str) -> Planner:
   """The ``Planner`` of ``method`` with ``prior_fn`` as its policy, or the uniform prior
-  ``tsjax.mcts.uniform_prior`` when it is None; without ``params``, the ``SearchParams``
-  of the config's plan (c, λ)."""
+  ``tsjax.mcts.uniform_prior`` when it is None (noted for a method that asks for the IQL
+  policy); without ``params``, the ``SearchParams`` of the config's plan (c, λ)."""
   prior = prior_fn
   if prior is None:
     prior = functools.partial(mcts.uniform_prior, grid=config.grid)
+    if method in names.POLICY_METHODS:
+      notes = (notes + "; " if notes else "") + f"{method}: no policy, uniform prior"
   if params is None:
     params = mcts.SearchParams(config.plan.c, config.plan.lam)
-  return Planner(method, score_fn, prior, params,
-                 notes)
+  return Planner(method, score_fn, prior, params, notes)
 
 
-def _no_policy(method: str, notes: str) -> str:
-  """``notes`` with the remark that ``method``, an IQL method, runs without a policy."""
-  return (notes + "; " if notes else "") + f"{method}: no policy, uniform prior"
+def _maker(method: str, doc: str, uses_policy: bool = True) -> Callable[..., Planner]:
+  """The maker of ``method``'s planner: ``make(score_fn, policy_fn, config, params=None,
+  notes="") -> Planner`` (``policy_fn`` unused unless ``uses_policy``)."""
+
+  def make(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig, params=None,
+           notes: str = "") -> Planner:
+    return _planner(method, score_fn, policy_fn if uses_policy else None, config, params,
+                    notes)
+
+  make.__name__ = make.__qualname__ = f"{method}_planner"
+  make.__doc__ = doc
+  return make
 
 
-def tsmcts_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
-                   params=None, notes: str = "") -> Planner:
-  """TSMCTS (paper §V-C): the search with the IQL policy as prior and rollout."""
-  if policy_fn is None:
-    notes = _no_policy("tsmcts", notes)
-  return _planner("tsmcts", score_fn, policy_fn, config, params, notes)
-
-
-def tsmcts_binary_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
-                          params=None, notes: str = "") -> Planner:
-  """TSMCTS with the binary-label scorer as ``score_fn`` (the ablation of §VI-B)."""
-  if policy_fn is None:
-    notes = _no_policy("tsmcts_binary", notes)
-  return _planner("tsmcts_binary", score_fn, policy_fn, config, params, notes)
-
-
-def uniform_prior_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
-                          params=None, notes: str = "") -> Planner:
-  """The search with the scorer and a uniform prior over the valid actions (a policy, if
-  given, is not used)."""
-  del policy_fn
-  return _planner("uniform_prior", score_fn, None, config, params, notes)
-
-
-def greedy_policy_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
-                          params=None, notes: str = "") -> Planner:
-  """The argmax of the IQL policy over the valid actions, no search (``greedy_actions``)."""
-  if policy_fn is None:
-    notes = _no_policy("greedy_policy", notes)
-  return _planner("greedy_policy", score_fn, policy_fn, config, params, notes)
-
-
-def random_planner(score_fn: ScoreFn, policy_fn: PriorFn | None, config: AgentConfig,
-                   params=None, notes: str = "") -> Planner:
-  """A uniformly random valid action (``random_actions``); the scorer decides only when
-  the table is tidy."""
-  return _planner("random", score_fn, policy_fn, config, params, notes)
-
-
+tsmcts_planner = _maker(
+    "tsmcts", "TSMCTS (paper §V-C): the search with the IQL policy as prior and rollout.")
+tsmcts_binary_planner = _maker(
+    "tsmcts_binary", "TSMCTS with the binary-label scorer as ``score_fn`` (the ablation of "
+    "§VI-B).")
+uniform_prior_planner = _maker(
+    "uniform_prior", "The search with the scorer and a uniform prior over the valid actions "
+    "(a policy, if given, is not used).", uses_policy=False)
+greedy_policy_planner = _maker(
+    "greedy_policy", "The argmax of the IQL policy over the valid actions, no search "
+    "(``greedy_actions``).")
+random_planner = _maker(
+    "random", "A uniformly random valid action (``random_actions``); the scorer decides only "
+    "when the table is tidy.")
 PLANNERS = {"tsmcts": tsmcts_planner, "tsmcts_binary": tsmcts_binary_planner,
             "uniform_prior": uniform_prior_planner, "greedy_policy": greedy_policy_planner,
-            "random": random_planner}  # method -> its maker
+            "random": random_planner}
 
 
 def make_planner(method: str, score_fn: ScoreFn, policy_fn: PriorFn | None,

@@ -104,6 +104,18 @@ def _instance(obj: dict, where: str) -> Instance:
   return inst
 
 
+def _check_keys(d: dict, allowed, required, where: str) -> None:
+  """SpecError naming the first key of ``d`` not ``allowed``, or the first ``required`` one
+  missing."""
+  extra = set(d) - set(allowed)
+  if extra:
+    raise SpecError(f"{where}: unknown key {sorted(extra)[0]!r} "
+                    f"(allowed: {', '.join(sorted(allowed))})")
+  for key in required:
+    if key not in d:
+      raise SpecError(f"{where}: missing key {key!r}")
+
+
 def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
                     index: int = 0) -> Scene:
   """Validate one scene spec (a dict) and build its ``Scene`` (objects resting, z = 0).
@@ -120,13 +132,7 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
   where = f"scene {index}"
   if not isinstance(spec, dict):
     raise SpecError(f"{where}: a scene must be a JSON object, got {type(spec).__name__}")
-  extra = set(spec) - SCENE_KEYS
-  if extra:
-    raise SpecError(f"{where}: unknown key {sorted(extra)[0]!r} "
-                    f"(allowed: {', '.join(sorted(SCENE_KEYS))})")
-  for key in ("environment", "objects"):
-    if key not in spec:
-      raise SpecError(f"{where}: missing key {key!r}")
+  _check_keys(spec, SCENE_KEYS, ("environment", "objects"), where)
   env = spec["environment"]
   if env not in objects.ENVIRONMENTS:
     raise SpecError(f"{where}: unknown environment {env!r} "
@@ -144,13 +150,7 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
                       f"(the scene has {len(objs)})")
     if not isinstance(obj, dict):
       raise SpecError(f"{owhere}: an object must be a JSON object, got {type(obj).__name__}")
-    extra = set(obj) - OBJECT_KEYS
-    if extra:
-      raise SpecError(f"{owhere}: unknown key {sorted(extra)[0]!r} "
-                      f"(allowed: {', '.join(sorted(OBJECT_KEYS))})")
-    for key in ("category", "x", "y", "yaw"):
-      if key not in obj:
-        raise SpecError(f"{owhere}: missing key {key!r}")
+    _check_keys(obj, OBJECT_KEYS, ("category", "x", "y", "yaw"), owhere)
     if not isinstance(obj["category"], str):
       raise SpecError(f'{owhere}: "category" must be a string, got {obj["category"]!r}')
     for key in ("x", "y", "yaw"):

@@ -378,3 +378,10 @@ def test_no_noop_masks_exactly_each_objects_own_pose_and_the_tree_never_plays_on
     for node in np.nonzero(t.child_valid[b].any(-1))[0]:
       for a, ok in zip(t.child_action[b, node], t.child_valid[b, node]):
         assert not ok or tuple(t.poses[b, node, a[0]]) != tuple(a[1:]), (node, a)
+
+
+def test_best_arrangement_is_the_argmax_of_eq_1_over_the_valid_candidates():
+  values = jnp.asarray([[0.2, 0.9, 0.9, 0.95], [0.5, 0.1, 0.7, 0.7]])
+  valid = jnp.asarray([[True, True, True, False], [False, True, True, True]])
+  # Row 0: 0.95 is not valid, the first 0.9 wins; row 1: 0.5 is not valid, the first 0.7.
+  assert mcts.best_arrangement(values, valid).tolist() == [1, 2]

@@ -3,13 +3,14 @@
 from tsjax.mcts.policies import uniform_prior, uniform_rollout
 from tsjax.mcts.reference import ReferenceOutput, reference_search
 from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchOutput,
-                               SearchParams, root_move, search, search_trees, subtree_max)
+                               SearchParams, best_arrangement, root_move, search,
+                               search_trees, subtree_max)
 from tsjax.mcts.selection import Selection, select, select_candidate, uct
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT, Tree
 
 __all__ = [
     "NO_ACTION", "NO_PARENT", "ReferenceOutput", "SearchConfig",
     "SearchConfigError", "SearchOutput", "SearchParams", "Selection", "Tree",
-    "reference_search", "root_move", "search", "search_trees", "select", "select_candidate",
-    "subtree_max", "uct", "uniform_prior", "uniform_rollout",
+    "best_arrangement", "reference_search", "root_move", "search", "search_trees", "select",
+    "select_candidate", "subtree_max", "uct", "uniform_prior", "uniform_rollout",
 ]

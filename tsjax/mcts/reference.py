@@ -1,6 +1,6 @@
 """A plain sequential TSMCTS: the correctness oracle and the benchmark baseline.
 
-Same rules as ``search`` (Eq. 6 UCT with unexpanded candidates first, Eq. 7 backup, the
+Same rules as ``search`` (Eq. 8 UCT with unexpanded candidates first, Eq. 9 backup, the
 same candidate draw, leaf value and final move), written the way the published code runs:
 a Python loop of simulations over a numpy tree, one leaf and one network evaluation at a
 time (batch 1). Its per-leaf work (composite, Ψθ, prior, rollout) is one jitted call, so the

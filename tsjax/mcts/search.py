@@ -380,6 +380,20 @@ def subtree_max(trees: Tree) -> Array:
   return jax.vmap(one)(best, trees.parent)
 
 
+def best_arrangement(values: Array, valid: Array) -> Array:
+  """The paper's objective, Eq. 1, P* = argmax_P Ψ(O, P), over the arrangements at hand.
+
+  Args:
+    values: [..., C] Ψ of C candidate arrangements (e.g. the best leaf value below each of
+      the root's candidates, ``subtree_max``).
+    valid: [..., C] bool, the candidates that may be played.
+
+  Returns:
+    [...] int32 index of the tidiest valid candidate (the earliest among equals).
+  """
+  return jnp.argmax(jnp.where(valid, values, -jnp.inf), -1)
+
+
 def root_move(trees: Tree, final_move: str = "visits") -> Array:
   """The move to play from searched trees [B, ...]: the root's most visited valid
   candidate ("visits", the paper), the one of best mean value among those visited
@@ -400,7 +414,7 @@ def root_move(trees: Tree, final_move: str = "visits") -> Array:
   elif final_move == "max":
     child = trees.child_index[:, ROOT]  # [B, C]
     best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
-    pick = jnp.argmax(jnp.where(ok & (child >= 0), best, -jnp.inf), -1)
+    pick = best_arrangement(best, ok & (child >= 0))
   else:
     raise SearchConfigError(f"final_move={final_move!r} is not one of {names.FINAL_MOVES}")
   action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]

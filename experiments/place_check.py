@@ -24,6 +24,7 @@ import numpy as np
 from tsjax import names
 from tsjax import robot, scenarios
 from tsjax.eval.report import write_atomic
+from tsjax.provenance import provenance
 from tsjax import camera
 from tsjax.render import render
 
@@ -129,6 +130,9 @@ def main(argv=None) -> int:
     print("place_check: --scenes and --moves must be >= 1", file=sys.stderr)
     return 2
   res = run_study(args.executor, args.seed, args.scenes, args.moves)
+  config = {"executor": args.executor, "seed": args.seed, "scenes": args.scenes,
+            "moves": args.moves}
+  res["provenance"] = provenance(config, argv, module="experiments.place_check")
   write_atomic(args.out, json.dumps(res, indent=1) + "\n")
   print(json.dumps(res["summary"], indent=1))
   return 0

@@ -279,7 +279,8 @@ def write_plots(run_dir: str, metrics: dict) -> None:
 
 def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
   """Run every available stage not yet done (``data`` always: it checks the dataset),
-  saving ``metrics.json`` after each; wall seconds per stage and in total (all sessions)."""
+  saving ``metrics.json`` after each; wall seconds per stage and in total (resumed runs
+  included)."""
   t_start = time.perf_counter()
   seconds = metrics.setdefault("seconds", {})
   before = seconds.get("total", 0.0)

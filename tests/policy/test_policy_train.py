@@ -31,8 +31,8 @@ def test_load_state_reads_a_config_saved_before_a_field_existed(tmp_path):
 
 
 def _store_class_names_of(path: str, module: str) -> list[str]:
-  """Rewrite a policy checkpoint as if its NamedTuple classes lived in ``module`` (a
-  checkpoint of the former single policy module stores ``tsjax.iql:IQLState``, ...).
+  """Rewrite a policy checkpoint as if its NamedTuple classes lived in ``module`` (older
+  policy checkpoints store ``tsjax.iql:IQLState``, ...).
 
   Returns:
     The class names stored now, sorted.
@@ -64,8 +64,8 @@ def _store_class_names_of(path: str, module: str) -> list[str]:
 @pytest.mark.parametrize("module", ["tsjax.iql", "tsjax.module_that_does_not_exist"])
 def test_checkpoints_with_other_stored_class_names_load(tmp_path, module):
   """A checkpoint names its NamedTuples by ``module:qualname``; the policy's loaders rebuild
-  the types the code expects, so a checkpoint written by the former single module
-  (``tsjax.iql``), or naming a module that no longer exists, loads."""
+  the types the code expects, so a checkpoint whose names point at ``tsjax.iql`` (older
+  policy checkpoints) or at any module that does not exist loads."""
   state = iql.init(jax.random.PRNGKey(0), CFG)
   path = str(tmp_path / train.CHECKPOINT)
   train.save_state(path, state, CFG)

@@ -21,7 +21,7 @@ from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import results
-from tsjax.eval.networks import Networks
+from tsjax.eval.networks import Networks, check_run_dir
 from tsjax.config import PlanConfig
 from tsjax.eval.options import DEFAULT_BATCH, DEFAULT_SCENARIOS, check_plan, parse_names
 from tsjax.nn import checkpoint
@@ -160,13 +160,6 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "seed": seed, "stop": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size), "num_bins": cfg.num_bins}
   return results(records, notes=list(nets.notes), config=config)
-
-
-def check_run_dir(run_dir: str) -> None:
-  """Raise EvaluationError unless ``run_dir`` is a folder."""
-  if not os.path.isdir(run_dir):
-    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
-                          "python -m experiments.train)")
 
 
 def run_method(nets: Networks, method: str, episodes, cfg, runner, key,

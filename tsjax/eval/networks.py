@@ -20,6 +20,13 @@ CHECKPOINTS = {"scorer": "scorer.ckpt", "scorer_binary": "scorer_binary.ckpt",
 ENSEMBLE_CHECKPOINT = "{}_e{}.ckpt"  # member k >= 1 of the scorer or the judge ensemble
 
 
+def check_run_dir(run_dir: str) -> None:
+  """Raise EvaluationError unless ``run_dir`` is a folder."""
+  if not os.path.isdir(run_dir):
+    raise EvaluationError(f"{run_dir}: no such run folder (make one with "
+                          "python -m experiments.train)")
+
+
 def ensemble_paths(run_dir: str, family: str = "scorer") -> list[str]:
   """The run's extra members of ``family`` ("scorer" or "judge": ``scorer_e1.ckpt``,
   ``scorer_e2.ckpt``, ... up to the first missing one); with ``{family}.ckpt`` they make
@@ -39,9 +46,7 @@ class Networks:
   mean of its own; the binary ablation is a single network."""
 
   def __init__(self, run_dir: str, pessimism: float = 0.0):
-    if not os.path.isdir(run_dir):
-      raise EvaluationError(f"{run_dir}: no such run folder (make one with "
-                            "python -m experiments.train)")
+    check_run_dir(run_dir)
     path = lambda name: os.path.join(run_dir, CHECKPOINTS[name])
     if not os.path.exists(path("scorer")):
       raise EvaluationError(f"{run_dir}: no {CHECKPOINTS['scorer']}; train the run first "

@@ -12,11 +12,10 @@ import jax.numpy as jnp
 from tsjax import agent, mcts, names, robot
 from tsjax import config as config_lib
 from tsjax.config import PlanConfig
-from tsjax.eval.closed_loop import (EXECUTOR_KIND, check_run_dir, copy_episodes, progress_bar,
-                                    sampled_episodes)
+from tsjax.eval.closed_loop import EXECUTOR_KIND, copy_episodes, progress_bar, sampled_episodes
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import summarize_group
-from tsjax.eval.networks import Networks
+from tsjax.eval.networks import Networks, check_run_dir
 from tsjax.eval.options import check_plan, parse_names
 
 

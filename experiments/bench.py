@@ -1,8 +1,12 @@
-"""``python -m experiments.bench [--json] [--quick] [--only PART,...]``: the performance
-figures of DESIGN.md, measured in one run.
+"""``python -m experiments.bench [--json] [--quick] [--only PART,...] [--preset P]``: the
+performance figures of DESIGN.md, measured in one run.
 
 Each part lives in ``experiments/benchmarks/<part>.py`` and exposes ``run(quick) -> dict``
-of flat keys; a part whose module is not there yet is skipped.
+of flat keys; a part whose module is not there yet is skipped. ``--preset paper`` (or
+``quick``, ``tiny``) measures instead what one device does at that preset's scale
+(``experiments/benchmarks/scale.py``: the scorer's and the policy's training and inference,
+the search's simulations per second, the planning memory per tree, the device's peak
+memory), the figures to record when a GPU is at hand.
 """
 
 from __future__ import annotations
@@ -13,7 +17,8 @@ import json
 import sys
 import time
 
-PARTS = ("nn", "dataset", "search", "policy")
+PARTS = ("nn", "dataset", "search", "policy", "memory")
+SCALE_PRESETS = ("paper", "quick", "tiny")
 
 
 def _parts(only: str | None) -> tuple[str, ...]:
@@ -31,9 +36,15 @@ def main(argv=None) -> int:
   parser.add_argument("--json", action="store_true", help="print one flat JSON object")
   parser.add_argument("--quick", action="store_true", help="fewer iterations per figure")
   parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS))
+  parser.add_argument("--preset", default=None, choices=SCALE_PRESETS,
+                      help="measure one device at this preset's scale instead of the parts")
   args = parser.parse_args(argv)
   results: dict = {}
-  for part in _parts(args.only):
+  if args.preset is not None:
+    from experiments.benchmarks import scale  # pylint: disable=import-outside-toplevel
+    print(f"[bench] scale at the {args.preset} preset ...", file=sys.stderr)
+    results.update(scale.run(quick=args.quick, preset=args.preset))
+  for part in () if args.preset is not None else _parts(args.only):
     try:
       module = importlib.import_module(f"experiments.benchmarks.{part}")
     except ModuleNotFoundError as e:

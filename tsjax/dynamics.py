@@ -30,6 +30,21 @@ from tsjax import camera
 from tsjax.types import AS_OBSERVED, Array, PatchScene
 
 ALPHA_ON = 0.5  # a patch pixel belongs to the object's footprint above this alpha
+_LEVELS = np.arange(256, dtype=np.float32) / np.float32(255.0)  # uint8 v -> v / 255 in f32
+
+
+def to_unit(x: Array) -> Array:
+  """Pixels as float32 in [0, 1]: uint8 v becomes exactly numpy's float32 v / 255 (a table
+  lookup: XLA may turn a division into a multiplication, one ulp away), floats pass."""
+  if x.dtype == jnp.uint8:
+    return jnp.asarray(_LEVELS)[x]
+  return x.astype(jnp.float32)
+
+
+def covers(rgba: Array) -> Array:
+  """[..., P, P] bool: the footprint of RGBA patches [..., P, P, 4] (alpha > ``ALPHA_ON``),
+  uint8 (0-255) or float (0-1) alike."""
+  return to_unit(rgba[..., 3]) > ALPHA_ON
 
 
 # --- static geometry (numpy, from shapes) -------------------------------------------------
@@ -103,7 +118,9 @@ class Layers(NamedTuple):
 
 
 def _layer(rgba: Array, valid: Array) -> tuple[Array, Array]:
-  """(weight, value) of RGBA patches [N, ..., P, P, 4]; zero weight for invalid n."""
+  """(weight, value) float32 of RGBA patches [N, ..., P, P, 4] (uint8 or float in [0, 1]);
+  zero weight for invalid n."""
+  rgba = to_unit(rgba)
   a = rgba[..., 3:]
   on = valid.astype(a.dtype).reshape(valid.shape + (1,) * (a.ndim - 1))
   weight = jnp.concatenate([a, a, a, (a > ALPHA_ON).astype(a.dtype)], -1) * on
@@ -111,10 +128,12 @@ def _layer(rgba: Array, valid: Array) -> tuple[Array, Array]:
 
 
 def layers(scene: PatchScene) -> Layers:
-  """The scene's ``Layers`` (invalid objects get zero weight, so they are never drawn)."""
+  """The scene's ``Layers`` (invalid objects get zero weight, so they are never drawn),
+  float32 whether the scene stores uint8 or float pixels."""
   scene_sizes(scene)
   weight, value = _layer(scene.patches, scene.valid)
-  background = jnp.concatenate([scene.background, jnp.zeros_like(scene.background[..., :1])], -1)
+  bg = to_unit(scene.background)
+  background = jnp.concatenate([bg, jnp.zeros_like(bg[..., :1])], -1)
   if scene.observed is None:
     return Layers(background, weight, value)
   ow, ov = _layer(scene.observed, scene.valid)
@@ -270,9 +289,9 @@ def occupancy(scene: PatchScene, poses: Array, visible: Array | None = None,
   (h, w), n, _, p = scene_sizes(scene)
   show = scene.valid if visible is None else scene.valid & visible
   occ = jnp.zeros((h + 2 * p, w + 2 * p), bool)
-  feet = scene.patches[jnp.arange(n), jnp.maximum(poses[:, 2], 0), ..., 3] > ALPHA_ON
+  feet = covers(scene.patches[jnp.arange(n), jnp.maximum(poses[:, 2], 0)])
   if scene.observed is not None:
-    feet = jnp.where(is_observed(poses)[:, None, None], scene.observed[..., 3] > ALPHA_ON, feet)
+    feet = jnp.where(is_observed(poses)[:, None, None], covers(scene.observed), feet)
   t, l = _corners(poses, scene.origin, (h, w), grid, p)
   t, l = t + p, l + p
   for k in range(n):

@@ -366,7 +366,7 @@ def observe_masks(rgb, masks, num_objects_max: int | None = None, num_bins: int 
     rot = AS_OBSERVED if as_observed else rotation_bin(e.major_yaw_deg, num_bins)
     poses[i] = (int(row), int(col), rot)
     valid[i] = True
-  return PatchScene(background=jnp.asarray(background, jnp.float32) / 255.0,
+  return PatchScene(background=jnp.asarray(background.astype(np.float32) / np.float32(255.0)),
                     patches=jnp.asarray(patches), valid=jnp.asarray(valid),
                     poses=jnp.asarray(poses), observed=jnp.asarray(observed),
                     origin=jnp.asarray(origin))
@@ -399,3 +399,101 @@ def observe(rgb, seg, num_objects_max: int, num_bins: int = 2, patch: int | None
   masks = seg[None] == (np.arange(num_objects_max) + 1)[:, None, None]
   return observe_masks(rgb, masks, num_objects_max, num_bins, patch, grid,
                        table=seg == TABLE_ID, fill=fill, as_observed=as_observed, depth=depth)
+
+
+# --- compact planning state ---------------------------------------------------------------
+
+
+def _to_u8(x) -> np.ndarray:
+  x = np.asarray(x)
+  if x.dtype == np.uint8:
+    return x
+  return np.round(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def tight_patch_size(patches: np.ndarray, observed: np.ndarray | None, quantum: int) -> int:
+  """The smallest side P' = P - k·``quantum`` (k >= 0, P' >= ``quantum``; ``quantum`` even)
+  whose centred P'×P' window holds every non-zero pixel of ``patches`` [..., P, P, 4] and
+  ``observed`` [..., P, P, 4]."""
+  p = patches.shape[-2]
+  if quantum < 2 or quantum % 2:
+    raise ObservationError(f"tight_patch_size: quantum must be even and >= 2, got {quantum}")
+  any_on = np.any(patches != 0, axis=tuple(range(patches.ndim - 3)) + (-1,))
+  if observed is not None:
+    any_on = any_on | np.any(observed != 0, axis=tuple(range(observed.ndim - 3)) + (-1,))
+  most = max(0, (p - quantum) // quantum)  # steps that keep P' >= quantum
+  rows, cols = np.nonzero(any_on)
+  if rows.size == 0:
+    return p - quantum * most
+  # the narrowest empty border of the window, over its four sides
+  margin = int(min(rows.min(), cols.min(), p - 1 - rows.max(), p - 1 - cols.max()))
+  return p - quantum * min(most, margin // (quantum // 2))
+
+
+def resize_patches(scene, patch: int):
+  """The PatchScene with patches (and observed patches) cropped or zero-padded about their
+  centres to side ``patch``, observed origins moved to match: the composites, footprints
+  and validity of every state stay the same as long as the crop cuts only zero pixels and
+  ``patch`` differs from P by an even number."""
+  import jax.numpy as jnp  # local: perception's ellipse helpers stay importable without jax
+
+  p = scene.patches.shape[-2]
+  if patch == p:
+    return scene
+  if (p - patch) % 2:
+    raise ObservationError(f"resize_patches: {p} -> {patch} is not an even change")
+  d = (p - patch) // 2
+
+  def fit(x):
+    x = np.asarray(x)
+    if d > 0:
+      return x[..., d:d + patch, d:d + patch, :]
+    pad = [(0, 0)] * (x.ndim - 3) + [(-d, -d), (-d, -d), (0, 0)]
+    return np.pad(x, pad)
+
+  out = scene._replace(patches=jnp.asarray(fit(scene.patches)))
+  if scene.observed is not None:
+    out = out._replace(observed=jnp.asarray(fit(scene.observed)),
+                       origin=jnp.asarray(np.asarray(scene.origin) + d, jnp.int32))
+  return out
+
+
+def patch_quantum(size: tuple[int, int]) -> int:
+  """Step of compact patch sides at image ``size``: a quarter of the default side, even
+  (16 px at 96×128, 60 at 360×480), so a batch compiles for at most four sides."""
+  return max(2, 2 * (default_patch_size(size) // 8))
+
+
+def compact(scene, quantum: int | None = None):
+  """The planning state of ONE PatchScene at a quarter of its memory or less: background,
+  patches and observed patches as uint8, and the patch side cut to what its objects need
+  (``tight_patch_size`` in steps of ``quantum``, default ``patch_quantum``).
+
+  Nothing planning computes changes, except that rotated patches' colours are rounded to
+  the nearest of 256 levels (as the observation's own pixels are): the observed patches
+  and the background hold uint8 pixels exactly, and the crop removes only empty pixels.
+  """
+  import jax.numpy as jnp
+
+  h, w = scene.background.shape[:2]
+  q = patch_quantum((h, w)) if quantum is None else int(quantum)
+  u8 = scene._replace(background=jnp.asarray(_to_u8(scene.background)),
+                      patches=_to_u8(scene.patches),
+                      observed=None if scene.observed is None else _to_u8(scene.observed))
+  p = tight_patch_size(u8.patches, u8.observed, q)
+  u8 = resize_patches(u8, p)
+  return u8._replace(patches=jnp.asarray(u8.patches),
+                     observed=None if u8.observed is None else jnp.asarray(u8.observed))
+
+
+def stack(scenes):
+  """B PatchScenes -> one batched PatchScene (leading axis B on every field), their patches
+  padded to the largest side among them (``resize_patches``)."""
+  import jax
+  import jax.numpy as jnp
+
+  p = max(s.patches.shape[-2] for s in scenes)
+  dtypes = {s.patches.dtype for s in scenes}
+  if len(dtypes) > 1:
+    raise ObservationError(f"stack: scenes mix patch dtypes {sorted(map(str, dtypes))}")
+  return jax.tree.map(lambda *xs: jnp.stack(xs), *[resize_patches(s, p) for s in scenes])

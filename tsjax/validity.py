@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax import camera
-from tsjax.dynamics import ALPHA_ON, canvas_pads, cell_corners, is_observed, scene_sizes
+from tsjax.dynamics import canvas_pads, cell_corners, covers, is_observed, scene_sizes
 from tsjax.types import Array, PatchScene
 
 
@@ -120,7 +120,7 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
   (h, w), n, r, p = scene_sizes(scene)
   tops, lefts = cell_corners((h, w), grid, p)
   row_lo, row_hi, col_lo, col_hi = workspace_pixels((h, w), table_x, table_y)
-  feet = scene.patches[..., 3] > ALPHA_ON  # [N, R, P, P]
+  feet = covers(scene.patches)  # [N, R, P, P]
   moving = grow(feet, clearance)
 
   # Containment: the footprint's bounding box at each cell lies within the table's pixels.
@@ -164,7 +164,7 @@ def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) ->
   (h, w), n, r, p = scene_sizes(scene)
   hg, wg = grid
   pt, pb, pl, pr = canvas_pads((h, w), grid, p)
-  obs = (scene.observed[..., 3] > ALPHA_ON).astype(jnp.float32)  # [N, P, P]
+  obs = covers(scene.observed).astype(jnp.float32)  # [N, P, P]
   origin = jnp.asarray(scene.origin, jnp.int32)
   blank = jnp.zeros((h + pt + pb, w + pl + pr), jnp.float32)
   canvas = jax.vmap(lambda f, o: jax.lax.dynamic_update_slice(blank, f, (o[0] + pt, o[1] + pl)))(

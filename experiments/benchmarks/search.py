@@ -51,8 +51,10 @@ B, W = 16, 4
 
 
 def synthetic_observation(rng: np.random.Generator, num_objects: int, size=SIZE):
-  """(rgb [H, W, 3] uint8, seg [H, W] int16): boxes and ellipses on a table, apart."""
+  """(rgb [H, W, 3] uint8, seg [H, W] int16): boxes and ellipses on a table, apart (their
+  sizes scale with H: 8-26 px long at 96×128)."""
   h, w = size
+  k = h / 96
   rgb = np.full((h, w, 3), 90, np.uint8)
   seg = np.full((h, w), -1, np.int16)
   r0, r1, c0, c1 = validity.workspace_pixels(size)
@@ -65,8 +67,8 @@ def synthetic_observation(rng: np.random.Generator, num_objects: int, size=SIZE)
   for _ in range(200):
     if placed == num_objects:
       break
-    cy, cx = rng.uniform(r0 + 12, r1 - 12), rng.uniform(c0 + 12, c1 - 12)
-    length, width_ = rng.uniform(8, 26), rng.uniform(5, 12)
+    cy, cx = rng.uniform(r0 + 12 * k, r1 - 12 * k), rng.uniform(c0 + 12 * k, c1 - 12 * k)
+    length, width_ = rng.uniform(8, 26) * k, rng.uniform(5, 12) * k
     angle = rng.uniform(0, 180)
     mask = np.zeros((h, w), np.uint8)
     if rng.uniform() < 0.5:

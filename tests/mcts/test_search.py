@@ -11,7 +11,7 @@ import pytest
 from tsjax import dynamics, mcts, validity
 from tsjax.mcts import tree as tree_lib
 from tsjax.mcts.reference import reference_search
-from tsjax.mcts.search import _Candidates, action_masks, rank_candidates
+from tsjax.mcts.search import _Candidates, action_masks, over_trees, rank_candidates
 from tsjax.types import ROOT, PatchScene
 
 SIZE, GRID, P = (32, 48), (6, 8), 12
@@ -385,3 +385,33 @@ def test_best_arrangement_is_the_argmax_of_eq_1_over_the_valid_candidates():
   valid = jnp.asarray([[True, True, True, False], [False, True, True, True]])
   # Row 0: 0.95 is not valid, the first 0.9 wins; row 1: 0.5 is not valid, the first 0.7.
   assert mcts.best_arrangement(values, valid).tolist() == [1, 2]
+
+
+@pytest.mark.parametrize("max_batch", [1, 5, 8])
+def test_network_calls_chunked_by_max_batch_play_the_same_search(max_batch):
+  """``max_batch`` splits every network call into chunks of whole trees (leaves, rollouts,
+  root samples, the policy's N images a state) without changing any tree."""
+  scenes = stack([make_scene(s, n=3) for s in range(3)])
+  key = jax.random.PRNGKey(7)
+  base = dataclasses.replace(RANDOM, root_samples=12)
+  want = jitted(base, counting_score, hashed_prior)(scenes, key, PARAMS)
+  got = jitted(dataclasses.replace(base, max_batch=max_batch), counting_score, hashed_prior)(
+      scenes, key, PARAMS)
+  for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_over_trees_counts_images_per_chunk():
+  calls = []
+
+  def fn(x):
+    calls.append(x.shape[0])
+    return x * 2
+
+  xs = jnp.arange(10.0)
+  np.testing.assert_array_equal(np.asarray(over_trees(fn, xs, 3, 7)),
+                                np.arange(10.0) * 2)
+  assert calls == [2]  # traced once inside lax.map: 7 // 3 = 2 trees a call
+  calls.clear()
+  over_trees(fn, xs, 3, 0)
+  assert calls == [10]

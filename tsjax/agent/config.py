@@ -29,6 +29,7 @@ class AgentConfig:
   num_bins: int = 2  # R
   max_objects: int = 6  # N slots of a PatchScene
   patch: int | None = None  # P (None: perception's default for the size)
+  compact: bool = True  # plan on ``perception.compact`` scenes: uint8, patches cut to size
   renderer: str = "pybullet"
   batch: int = 8  # B episodes in lockstep
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails

@@ -26,7 +26,6 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from tsjax import geometry, perception, render, robot
@@ -137,12 +136,13 @@ def observe(scene: Scene, config: AgentConfig):
   ps = perception.observe(obs.rgb, obs.seg, config.max_objects, config.num_bins,
                           config.patch, config.grid,
                           depth=obs.depth if config.plan.depth_axis else None)
-  return obs, ps
+  return obs, perception.compact(ps) if config.compact else ps
 
 
 def stack(scenes: Sequence[PatchScene]) -> PatchScene:
-  """B PatchScenes -> one batched PatchScene (leading axis B on every field)."""
-  return jax.tree.map(lambda *xs: jnp.stack(xs), *scenes)
+  """B PatchScenes -> one batched PatchScene (leading axis B on every field; patches padded
+  to the largest side, ``perception.stack``)."""
+  return perception.stack(list(scenes))
 
 
 def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> robot.PlacePlan:

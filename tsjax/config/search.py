@@ -53,6 +53,10 @@ class SearchConfig:
       useful move; S draws scored by the network that defines the goal rarely do.
     allow_noop: a move may put an object back where it is (same cell and bin); False
       masks such moves everywhere in the tree and in the rollouts.
+    max_batch: the most images one network call inside the search sees (0: no limit):
+      the trees' leaves, rollouts and root samples are scored, and the policy evaluated
+      (N images a state), in chunks of whole trees run one after another, which bounds
+      the search's peak memory on an accelerator. Every tree's result is the same.
   """
 
   num_simulations: int = 64
@@ -69,6 +73,7 @@ class SearchConfig:
   clearance: int = 0
   root_samples: int = 0
   allow_noop: bool = True
+  max_batch: int = 0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,7 +30,8 @@ from tsjax.types import ROOT, UNEXPANDED, PatchScene
 
 IMPLEMENTED = ("num_simulations", "num_candidates", "leaves_per_step", "rollout_steps",
                "max_depth", "xi", "final_move", "leaf_value", "terminal_on_collision",
-               "deterministic", "grid", "clearance", "root_samples", "allow_noop")
+               "deterministic", "grid", "clearance", "root_samples", "allow_noop",
+               "max_batch")  # one leaf a network call is within every max_batch
 
 
 class ReferenceOutput(NamedTuple):

@@ -80,6 +80,8 @@ def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
     raise SearchConfigError(f"rollout_steps must be >= 0, got {c.rollout_steps}")
   if c.final_move not in names.FINAL_MOVES:
     raise SearchConfigError(f"final_move={c.final_move!r} is not one of {names.FINAL_MOVES}")
+  if c.max_batch < 0:
+    raise SearchConfigError(f"max_batch must be >= 0 (0: no limit), got {c.max_batch}")
   if c.leaf_value not in LEAF_VALUES:
     raise SearchConfigError(f"leaf_value={c.leaf_value!r} is not one of {LEAF_VALUES}")
 
@@ -210,24 +212,56 @@ def _flat(x: Array) -> Array:
   return x.reshape((-1,) + x.shape[2:])
 
 
-def _score(score_fn: ScoreFn, lay: dynamics.Layers, poses: Array, grid) -> Array:
-  """Ψθ of poses [B, W, N, 3] -> [B, W] in one network call of B·W images."""
-  b, w = poses.shape[:2]
-  rgb, mask = dynamics.paint_batch(lay, poses, grid)
-  psi = score_fn(_flat(rgb), _flat(mask))
-  if psi.shape != (b * w,):
-    raise SearchConfigError(f"score_fn returned shape {psi.shape}, expected ({b * w},)")
-  return psi.astype(jnp.float32).reshape(b, w)
+def over_trees(fn: Callable, xs, images_per_tree: int, max_batch: int):
+  """``fn(xs)`` on pytrees whose leaves share a leading tree axis B, in chunks of whole
+  trees, each of at most ``max_batch`` images (``images_per_tree`` each; at least one tree
+  a chunk), run one after another (``lax.map``); the last chunk is filled up with copies
+  of the last tree. ``max_batch`` 0 (or room for every tree): one call."""
+  b = jax.tree.leaves(xs)[0].shape[0]
+  per = max(1, max_batch // max(1, images_per_tree)) if max_batch else b
+  if per >= b:
+    return fn(xs)
+  k = -(-b // per)
+  fill = lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], k * per - b, 0)]).reshape(
+      (k, per) + x.shape[1:])
+  out = jax.lax.map(fn, jax.tree.map(fill, xs))
+  return jax.tree.map(lambda y: y.reshape((k * per,) + y.shape[2:])[:b], out)
 
 
-def _policy(fn: PolicyFn, scenes: PatchScene, poses: Array, shape) -> Array:
-  """Logits of poses [B, W, N, 3] -> [B, W, N, Hg, Wg, R] in one call of B·W states."""
+def _score(score_fn: ScoreFn, lay: dynamics.Layers, poses: Array, grid,
+           max_batch: int = 0) -> Array:
+  """Ψθ of poses [B, W, N, 3] -> [B, W]: one network call of B·W images, or calls of at
+  most ``max_batch`` images (``over_trees``)."""
   b, w = poses.shape[:2]
-  logits = fn(_repeat(scenes, w), _flat(poses))
-  if logits.shape != (b * w,) + tuple(shape):
-    raise SearchConfigError(f"policy returned logits of shape {logits.shape}, expected "
-                            f"{(b * w,) + tuple(shape)} (check SearchConfig.grid)")
-  return logits.astype(jnp.float32).reshape((b, w) + tuple(shape))
+
+  def one_call(x):
+    l, q = x
+    rgb, mask = dynamics.paint_batch(l, q, grid)
+    psi = score_fn(_flat(rgb), _flat(mask))
+    if psi.shape != (q.shape[0] * w,):
+      raise SearchConfigError(f"score_fn returned shape {psi.shape}, expected "
+                              f"({q.shape[0] * w},)")
+    return psi.astype(jnp.float32).reshape(q.shape[0], w)
+
+  return over_trees(one_call, (lay, poses), w, max_batch).reshape(b, w)
+
+
+def _policy(fn: PolicyFn, scenes: PatchScene, poses: Array, shape, max_batch: int = 0
+            ) -> Array:
+  """Logits of poses [B, W, N, 3] -> [B, W, N, Hg, Wg, R]: one call of B·W states, or
+  calls of at most ``max_batch`` images (N a state; ``over_trees``)."""
+  b, w = poses.shape[:2]
+
+  def one_call(x):
+    s, q = x
+    logits = fn(_repeat(s, w), _flat(q))
+    want = (q.shape[0] * w,) + tuple(shape)
+    if logits.shape != want:
+      raise SearchConfigError(f"policy returned logits of shape {logits.shape}, expected "
+                              f"{want} (check SearchConfig.grid)")
+    return logits.astype(jnp.float32).reshape((q.shape[0], w) + tuple(shape))
+
+  return over_trees(one_call, (scenes, poses), w * shape[0], max_batch)
 
 
 def _rollout(keys, scenes, fp, poses, valid, rollout_fn, config):
@@ -248,7 +282,7 @@ def _rollout(keys, scenes, fp, poses, valid, rollout_fn, config):
     if t:
       valid = masks(scenes, fp, poses)
     step_keys = jax.vmap(jax.vmap(lambda k: jax.random.fold_in(k, t)))(keys)
-    logits = _policy(rollout_fn, scenes, poses, shape)
+    logits = _policy(rollout_fn, scenes, poses, shape, config.max_batch)
     action, any_valid = sample(step_keys, logits, valid)
     moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, a)))(poses, action)
     poses = jnp.where(any_valid[..., None, None], moved, poses)
@@ -265,14 +299,15 @@ def _evaluate(keys, scenes, lay, fp, poses, valid, score_fn, rollout_fn, config)
   """
   grid = config.grid
   if config.leaf_value != "mixed":
-    psi = _score(score_fn, lay, poses, grid)
+    psi = _score(score_fn, lay, poses, grid, config.max_batch)
     return psi, jnp.zeros_like(psi)
   if config.rollout_steps == 0:
-    psi = _score(score_fn, lay, poses, grid)
+    psi = _score(score_fn, lay, poses, grid, config.max_batch)
     return psi, (psi >= config.xi).astype(jnp.float32)  # a rollout of no moves ends here
   end = _rollout(keys, scenes, fp, poses, valid, rollout_fn, config)
   w = poses.shape[1]
-  psi = _score(score_fn, lay, jnp.concatenate([poses, end], 1), grid)  # [B, 2W]
+  psi = _score(score_fn, lay, jnp.concatenate([poses, end], 1), grid,
+               config.max_batch)  # [B, 2W]
   return psi[:, :w], (psi[:, w:] >= config.xi).astype(jnp.float32)
 
 
@@ -321,7 +356,7 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
   # The root: its candidates, and no value of its own (only edges carry values).
   root_poses = scenes.poses[:, None]
   valid, ws = masks(scenes, fp, root_poses)
-  logits = _policy(prior_fn, scenes, root_poses, shape)
+  logits = _policy(prior_fn, scenes, root_poses, shape, config.max_batch)
   root_keys = jax.vmap(lambda kk: jax.random.fold_in(kk, k + 1))(tree_keys)[:, None]
   if config.root_samples:
     cands = _scored_root(root_keys, scenes, lay, logits, valid, ws, score_fn, config)
@@ -338,7 +373,8 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
     cand_keys, roll_keys = keys[:, :w], keys[:, w:]
 
     valid, ws = masks(scenes, fp, poses)
-    cands = draw(cand_keys, _policy(prior_fn, scenes, poses, shape), valid, ws)
+    cands = draw(cand_keys, _policy(prior_fn, scenes, poses, shape, config.max_batch), valid,
+                 ws)
     psi, z = _evaluate(roll_keys, scenes, lay, fp, poses, valid, score_fn, rollout_fn, config)
     value = leaf_value(psi, z, lam, config)
     return jax.vmap(lambda *a: _finish(*a, config))(trees, sel, leaf, cands, value)
@@ -357,7 +393,7 @@ def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config) -> _Can
   cands = draw(keys[:, 0], logits[:, 0], valid[:, 0], ws[:, 0])  # [B, S] fields
   moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, jnp.maximum(a, 0)),
                             (None, 0)))(scenes.poses, cands.action)  # [B, S, N, 3]
-  psi = _score(score_fn, lay, moved, config.grid)
+  psi = _score(score_fn, lay, moved, config.grid, config.max_batch)
   return jax.vmap(lambda cd, p: rank_candidates(cd, p, config.num_candidates))(cands, psi)
 
 

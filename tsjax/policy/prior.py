@@ -15,7 +15,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tsjax import camera, dynamics
+from tsjax import camera, dynamics, perception
 from tsjax import validity
 from tsjax.config import IQLConfig, PolicyError
 from tsjax.nn.preprocess import to_unit
@@ -79,6 +79,22 @@ def pool_scene(scene: PatchScene, factor: int) -> PatchScene:
                         origin=jnp.floor_divide(scene.origin, factor))
 
 
+def encoder_patches(patches: Array, size: tuple[int, int]) -> Array:
+  """Bin-0 patches [..., P, P, 4] at the side the encoder learned from, the default patch
+  side of an image of ``size`` (``perception.default_patch_size``): centred zero padding
+  (or cropping) by whole pixels, so a compact scene's tight patches (``perception.compact``)
+  show the encoder its objects at the scale of its training data. An odd difference is
+  left as it is."""
+  ref = perception.default_patch_size(size)
+  p = patches.shape[-2]
+  if p == ref or (ref - p) % 2:
+    return patches
+  d = (ref - p) // 2
+  if d < 0:
+    return patches[..., -d:-d + ref, -d:-d + ref, :]
+  return jnp.pad(patches, [(0, 0)] * (patches.ndim - 3) + [(d, d), (d, d), (0, 0)])
+
+
 class PolicyCache(NamedTuple):
   """What a policy evaluation needs of a PatchScene that no move changes (compute once)."""
 
@@ -96,8 +112,10 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
     config: the policy's config (static).
     footprints: also the scene's footprint tables (only a masked evaluation needs them).
   """
-  feats, _ = object_features(params, bn, patch_input(scene.patches[:, 0], config.patch_size),
-                             False)
+  size = scene.background.shape[:2]
+  feats, _ = object_features(
+      params, bn, patch_input(encoder_patches(scene.patches[:, 0], size), config.patch_size),
+      False)
   return PolicyCache(feats, validity.footprints(scene, config.grid) if footprints else None)
 
 
@@ -150,7 +168,8 @@ def _maps(params: dict, bn: dict, scenes: PatchScene, poses: Array, features: Ar
   """[B, N, Hg, Wg, R] actor maps of B states in one network batch of B·N (eval-mode BN)."""
   images = removed_images(pool_scene(scenes, config.downsample), poses, config.grid,
                           locate=config.locate)
-  patches = patch_input(scenes.patches[:, :, 0], config.patch_size)
+  size = scenes.background.shape[1:3]
+  patches = patch_input(encoder_patches(scenes.patches[:, :, 0], size), config.patch_size)
   return all_object_maps(params, bn, images, patches, config.grid, False, features)[0]
 
 

@@ -1,0 +1,112 @@
+"""Planning memory from XLA's compiled memory analysis (no search is run).
+
+``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
+  memory.plan_bytes_per_tree      the planning state (the PatchScenes as the search receives
+                                  them) plus the search's peak temporaries, per tree, for
+                                  B trees at 360×480 with the paper preset's networks
+                                  (ResNet-18 width 64 scorer, ``policy_paper`` prior and
+                                  rollouts), ``search_paper`` at K = 256, compact scenes
+                                  (``perception.compact``) and network calls chunked to
+                                  ``memory.max_batch`` images
+  memory.scene_bytes_per_tree     the planning state alone, per tree
+  memory.temp_bytes_per_tree      the peak temporaries alone, per tree
+  memory.float_scene_bytes_per_tree  the planning state as ``perception.observe`` gives it
+                                  (float32, the default patch side), per tree
+  memory.unchunked_plan_bytes_per_tree  plan_bytes_per_tree without chunking
+and context: memory.B / K / size / objects / patch / max_batch.
+
+Compiling the paper-size search takes minutes on a CPU; ``quick`` measures it at 96×128
+with width-16 networks instead (the keys then describe that setting, ``memory.size`` says
+which).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import sys
+
+import jax
+import numpy as np
+
+from experiments.benchmarks import cli
+from experiments.benchmarks.search import synthetic_observation
+from tsjax import config as config_lib
+from tsjax import mcts, perception, policy, scorer
+from tsjax.nn import resnet
+
+NUM_OBJECTS = 6  # AgentConfig.max_objects
+K = 256
+
+
+def networks(size, width: int, policy_config):
+  """(score_fn, prior_fn) of freshly initialised networks of the given widths."""
+  k1, k2 = jax.random.split(jax.random.PRNGKey(0))
+  s_params, s_state = resnet.init(k1, resnet.ResNetConfig(num_outputs=1, width=width))
+  score_fn = scorer.make_score_fn(s_params, s_state)
+  state = policy.init(k2, policy_config)
+  prior_fn = policy.make_prior_fn(state.actor.params, state.actor.bn, policy_config)
+  return score_fn, prior_fn
+
+
+def scenes_of(size, b: int, compact: bool, num_objects: int = NUM_OBJECTS):
+  """B perceived synthetic observations at ``size``, stacked (compact or as observed)."""
+  rng = np.random.default_rng(0)
+  out = []
+  for _ in range(b):
+    rgb, seg = synthetic_observation(rng, num_objects, size)
+    s = perception.observe(rgb, seg, num_objects)
+    out.append(perception.compact(s) if compact else s)
+  return perception.stack(out)
+
+
+def analysis(scenes, search: config_lib.SearchConfig, score_fn, prior_fn) -> dict:
+  """Bytes of the compiled batched search over ``scenes``: its arguments and its peak
+  temporaries (``Compiled.memory_analysis``)."""
+  b = scenes.patches.shape[0]
+  fn = jax.jit(functools.partial(mcts.search_trees, config=search, score_fn=score_fn,
+                                 prior_fn=prior_fn))
+  keys = jax.random.split(jax.random.PRNGKey(0), b)
+  plan = config_lib.search_paper()
+  params = mcts.SearchParams(c=plan.c, lam=plan.lam)
+  m = fn.lower(scenes, keys, params).compile().memory_analysis()
+  scene_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(scenes))
+  return {"scene": scene_bytes, "temp": int(m.temp_size_in_bytes),
+          "arguments": int(m.argument_size_in_bytes), "output": int(m.output_size_in_bytes)}
+
+
+def measure(size, width: int, pol, b: int, k: int, max_batch: int) -> dict:
+  """The ``memory.*`` figures of ``search_paper`` at K = ``k`` over B = ``b`` compact scenes
+  at ``size``, with a width-``width`` scorer and the policy ``pol``."""
+  search = config_lib.with_simulations(config_lib.search_paper(), k).search
+  score_fn, prior_fn = networks(size, width, pol)
+  compact = scenes_of(size, b, compact=True)
+  full = scenes_of(size, b, compact=False)
+  got = analysis(compact, dataclasses.replace(search, max_batch=max_batch), score_fn, prior_fn)
+  flat = analysis(compact, search, score_fn, prior_fn)
+  per = lambda v: int(round(v / b))
+  return {
+      "memory.plan_bytes_per_tree": per(got["scene"] + got["temp"]),
+      "memory.scene_bytes_per_tree": per(got["scene"]),
+      "memory.temp_bytes_per_tree": per(got["temp"]),
+      "memory.float_scene_bytes_per_tree": per(sum(
+          x.size * x.dtype.itemsize for x in jax.tree.leaves(full))),
+      "memory.unchunked_plan_bytes_per_tree": per(flat["scene"] + flat["temp"]),
+      "memory.B": b, "memory.K": k, "memory.size": f"{size[0]}x{size[1]}",
+      "memory.objects": NUM_OBJECTS, "memory.patch": int(compact.patches.shape[-2]),
+      "memory.max_batch": max_batch,
+  }
+
+
+def run(quick: bool = False) -> dict:
+  if quick:
+    return measure((96, 128), 16, config_lib.policy_quick(), 2, K, 64)
+  return measure((360, 480), 64, config_lib.policy_paper(), 2, K, 64)
+
+
+def main(argv=None) -> int:
+  return cli(run, "memory", argv, "96×128 and width-16 networks instead of the paper's size")
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -18,6 +18,7 @@ naming it, exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 
@@ -68,6 +69,15 @@ def configure(args: argparse.Namespace) -> config_lib.TrainConfig:
                              {"policy": config_lib.policy_preset(config.preset)})
 
 
+def comparable(stored: dict, config: config_lib.TrainConfig) -> dict:
+  """A run folder's stored config in the form ``open_run`` compares with ``config``: typed
+  (a key it lacks takes its default) and with ``config``'s ``data.workers``, which changes
+  none of the dataset's bytes (so a run resumes on a machine of other cores)."""
+  old = config_lib.from_dict(stored)
+  data = dataclasses.replace(old.data, workers=config.data.workers)
+  return config_lib.to_dict(dataclasses.replace(old, data=data))
+
+
 def main(argv=None) -> int:
   args = parse_args(argv)
   try:
@@ -82,7 +92,7 @@ def main(argv=None) -> int:
       check_dataset(args.data, config)  # before anything is written
     metrics = run_lib.open_run(
         run_dir, config_lib.to_dict(config), resume=args.resume,
-        normalize=lambda d: config_lib.to_dict(config_lib.from_dict(d)))
+        normalize=lambda d: comparable(d, config))
     metrics.update(preset=config.preset, config=config_lib.to_dict(config))
     ctx = Context(config, data_dir, run_dir, make_data=args.data is None,
                   progress=not args.no_progress)

@@ -93,3 +93,17 @@ def test_policy_config_errors_name_the_field():
     IQLConfig(trunk_stride=12)
   with pytest.raises(PolicyError, match="tau"):
     IQLConfig(tau=1.5)
+
+
+def test_data_workers_default_to_every_core_and_are_not_a_runs_identity():
+  from experiments import train
+  assert config_lib.quick().data.workers is None and config_lib.paper().data.workers is None
+  four = config_lib.override(config_lib.quick(), [("data.workers", 4)])
+  assert four.data.workers == 4
+  for bad in (0, -2, "2", 1.5):
+    with pytest.raises(ConfigError, match="data.workers"):
+      config_lib.override(config_lib.quick(), [("data.workers", bad)])
+  stored = config_lib.to_dict(four)  # the run was made with 4 workers
+  assert train.comparable(stored, config_lib.quick()) == config_lib.to_dict(config_lib.quick())
+  seeded = config_lib.to_dict(config_lib.with_seed(four, 5))
+  assert train.comparable(seeded, config_lib.quick()) != config_lib.to_dict(config_lib.quick())

@@ -1,4 +1,4 @@
-"""Making the TTU-style dataset: layout and labels, byte-determinism (seeds, workers,
+"""Making the TTU-style dataset: layout and labels, byte-determinism (seeds, workers, parts,
 resume), the npz writer, the CLIs and the preview."""
 
 import json
@@ -183,3 +183,122 @@ def test_tidiness_labels_are_eq_2():
   assert ttu.tidiness_labels(3).dtype == np.float32
   with pytest.raises(schema.DatasetError, match="T >= 2"):
     ttu.tidiness_labels(1)
+
+
+# ------------------------------------------------------------------ workers and parts
+
+def test_workers_default_to_the_cores_this_process_may_use(monkeypatch):
+  monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)
+  assert ttu.local_cores() == 3 and ttu.check_workers(None) == 3
+  assert ttu.check_workers(2) == 2
+  for bad in (0, -1, 1.5, True):
+    with pytest.raises(schema.DatasetError, match="workers"):
+      ttu.check_workers(bad)
+
+
+def test_part_shards_are_disjoint_and_cover_every_shard():
+  for num_shards in (1, 3, 7, 10):
+    cfg = ttu.GenerateConfig(trajectories=num_shards * 2, shard_size=2)
+    for n in (1, 2, 3, 4, 12):
+      got = [k for i in range(1, n + 1) for k in ttu.part_shards(cfg, (i, n))]
+      assert got == list(range(num_shards)), (num_shards, n)
+  cfg = ttu.GenerateConfig(trajectories=6, shard_size=2)  # 3 shards in 2 parts: 1 and 2
+  assert list(ttu.part_shards(cfg, (1, 2))) == [0]
+  assert list(ttu.part_shards(cfg, (2, 2))) == [1, 2]
+  for bad in ((0, 2), (3, 2), (1, 0), (1,), "1/2", (1.0, 2)):
+    with pytest.raises(schema.DatasetError, match="part"):
+      ttu.check_part(bad)
+
+
+def test_two_parts_in_one_folder_equal_one_process(tmp_path, data_dir):
+  d = tmp_path / "parts"
+  m1 = generate(d, part=(1, 2))
+  assert m1["part"] == [1, 2] and m1["shards"] == ["shard_00000.npz"] and m1["complete"]
+  assert sorted(os.listdir(d)) == ["manifest.part-1-of-2.json", "shard_00000.npz"]
+  with pytest.raises(schema.DatasetError, match="no manifest.json"):
+    store.read_manifest(d)  # not a dataset until every part is done
+  m2 = generate(d, part=(2, 2))  # the last part merges
+  assert m2 == store.read_manifest(data_dir)
+  assert digest(d) == digest(data_dir)  # manifest.json and shards, byte for byte
+
+
+def test_parts_copied_together_merge_to_one_process(tmp_path, data_dir):
+  a, b, both = tmp_path / "host_a", tmp_path / "host_b", tmp_path / "both"
+  generate(a, part=(1, 3))
+  generate(b, part=(3, 3))
+  with pytest.raises(schema.DatasetError, match=r"shard_00001.npz is missing; run part 2/3"):
+    ttu.merge(str(a))
+  generate(b, part=(2, 3))
+  for src in (a, b):
+    shutil.copytree(src, both, dirs_exist_ok=True)
+  (both / "manifest.json.0123456789abcdef0123456789abcdef.tmp").write_text("{")  # a kill
+  assert generate_cli.main(["--merge", str(both)]) == 0
+  assert digest(both) == digest(data_dir)
+  assert generate_cli.main(["--merge", str(both)]) == 0  # merged: nothing to do
+  assert digest(both) == digest(data_dir)
+
+
+def test_an_interrupted_part_resumes(tmp_path, data_dir):
+  d = tmp_path / "resume_part"
+  generate(d, part=(2, 2))
+  os.remove(d / "shard_00002.npz")
+  (d / "shard_00002.npz.tmp").write_bytes(b"half a shard")  # part 2's, as a kill -9 leaves it
+  (d / "shard_00000.npz.tmp").write_bytes(b"part 1 still writing")  # another part's
+  m = generate(d, part=(2, 2))  # keeps shard 1, makes shard 2
+  assert m["part"] == [2, 2] and m["shards"] == ["shard_00001.npz", "shard_00002.npz"]
+  assert sorted(os.listdir(d)) == ["manifest.part-2-of-2.json", "shard_00000.npz.tmp",
+                                   "shard_00001.npz", "shard_00002.npz"]
+  os.remove(d / "shard_00000.npz.tmp")
+  assert "part" not in generate(d, part=(1, 2))  # the last part merges
+  assert digest(d) == digest(data_dir)
+
+
+def test_a_part_of_other_settings_is_refused_by_name(tmp_path):
+  d = tmp_path / "mixed"
+  generate(d, part=(1, 2))
+  for kw, name in ((dict(seed=4), "seed 3 != 4"), (dict(size=(120, 160)), "image_size"),
+                   (dict(trajectories=8), "trajectories 6 != 8"),
+                   (dict(renderer="mujoco"), "renderer 'pybullet' != 'mujoco'")):
+    with pytest.raises(schema.DatasetError, match=f"part 1/2 .*other settings.*{name}"):
+      generate(d, part=(2, 2), **kw)
+  with pytest.raises(schema.DatasetError, match="parts of 2 .*not of 3"):
+    generate(d, part=(2, 3))
+  assert sorted(os.listdir(d)) == ["manifest.part-1-of-2.json", "shard_00000.npz"]
+
+
+def test_parts_that_disagree_are_not_merged(tmp_path):
+  a, b = tmp_path / "seed3", tmp_path / "seed4"
+  generate(a, part=(1, 2))
+  generate(b, part=(2, 2), seed=4)
+  shutil.copytree(b, a, dirs_exist_ok=True)  # parts started at once with other seeds
+  with pytest.raises(schema.DatasetError, match="other settings .*seed"):
+    ttu.merge(str(a))
+  assert not (a / "manifest.json").exists()
+
+
+def test_one_process_finishes_a_folder_of_parts(tmp_path, data_dir):
+  d = tmp_path / "finish"
+  generate(d, part=(1, 2))
+  generate(d)  # part 2 never ran: one process makes its shards
+  assert digest(d) == digest(data_dir)
+
+
+def test_generate_cli_part_errors_are_one_line_exit_2(tmp_path, capsys):
+  out = tmp_path / "cli_part"
+  for argv in (["--out", str(out), "--part", "3/2"], ["--out", str(out), "--part", "x"],
+               ["--out", str(out), "--part", "0/2"], ["--merge", str(out), "--part", "1/2"],
+               ["--out", str(out), "--merge", str(out)], []):
+    with pytest.raises(SystemExit) as e:
+      generate_cli.main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1, (argv, err)
+  assert "1 <= I <= N" in generate_cli_error(["--out", str(out), "--part", "3/2"], capsys)
+  assert not out.exists()
+  assert generate_cli.main(["--merge", str(out)]) == 1
+  assert capsys.readouterr().err.count("\n") == 1
+
+
+def generate_cli_error(argv, capsys):
+  with pytest.raises(SystemExit):
+    generate_cli.main(argv)
+  return capsys.readouterr().err

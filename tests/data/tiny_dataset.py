@@ -1,5 +1,5 @@
-"""A tiny dataset shared by the data tests: six trajectories in three shards, and a digest
-of a folder's files."""
+"""A tiny dataset shared by the data tests: six trajectories in three shards, made by one
+process unless a test asks for more workers, and a digest of a folder's files."""
 
 import hashlib
 import os
@@ -15,6 +15,6 @@ def digest(d):
 
 
 def generate(d, **kw):
-  args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, progress=False)
+  args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, workers=1, progress=False)
   args.update(kw)
   return ttu.generate(str(d), **args)

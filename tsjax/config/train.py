@@ -56,14 +56,18 @@ class ScorerConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-  """How ``tsjax.data.ttu.generate`` makes the dataset when the run has none."""
+  """How ``tsjax.data.ttu.generate`` makes the dataset when the run has none.
+
+  ``workers`` are the rendering processes (None: every core this process may run on,
+  ``ttu.local_cores``); the dataset's bytes do not depend on them.
+  """
 
   trajectories_per_env: int = 11250  # 4 environments -> 45k trajectories (the paper's scale)
   env: str = "all"
   renderer: str = "pybullet"
   size: tuple[int, int] = (360, 480)
   seed: int = 0
-  workers: int = 1
+  workers: int | None = None
 
   def __post_init__(self):
     _check(self.trajectories_per_env > 0,
@@ -71,7 +75,8 @@ class DataConfig:
     _check(self.renderer in RENDERERS,
            f"data.renderer: expected one of {RENDERERS}, got {self.renderer!r}")
     _check_size(self.size, "data.size")
-    _check(self.workers > 0, f"data.workers: expected > 0, got {self.workers!r}")
+    _check(self.workers is None or (isinstance(self.workers, int) and self.workers > 0),
+           f"data.workers: expected a positive integer or null, got {self.workers!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,7 +160,7 @@ def quick() -> TrainConfig:
   size = (96, 128)
   return TrainConfig(
       preset="quick",
-      data=DataConfig(trajectories_per_env=1000, size=size, seed=0, workers=2),
+      data=DataConfig(trajectories_per_env=1000, size=size, seed=0),
       scorer=ScorerConfig(width=16, size=size, lr=2e-3, schedule="warmup_cosine",
                           warmup=0.05, batch=32, epochs=5),
       judge_every=2,

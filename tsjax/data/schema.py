@@ -3,7 +3,9 @@
 
 A dataset is a folder with ``MANIFEST`` (``FORMAT``, ``SCHEMA_VERSION``, the settings, the
 object catalog, the templates and splits) and ``shard_XXXXX.npz`` files (``shard_name``)
-of whole trajectories each.
+of whole trajectories each. A dataset made in N parts (``tsjax.data.ttu.generate``'s
+``part``) holds, until its last shard is written, one ``manifest.part-I-of-N.json``
+(``part_manifest_name``) per part instead: the settings and the part's shards.
 
 Per-shard arrays (n trajectories, T frames, N = ``max_objects``, padded):
   rgb [n,T,H,W_,3] uint8, depth [n,T,H,W_] float16 (metres), seg [n,T,H,W_] int8 (-1 nothing,
@@ -16,6 +18,8 @@ Per-shard arrays (n trajectories, T frames, N = ``max_objects``, padded):
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -49,6 +53,20 @@ class DatasetError(ValueError):
 
 def shard_name(k: int) -> str:
   return f"shard_{k:05d}.npz"
+
+
+def part_manifest_name(i: int, n: int) -> str:
+  """The manifest of part ``i`` of ``n`` (1-based) of a dataset made in parts."""
+  return f"manifest.part-{i}-of-{n}.json"
+
+
+_PART_MANIFEST = re.compile(r"manifest\.part-([1-9][0-9]*)-of-([1-9][0-9]*)\.json")
+
+
+def parse_part_manifest_name(name: str) -> tuple[int, int] | None:
+  """(i, n) of a file called ``part_manifest_name(i, n)``; None for any other name."""
+  m = _PART_MANIFEST.fullmatch(name)
+  return (int(m.group(1)), int(m.group(2))) if m else None
 
 
 def array_shape(name: str, t_len: int, max_objects: int, size: tuple[int, int]) -> tuple:

@@ -13,6 +13,8 @@ import json
 import sys
 import time
 
+from experiments import flags
+
 PARTS = ("nn", "dataset", "search", "policy")
 
 
@@ -31,7 +33,9 @@ def main(argv=None) -> int:
   parser.add_argument("--json", action="store_true", help="print one flat JSON object")
   parser.add_argument("--quick", action="store_true", help="fewer iterations per figure")
   parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS))
+  flags.add_compile_cache(parser)
   args = parser.parse_args(argv)
+  flags.start_compile_cache(args)
   results: dict = {}
   for part in _parts(args.only):
     try:

@@ -58,6 +58,7 @@ def main(argv=None) -> int:
   if plan is None:
     return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
+  flags.start_compile_cache(args)
   from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel
   try:
     res = closed_loop.evaluate_run(

@@ -3,7 +3,9 @@
 ``add_search_flags`` gives evaluate, sweep and tidy the same ``--search NAME`` (a named
 preset, ``tuned`` by default) and the single flags that each override one field of it;
 ``plan_from_args`` resolves them into a ``tsjax.config.PlanConfig``; ``add_common`` adds
-the closed-loop commands' other shared flags. No JAX is imported here.
+the closed-loop commands' other shared flags; ``add_compile_cache`` gives every command
+that compiles ``--no-compile-cache``, and ``start_compile_cache`` applies it. No JAX is
+imported here (``start_compile_cache`` loads it).
 """
 
 from __future__ import annotations
@@ -117,8 +119,26 @@ def checked_plan(args: argparse.Namespace, prog: str) -> config_lib.PlanConfig |
   return plan
 
 
+def add_compile_cache(p: argparse.ArgumentParser) -> None:
+  """``--no-compile-cache``: compile every program afresh (``tsjax.compile_cache``)."""
+  p.add_argument("--no-compile-cache", dest="compile_cache", action="store_false",
+                 help="neither read nor write JAX's persistent compilation cache (default: "
+                      "on, in $TSJAX_COMPILE_CACHE or ~/.cache/tsjax/jax)")
+
+
+def start_compile_cache(args: argparse.Namespace) -> None:
+  """Turn JAX's persistent compilation cache on (or, with ``--no-compile-cache``, off) for
+  this process; call once, before anything compiles."""
+  from tsjax import compile_cache  # pylint: disable=import-outside-toplevel
+  if args.compile_cache:
+    compile_cache.enable()
+  else:
+    compile_cache.disable()
+
+
 def add_common(p: argparse.ArgumentParser) -> None:
-  """Flags every closed-loop command shares: --run, --max-steps, --executor, --seed."""
+  """Flags every closed-loop command shares: --run, --max-steps, --executor, --seed,
+  --no-compile-cache."""
   p.add_argument("--run", required=True, help="run folder of experiments.train")
   p.add_argument("--max-steps", type=int, default=names.MAX_STEPS,
                  help="moves per episode (default %(default)s, the paper's)")
@@ -126,3 +146,4 @@ def add_common(p: argparse.ArgumentParser) -> None:
                  help="teleport (exact placement), panda (the Franka Panda in PyBullet) or "
                       "mujoco (the Panda in MuJoCo)")
   p.add_argument("--seed", type=int, default=0, help="scenarios and search keys")
+  add_compile_cache(p)

@@ -106,7 +106,7 @@ def main(argv=None) -> int:
       preview.preview(out, os.path.join(out, "preview.png"))
   except ValueError as e:  # DatasetError and the kit's / renderer's bad-input errors
     print(f"experiments.generate: error: {e}", file=sys.stderr)
-    return 1
+    return 2
   except KeyboardInterrupt:
     print(f"experiments.generate: interrupted; the whole shards in {out} are kept, "
           f"rerun the same command to finish", file=sys.stderr)

@@ -52,6 +52,7 @@ def main(argv=None) -> int:
     print(f"sweep: {e}", file=sys.stderr)
     return 2
   # JAX loads here, once the flags are checked (--help needs none).
+  flags.start_compile_cache(args)
   from tsjax.eval import closed_loop, plots, sweep  # pylint: disable=import-outside-toplevel
   try:
     res = sweep.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,

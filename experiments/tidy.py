@@ -35,6 +35,7 @@ def main(argv=None) -> int:
   if plan is None:
     return 2
   # JAX loads here, once the flags are checked (--help needs none).
+  flags.start_compile_cache(args)
   from tsjax.eval import closed_loop, plots  # pylint: disable=import-outside-toplevel
   try:
     episode, notes = closed_loop.tidy_scene(

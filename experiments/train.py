@@ -22,6 +22,7 @@ import dataclasses
 import os
 import sys
 
+from experiments import flags
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scorer
@@ -48,6 +49,7 @@ def parse_args(argv=None) -> argparse.Namespace:
   p.add_argument("--resume", action="store_true",
                  help="reopen a finished run (its missing stages run)")
   p.add_argument("--no-progress", action="store_true", help="no progress bars")
+  flags.add_compile_cache(p)
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                  help="set one field of the preset's config by its dotted key, the value as "
                       "JSON where it is JSON (repeatable; e.g. --set scorer.width=8 --set "
@@ -85,6 +87,7 @@ def main(argv=None) -> int:
   except (config_lib.ConfigError, config_lib.PolicyError) as e:
     print(f"experiments.train: error: {e}", file=sys.stderr)
     return 2
+  flags.start_compile_cache(args)
   try:
     data_dir = args.data or os.path.join("data", args.preset)
     run_dir = args.out or os.path.join("runs", args.preset)

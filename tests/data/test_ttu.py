@@ -130,7 +130,7 @@ def test_generate_cli_errors_leave_nothing(tmp_path, capsys):
   out = tmp_path / "cli"
   for argv in (["--size", "95x128"], ["--trajectories", "0"], ["--shard-size", "0"],
                ["--seed", "-1"], ["--workers", "0"]):
-    assert generate_cli.main(["--out", str(out), "--no-progress"] + argv) == 1
+    assert generate_cli.main(["--out", str(out), "--no-progress"] + argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error" in err
     assert not out.exists()
@@ -253,7 +253,7 @@ def test_an_interrupted_part_resumes(tmp_path, data_dir):
   assert digest(d) == digest(data_dir)
 
 
-def test_a_part_of_other_settings_is_refused_by_name(tmp_path):
+def test_a_part_of_other_settings_is_refused_by_name(tmp_path, capsys):
   d = tmp_path / "mixed"
   generate(d, part=(1, 2))
   for kw, name in ((dict(seed=4), "seed 3 != 4"), (dict(size=(120, 160)), "image_size"),
@@ -263,6 +263,10 @@ def test_a_part_of_other_settings_is_refused_by_name(tmp_path):
       generate(d, part=(2, 2), **kw)
   with pytest.raises(schema.DatasetError, match="parts of 2 .*not of 3"):
     generate(d, part=(2, 3))
+  assert generate_cli.main(["--out", str(d), "--trajectories", "6", "--shard-size", "2",
+                            "--seed", "4", "--part", "2/2", "--no-progress"]) == 2
+  err = capsys.readouterr().err
+  assert err.count("\n") == 1 and "seed 3 != 4" in err
   assert sorted(os.listdir(d)) == ["manifest.part-1-of-2.json", "shard_00000.npz"]
 
 
@@ -294,7 +298,7 @@ def test_generate_cli_part_errors_are_one_line_exit_2(tmp_path, capsys):
     assert e.value.code == 2 and err.count("\n") == 1, (argv, err)
   assert "1 <= I <= N" in generate_cli_error(["--out", str(out), "--part", "3/2"], capsys)
   assert not out.exists()
-  assert generate_cli.main(["--merge", str(out)]) == 1
+  assert generate_cli.main(["--merge", str(out)]) == 2
   assert capsys.readouterr().err.count("\n") == 1
 
 

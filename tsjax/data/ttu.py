@@ -378,7 +378,13 @@ def _check_records(out_dir: str, cfg: GenerateConfig, part: tuple[int, int] | No
     if part is not None and n != part[1]:
       raise DatasetError(f"{out_dir} holds parts of {n} ({f}), not of {part[1]}: the parts "
                          f"of one dataset share N")
-    records.append((f"part {i}/{n} of a dataset", _read_json(os.path.join(out_dir, f))))
+    try:
+      record = _read_json(os.path.join(out_dir, f))
+    except DatasetError:
+      if os.path.exists(os.path.join(out_dir, f)):
+        raise
+      continue  # merged and removed by a part finishing beside this process
+    records.append((f"part {i}/{n} of a dataset", record))
   for what, m in records:
     diff = _settings_diff(m.get("settings", {}), cfg.settings())
     if diff:

@@ -13,9 +13,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.fixture(scope="session", autouse=True)
-def compile_cache_of_this_session(tmp_path_factory):
+def compile_cache_of_this_test_run(tmp_path_factory):
   """The commands' persistent compilation cache (``tsjax.compile_cache``) in a folder of
-  this session, never the user's, for commands run in-process and in subprocesses alike."""
+  this test run, never the user's, for commands run in-process and in subprocesses alike."""
   with pytest.MonkeyPatch.context() as mp:
     mp.setenv(compile_cache.ENV, str(tmp_path_factory.mktemp("jax_compile_cache")))
     yield

@@ -17,6 +17,8 @@ import json
 import sys
 import time
 
+from experiments import flags
+
 PARTS = ("nn", "dataset", "search", "policy", "memory")
 SCALE_PRESETS = ("paper", "quick", "tiny")
 
@@ -38,7 +40,9 @@ def main(argv=None) -> int:
   parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS))
   parser.add_argument("--preset", default=None, choices=SCALE_PRESETS,
                       help="measure one device at this preset's scale instead of the parts")
+  flags.add_compile_cache(parser)
   args = parser.parse_args(argv)
+  flags.start_compile_cache(args)
   results: dict = {}
   if args.preset is not None:
     from experiments.benchmarks import scale  # pylint: disable=import-outside-toplevel

@@ -18,9 +18,11 @@ naming it, exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 
+from experiments import flags
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scorer
@@ -47,6 +49,7 @@ def parse_args(argv=None) -> argparse.Namespace:
   p.add_argument("--resume", action="store_true",
                  help="reopen a finished run (its missing stages run)")
   p.add_argument("--no-progress", action="store_true", help="no progress bars")
+  flags.add_compile_cache(p)
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                  help="set one field of the preset's config by its dotted key, the value as "
                       "JSON where it is JSON (repeatable; e.g. --set scorer.width=8 --set "
@@ -68,6 +71,15 @@ def configure(args: argparse.Namespace) -> config_lib.TrainConfig:
                              {"policy": config_lib.policy_preset(config.preset)})
 
 
+def comparable(stored: dict, config: config_lib.TrainConfig) -> dict:
+  """A run folder's stored config in the form ``open_run`` compares with ``config``: typed
+  (a key it lacks takes its default) and with ``config``'s ``data.workers``, which changes
+  none of the dataset's bytes (so a run resumes on a machine of other cores)."""
+  old = config_lib.from_dict(stored)
+  data = dataclasses.replace(old.data, workers=config.data.workers)
+  return config_lib.to_dict(dataclasses.replace(old, data=data))
+
+
 def main(argv=None) -> int:
   args = parse_args(argv)
   try:
@@ -75,6 +87,7 @@ def main(argv=None) -> int:
   except (config_lib.ConfigError, config_lib.PolicyError) as e:
     print(f"experiments.train: error: {e}", file=sys.stderr)
     return 2
+  flags.start_compile_cache(args)
   try:
     data_dir = args.data or os.path.join("data", args.preset)
     run_dir = args.out or os.path.join("runs", args.preset)
@@ -82,7 +95,7 @@ def main(argv=None) -> int:
       check_dataset(args.data, config)  # before anything is written
     metrics = run_lib.open_run(
         run_dir, config_lib.to_dict(config), resume=args.resume,
-        normalize=lambda d: config_lib.to_dict(config_lib.from_dict(d)))
+        normalize=lambda d: comparable(d, config))
     metrics.update(preset=config.preset, config=config_lib.to_dict(config))
     ctx = Context(config, data_dir, run_dir, make_data=args.data is None,
                   progress=not args.no_progress)

@@ -9,7 +9,7 @@ fields are set by a dotted key with ``override`` (``--set scorer.width=8``); bot
 unknown keys and wrong types with a one-line ``ConfigError`` that names the key.
 """
 
-from tsjax.config.base import RENDERERS, SCHEDULES, ConfigError
+from tsjax.config.base import DTYPES, RENDERERS, SCHEDULES, ConfigError
 from tsjax.config.io import from_dict, override, parse_assignment, to_dict
 from tsjax.config.policy import (TRUNK_STAGES, IQLConfig, PolicyError, policy_paper,
                                  policy_preset, policy_quick, policy_tiny)
@@ -20,7 +20,7 @@ from tsjax.config.train import (MAX_ENSEMBLE, PRESETS, DataConfig, ScorerConfig,
                                 paper, preset, quick, tiny, with_seed)
 
 __all__ = [
-    "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS", "TRUNK_STAGES",
+    "DTYPES", "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS", "TRUNK_STAGES",
     "ConfigError", "DataConfig", "IQLConfig", "PlanConfig", "PolicyError", "ScorerConfig",
     "SearchConfig", "SearchConfigError", "TrainConfig", "from_dict", "override",
     "paper", "parse_assignment", "policy_paper", "policy_preset", "policy_quick",

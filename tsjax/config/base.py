@@ -4,6 +4,7 @@ from __future__ import annotations
 
 SCHEDULES = ("constant", "warmup_cosine")
 RENDERERS = ("pybullet", "mujoco")
+DTYPES = ("float32", "bfloat16")  # compute dtypes of the networks; parameters stay float32
 
 
 class ConfigError(ValueError):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from tsjax import camera
-from tsjax.config.base import SCHEDULES
+from tsjax.config.base import DTYPES, SCHEDULES, ConfigError
 
 TRUNK_STAGES = {4: 1, 8: 2, 16: 3, 32: 4}  # policy trunk stride -> ResNet-18 stages kept
 
@@ -22,6 +22,9 @@ class IQLConfig:
 
   gamma, tau, beta, target_rate are IQL's (paper §V-A: tau = 0.7, beta = 3); Adam(W) at
   lr 1e-4 with weight decay 1e-5; ResNet-18 trunks of width 64 as in the paper.
+  ``dtype`` is the compute dtype of the actor, critic and V in training and in the
+  planner's prior (``"bfloat16"``: convolutions, matmuls and activations in bf16;
+  parameters, optimiser state, batch-norm statistics, the losses and the logits in float32).
   """
 
   gamma: float = 0.9  # discount of eq. 6
@@ -47,6 +50,7 @@ class IQLConfig:
   seed: int = 0
   checkpoint_every: int = 200  # steps between checkpoints
   eval_batch: int = 16  # states per evaluation call
+  dtype: str = "float32"  # compute dtype, one of DTYPES; parameters are float32 either way
 
   def __post_init__(self):
     def check(ok, msg):
@@ -72,6 +76,8 @@ class IQLConfig:
     check(self.num_bins >= 1, f"num_bins: expected >= 1, got {self.num_bins!r}")
     check(self.checkpoint_every > 0 and self.eval_batch > 0,
           "checkpoint_every / eval_batch: expected > 0")
+    if self.dtype not in DTYPES:
+      raise ConfigError(f"IQLConfig.dtype: expected one of {DTYPES}, got {self.dtype!r}")
 
 
 def policy_quick() -> IQLConfig:

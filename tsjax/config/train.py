@@ -6,7 +6,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from tsjax.config.base import RENDERERS, SCHEDULES, ConfigError, _check, _check_size
+from tsjax.config.base import (DTYPES, RENDERERS, SCHEDULES, ConfigError, _check,
+                               _check_size)
 from tsjax.config.policy import IQLConfig
 
 PRESETS = ("quick", "paper", "tiny")
@@ -19,7 +20,9 @@ class ScorerConfig:
 
   The published recipe is a ResNet-18 (width 64), Adam at lr 1e-4, batch 16, 10 epochs on
   360×480 images. ``binary`` selects the TSMCTS-binary ablation (label 1 only on the tidy
-  frame t = T, 0 otherwise) instead of ψ_t = (t - 1) / (T - 1).
+  frame t = T, 0 otherwise) instead of ψ_t = (t - 1) / (T - 1). ``dtype`` is the compute
+  dtype of training and inference (``"bfloat16"``: convolutions and activations in bf16;
+  parameters, Adam moments, batch-norm statistics, the loss and the sigmoid in float32).
   """
 
   width: int = 64  # ResNet-18 base width; stage widths are width * [1, 2, 4, 8]
@@ -36,6 +39,7 @@ class ScorerConfig:
   brightness: float = 0.1  # image multiplied by U(1 - b, 1 + b)
   color: float = 0.05  # each channel multiplied by U(1 - c, 1 + c)
   eval_batch: int = 64
+  dtype: str = "float32"  # compute dtype, one of DTYPES; parameters are float32 either way
 
   def __post_init__(self):
     _check(isinstance(self.width, int) and self.width > 0,
@@ -52,6 +56,7 @@ class ScorerConfig:
     _check(0.0 <= self.brightness < 1.0 and 0.0 <= self.color < 1.0,
            "scorer.brightness / scorer.color: expected in [0, 1)")
     _check(self.eval_batch > 0, f"scorer.eval_batch: expected > 0, got {self.eval_batch!r}")
+    _check(self.dtype in DTYPES, f"scorer.dtype: expected one of {DTYPES}, got {self.dtype!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,9 +1,13 @@
-"""Pure-function layers over NHWC float32 arrays, and torchvision-matching initialisers.
+"""Pure-function layers over NHWC arrays, and torchvision-matching initialisers.
 
 Every layer is a plain function of its parameters and inputs; parameters are dicts of arrays:
 conv weights are a bare array ``[kh, kw, Cin, Cout]`` (HWIO), batch norm has
 ``p = {"scale", "bias"}`` (trainable) and ``s = {"mean", "var"}`` (running statistics),
 dense has ``p = {"w" [Din, Dout], "b" [Dout]}``.
+
+Parameters are float32; a layer computes in the dtype of its input ``x`` (float32 or
+bfloat16), casting its weights to it, except that batch norm's statistics and normalisation
+are float32 whatever ``x`` is. On float32 inputs no cast is traced at all.
 
 Shapes use B batch, H x W_ feature map, C channels.
 """
@@ -21,9 +25,24 @@ Array = jax.Array
 Padding = str | int
 
 # XLA's CPU convolution is ~30-50x slower than a plain matmul when the feature map is tiny
-# (e.g. a 3x3 conv on the 2x2 stage-4 map of a 64x64 input): at or below this many pixels
-# in height or width, conv2d lowers to im2col + matmul instead. Above it lax wins or ties.
+# (e.g. a 3x3 conv on the 2x2 stage-4 map of a 64x64 input): on CPU, at or below this many
+# pixels in height or width, conv2d lowers to im2col + matmul instead. Above it lax wins or
+# ties; on a GPU or TPU lax's convolution is used at every size.
 IM2COL_MAX_SIDE = 2
+IM2COL_BACKENDS = ("cpu",)  # backends whose tiny-map convolutions take the im2col path
+
+
+def cast(x: Array, dtype) -> Array:
+  """``x`` in ``dtype``; ``x`` itself (no convert traced) when it already has it."""
+  return x if x.dtype == dtype else x.astype(dtype)
+
+
+def use_im2col(x_shape, out_hw: tuple[int, int], backend: str) -> bool:
+  """Whether ``conv2d`` takes the im2col path by default: on a backend of
+  ``IM2COL_BACKENDS`` when the input [B, H, W_, C] or output map is at most
+  ``IM2COL_MAX_SIDE`` pixels high or wide."""
+  return (backend in IM2COL_BACKENDS
+          and min(*out_hw, x_shape[1], x_shape[2]) <= IM2COL_MAX_SIDE)
 
 
 def _pads(size: int, k: int, stride: int, padding: Padding) -> tuple[int, int]:
@@ -58,19 +77,22 @@ def _im2col_conv(w: Array, x: Array, stride: int, pads) -> Array:
 
 
 def conv2d(w: Array, x: Array, stride: int = 1, padding: Padding = "SAME",
-           im2col: bool | None = None) -> Array:
-  """2-D cross-correlation (torch's Conv2d without bias or groups).
+           im2col: bool | None = None, backend: str | None = None) -> Array:
+  """2-D cross-correlation (torch's Conv2d without bias or groups), in ``x``'s dtype.
 
   Args:
-    w: [kh, kw, Cin, Cout] weights (HWIO).
-    x: [B, H, W_, Cin] input.
+    w: [kh, kw, Cin, Cout] weights (HWIO), cast to ``x``'s dtype.
+    x: [B, H, W_, Cin] input, float32 or bfloat16.
     stride: the same stride along both axes.
     padding: "SAME", "VALID" or an int p (p zeros on every side, like torch's padding=p).
-    im2col: force (True) or forbid (False) the im2col + matmul path; None picks it when the
-      input or output map is at most ``IM2COL_MAX_SIDE`` pixels high or wide.
+    im2col: force (True) or forbid (False) the im2col + matmul path; None picks it by
+      ``use_im2col``: on CPU, when the input or output map is at most ``IM2COL_MAX_SIDE``
+      pixels high or wide.
+    backend: the platform ``im2col=None`` decides for ("cpu", "gpu", "tpu"); None:
+      ``jax.default_backend()`` when traced.
 
   Returns:
-    [B, Ho, Wo, Cout], Ho = (H + pad_h - kh) // stride + 1 (likewise Wo).
+    [B, Ho, Wo, Cout] in ``x``'s dtype, Ho = (H + pad_h - kh) // stride + 1 (likewise Wo).
   """
   if x.ndim != 4 or w.ndim != 4 or w.shape[2] != x.shape[3]:
     raise ValueError(f"conv2d: need w [kh,kw,Cin,Cout] and x [B,H,W,Cin] with matching Cin, "
@@ -80,7 +102,8 @@ def conv2d(w: Array, x: Array, stride: int = 1, padding: Padding = "SAME",
   ho = (x.shape[1] + sum(pads[0]) - kh) // stride + 1
   wo = (x.shape[2] + sum(pads[1]) - kw) // stride + 1
   if im2col is None:
-    im2col = min(ho, wo, x.shape[1], x.shape[2]) <= IM2COL_MAX_SIDE
+    im2col = use_im2col(x.shape, (ho, wo), backend or jax.default_backend())
+  w = cast(w, x.dtype)
   if im2col:
     return _im2col_conv(w, x, stride, pads)
   return lax.conv_general_dilated(x, w, (stride, stride), pads,
@@ -94,34 +117,39 @@ def batch_norm(p: dict, s: dict, x: Array, train: bool, momentum: float = 0.1,
   Train mode normalises with the batch mean and *biased* variance and returns running stats
   ``(1 - momentum) * s + momentum * batch`` where the variance term is the *unbiased* batch
   variance (times n / (n - 1), n = B*H*W_), exactly as ``torch.nn.BatchNorm2d``. Eval mode
-  normalises with ``s`` and returns it unchanged.
+  normalises with ``s`` and returns it unchanged. The statistics and
+  ``y = (x - mean) * scale / sqrt(var + eps) + bias`` are float32 whatever ``x``'s dtype;
+  ``y`` comes back in ``x``'s dtype.
 
   Args:
-    p: {"scale" [C], "bias" [C]}.
-    s: {"mean" [C], "var" [C]} running statistics.
-    x: [B, H, W_, C] (any rank >= 2 works: statistics are over every axis but the last).
+    p: {"scale" [C], "bias" [C]} float32.
+    s: {"mean" [C], "var" [C]} float32 running statistics.
+    x: [B, H, W_, C] float32 or bfloat16 (any rank >= 2 works: statistics are over every
+      axis but the last).
     train: batch statistics (True) or running statistics (False); a Python bool.
 
   Returns:
-    (y [same as x], new_s).
+    (y [same shape and dtype as x], new_s float32).
   """
+  x32 = cast(x, jnp.float32)
   if train:
     axes = tuple(range(x.ndim - 1))
-    mean = jnp.mean(x, axis=axes)
-    var = jnp.mean(jnp.square(x - mean), axis=axes)
+    mean = jnp.mean(x32, axis=axes)
+    var = jnp.mean(jnp.square(x32 - mean), axis=axes)
     n = math.prod(x.shape[:-1])
     unbiased = var * (n / max(n - 1, 1))
     new_s = {"mean": (1.0 - momentum) * s["mean"] + momentum * lax.stop_gradient(mean),
              "var": (1.0 - momentum) * s["var"] + momentum * lax.stop_gradient(unbiased)}
   else:
     mean, var, new_s = s["mean"], s["var"], s
-  y = (x - mean) * (p["scale"] * lax.rsqrt(var + eps)) + p["bias"]
-  return y, new_s
+  y = (x32 - mean) * (p["scale"] * lax.rsqrt(var + eps)) + p["bias"]
+  return cast(y, x.dtype), new_s
 
 
 def dense(p: dict, x: Array) -> Array:
-  """Affine map ``x @ w + b``: p = {"w" [Din, Dout], "b" [Dout]}, x [..., Din] -> [..., Dout]."""
-  return x @ p["w"] + p["b"]
+  """Affine map ``x @ w + b`` in ``x``'s dtype: p = {"w" [Din, Dout], "b" [Dout]},
+  x [..., Din] -> [..., Dout]."""
+  return x @ cast(p["w"], x.dtype) + cast(p["b"], x.dtype)
 
 
 def relu(x: Array) -> Array:

@@ -12,6 +12,9 @@ Trees (``params`` trainable, ``state`` the BN running statistics):
   block  = {"conv1", "bn1", "conv2", "bn2"[, "down": {"conv" [1,1,.,.], "bn"}]}
   state mirrors the "bn" entries with {"mean", "var"}.
 The architecture is fixed, so the config is read off the shapes: ``apply`` needs none.
+Parameters and statistics are float32; ``dtype`` (static) is the dtype the convolutions and
+activations compute in (float32 or bfloat16), batch norm computing its statistics in float32
+(``layers.batch_norm``); the pooled features, the head and the output are float32.
 """
 
 from __future__ import annotations
@@ -108,22 +111,25 @@ def _block(p: dict, s: dict, x: Array, stride: int, train: bool) -> tuple[Array,
   return layers.relu(y + shortcut), new_s
 
 
-def features(params: dict, state: dict, x: Array, train: bool) -> tuple[Array, dict]:
+def features(params: dict, state: dict, x: Array, train: bool,
+             dtype=jnp.float32) -> tuple[Array, dict]:
   """The stride-32 feature map before pooling.
 
   It runs the stem and the stages ``params["stages"]`` holds, so a tree cut to its first k
   stages gives the stride-2^(k+1) map of width * MULTIPLIERS[k-1] channels.
 
   Args:
-    params, state: from ``init`` or ``from_torchvision``.
+    params, state: from ``init`` or ``from_torchvision`` (float32).
     x: [B, H, W_, Cin] float32 (e.g. ImageNet-normalised RGB).
     train: batch statistics and updated running stats (True) or running stats (False).
+    dtype: compute dtype (static): ``x`` is cast to it, the weights follow.
 
   Returns:
-    (fmap [B, ceil(H/32), ceil(W_/32), 8*width], new_state).
+    (fmap [B, ceil(H/32), ceil(W_/32), 8*width] in ``dtype``, new_state float32).
   """
   if x.ndim != 4:
     raise ValueError(f"resnet: x must be [B,H,W,C], got shape {x.shape}")
+  x = layers.cast(x, jnp.dtype(dtype))
   new_state = {"stem": {}, "stages": []}
   y = layers.conv2d(params["stem"]["conv"], x, 2, 3)
   y, new_state["stem"]["bn"] = layers.batch_norm(params["stem"]["bn"], state["stem"]["bn"], y,
@@ -138,14 +144,18 @@ def features(params: dict, state: dict, x: Array, train: bool) -> tuple[Array, d
   return y, new_state
 
 
-def apply(params: dict, state: dict, x: Array, train: bool) -> tuple[Array, dict]:
-  """ResNet-18 forward pass: x [B, H, W_, Cin] float32 -> (out [B, num_outputs], new_state).
+def apply(params: dict, state: dict, x: Array, train: bool,
+          dtype=jnp.float32) -> tuple[Array, dict]:
+  """ResNet-18 forward pass: x [B, H, W_, Cin] float32 -> (out [B, num_outputs] float32,
+  new_state), the trunk computing in ``dtype`` (static, ``features``) and the global
+  average pool and the head in float32.
 
-  In eval mode (``train=False``) this equals torchvision's ``resnet18`` on the same weights
-  (``from_torchvision``) and the NCHW transpose of ``x``.
+  In eval mode (``train=False``) and float32 this equals torchvision's ``resnet18`` on the
+  same weights (``from_torchvision``) and the NCHW transpose of ``x``.
   """
-  fmap, new_state = features(params, state, x, train)
-  return layers.dense(params["head"], layers.global_avg_pool(fmap)), new_state
+  fmap, new_state = features(params, state, x, train, dtype)
+  pooled = layers.global_avg_pool(layers.cast(fmap, jnp.float32))
+  return layers.dense(params["head"], pooled), new_state
 
 
 def num_params(params) -> int:

@@ -78,12 +78,14 @@ def _moved(batch: Batch) -> tuple[Array, Array]:
   return batch.images[b, o], batch.patches[b, o]
 
 
-def critic_q(params: dict, bn: dict, batch: Batch, grid, patch_size: int, train: bool):
+def critic_q(params: dict, bn: dict, batch: Batch, grid, patch_size: int, train: bool,
+             dtype: str = "float32"):
   """Q(s, a) at the recorded actions: the map of the moved object only. -> ([B], new bn)."""
   images, patches = _moved(batch)
   new_bn = dict(bn)
-  feats, new_bn["patch"] = object_features(params, bn, patch_input(patches, patch_size), train)
-  maps, new_bn["trunk"] = action_map(params, bn, images, feats, grid, train)
+  feats, new_bn["patch"] = object_features(params, bn, patch_input(patches, patch_size), train,
+                                           dtype)
+  maps, new_bn["trunk"] = action_map(params, bn, images, feats, grid, train, dtype)
   return _at_action(maps, batch.action), new_bn
 
 
@@ -102,7 +104,7 @@ def update_v(state: IQLState, batch: Batch, q_target: Array, config: IQLConfig):
     (new_state, metrics).
   """
   def loss_fn(params):
-    v, new_bn = value(params, state.value.bn, batch.scene, True)
+    v, new_bn = value(params, state.value.bn, batch.scene, True, config.dtype)
     return jnp.mean(losses.expectile_loss(q_target - v, config.tau)), (new_bn, v)
 
   (loss, (new_bn, v)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.value.params)
@@ -132,7 +134,7 @@ def update_actor(state: IQLState, batch: Batch, advantage: Array, config: IQLCon
   def loss_fn(params):
     maps, new_bn = all_object_maps(params, state.actor.bn, batch.images,
                                    patch_input(batch.patches, config.patch_size),
-                                   config.grid, True)
+                                   config.grid, True, dtype=config.dtype)
     real = jnp.broadcast_to(batch.objects[:, :, None, None, None], maps.shape)
     logp = masked_log_softmax(maps, real)
     lp = logp[b, a[:, 0], a[:, 1], a[:, 2], a[:, 3]]
@@ -154,7 +156,8 @@ def update_q(state: IQLState, batch: Batch, target: Array, config: IQLConfig):
     (new_state, metrics).
   """
   def loss_fn(params):
-    q, new_bn = critic_q(params, state.critic.bn, batch, config.grid, config.patch_size, True)
+    q, new_bn = critic_q(params, state.critic.bn, batch, config.grid, config.patch_size, True,
+                         config.dtype)
     return jnp.mean(losses.q_loss(q, target)), (new_bn, q)
 
   (loss, (new_bn, q)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic.params)
@@ -180,11 +183,11 @@ def train_step(state: IQLState, data: OfflineData, idx: Array, config: IQLConfig
   """
   batch = gather_batch(data, idx)
   q_hat, _ = critic_q(state.target.params, state.target.bn, batch, config.grid,
-                      config.patch_size, True)
+                      config.patch_size, True, config.dtype)
   q_hat = jax.lax.stop_gradient(q_hat)
   state, m_v = update_v(state, batch, q_hat, config)
-  v, _ = value(state.value.params, state.value.bn, batch.scene, True)
-  v_next, _ = value(state.value.params, state.value.bn, batch.next_scene, True)
+  v, _ = value(state.value.params, state.value.bn, batch.scene, True, config.dtype)
+  v_next, _ = value(state.value.params, state.value.bn, batch.next_scene, True, config.dtype)
   state, m_pi = update_actor(state, batch, q_hat - v, config)
   y = losses.td_target(batch.reward, jax.lax.stop_gradient(v_next), config.gamma, batch.done)
   state, m_q = update_q(state, batch, y, config)

@@ -18,6 +18,11 @@ All N objects run in one network batch: the action map is [N, Hg, Wg, R]
 (``init_map_network``): the actor's map holds logits, the critic's Q-values, Q(s, a) being
 its map at a. V_varphi is a ResNet-18 with one output on the image of the whole scene
 (``init_value_network``, ``value``).
+
+Every apply function takes ``dtype`` (static; ``IQLConfig.dtype``), the compute dtype of the
+ResNets and of the head's 1×1 convs; weights and batch-norm statistics stay float32, and
+object features, action maps and V come out float32 (the head's last 1×1 conv and the
+ResNets' heads are float32: ``resnet.apply``).
 """
 
 from __future__ import annotations
@@ -97,23 +102,25 @@ def init_value_network(key: Array, config: IQLConfig) -> Network:
   return Network(*resnet.init(key, resnet.ResNetConfig(3, 1, config.width)))
 
 
-def object_features(params: dict, bn: dict, patches: Array, train: bool):
+def object_features(params: dict, bn: dict, patches: Array, train: bool,
+                    dtype: str = "float32"):
   """F(P(o)): the patch encoder, ResNet-18 -> fc -> tanh.
 
   Args:
     params, bn: a map network's (``init_map_network``).
     patches: [B, p, p, 4] from ``patch_input``.
     train: batch statistics (True) or running statistics (False).
+    dtype: the encoder's compute dtype (static).
 
   Returns:
-    (features [B, D] in (-1, 1), new patch-encoder BN statistics).
+    (features [B, D] float32 in (-1, 1), new patch-encoder BN statistics).
   """
-  out, new_bn = resnet.apply(params["patch"], bn["patch"], patches, train)
+  out, new_bn = resnet.apply(params["patch"], bn["patch"], patches, train, dtype)
   return jnp.tanh(out), new_bn
 
 
 def action_map(params: dict, bn: dict, images: Array, features: Array,
-               grid: tuple[int, int], train: bool):
+               grid: tuple[int, int], train: bool, dtype: str = "float32"):
   """The fully convolutional head over the trunk on I_{-o}: one map per (image, object).
 
   Args:
@@ -123,45 +130,52 @@ def action_map(params: dict, bn: dict, images: Array, features: Array,
     features: [B, D] the object's feature (``object_features``).
     grid: (Hg, Wg) of the output, static.
     train: batch statistics (True) or running statistics (False).
+    dtype: compute dtype of the trunk and the hidden 1×1 convs (static); the last 1×1 conv
+      and the map are float32.
 
   Returns:
-    (map [B, Hg, Wg, R], new trunk BN statistics).
+    (map [B, Hg, Wg, R] float32, new trunk BN statistics).
   """
-  fmap, new_bn = resnet.features(params["trunk"], bn["trunk"], trunk_input(images), train)
+  fmap, new_bn = resnet.features(params["trunk"], bn["trunk"], trunk_input(images), train,
+                                 dtype)
   f = layers.relu(layers.dense(params["reduce"], fmap))  # [B, h, w, D]
-  z = jnp.broadcast_to(features[:, None, None, :], f.shape[:3] + features.shape[-1:])
+  z = jnp.broadcast_to(layers.cast(features, f.dtype)[:, None, None, :],
+                       f.shape[:3] + features.shape[-1:])
   y = layers.relu(layers.dense(params["hidden"], jnp.concatenate([f, z], -1)))
-  out = layers.dense(params["out"], y)  # [B, h, w, R]
+  out = layers.dense(params["out"], layers.cast(y, jnp.float32))  # [B, h, w, R]
   if out.shape[1:3] != tuple(grid):
     out = jax.image.resize(out, (out.shape[0], *grid, out.shape[-1]), "linear")
   return out, new_bn
 
 
 def all_object_maps(params: dict, bn: dict, images: Array, patches: Array,
-                    grid: tuple[int, int], train: bool, features: Array | None = None):
+                    grid: tuple[int, int], train: bool, features: Array | None = None,
+                    dtype: str = "float32"):
   """Maps of every object of every state, the N objects folded into the batch.
 
   Args:
     images: [B, N, H, W_, 3 or 4] I_{-o_i} per object (``removed_images``).
     patches: [B, N, p, p, 4] encoder inputs (unused when ``features`` is given).
     features: optional [B, N, D] precomputed object features.
+    dtype: the networks' compute dtype (static).
 
   Returns:
-    (maps [B, N, Hg, Wg, R], new BN statistics of the map network).
+    (maps [B, N, Hg, Wg, R] float32, new BN statistics of the map network).
   """
   b, n = images.shape[:2]
   new_bn = dict(bn)
   if features is None:
     features, new_bn["patch"] = object_features(
-        params, bn, patches.reshape(b * n, *patches.shape[2:]), train)
+        params, bn, patches.reshape(b * n, *patches.shape[2:]), train, dtype)
   else:
     features = features.reshape(b * n, -1)
   maps, new_bn["trunk"] = action_map(params, bn, images.reshape(b * n, *images.shape[2:]),
-                                     features, grid, train)
+                                     features, grid, train, dtype)
   return maps.reshape(b, n, *maps.shape[1:]), new_bn
 
 
-def value(params: dict, bn: dict, images: Array, train: bool):
-  """V(s): [B, H, W_, 3] scene images -> ([B], new BN statistics)."""
-  out, new_bn = resnet.apply(params, bn, normalise(to_unit(images)), train)
+def value(params: dict, bn: dict, images: Array, train: bool, dtype: str = "float32"):
+  """V(s): [B, H, W_, 3] scene images -> ([B] float32, new BN statistics), the ResNet
+  computing in ``dtype`` (static)."""
+  out, new_bn = resnet.apply(params, bn, normalise(to_unit(images)), train, dtype)
   return out[:, 0], new_bn

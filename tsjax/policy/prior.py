@@ -97,7 +97,7 @@ def prepare(params: dict, bn: dict, scene: PatchScene, config: IQLConfig = IQLCo
     footprints: also the scene's footprint tables (only a masked evaluation needs them).
   """
   feats, _ = object_features(params, bn, patch_input(scene.patches[:, 0], config.patch_size),
-                             False)
+                             False, config.dtype)
   return PolicyCache(feats, validity.footprints(scene, config.grid) if footprints else None)
 
 
@@ -147,11 +147,13 @@ def removed_images(scenes: PatchScene, poses: Array,
 
 def _maps(params: dict, bn: dict, scenes: PatchScene, poses: Array, features: Array | None,
           config: IQLConfig) -> Array:
-  """[B, N, Hg, Wg, R] actor maps of B states in one network batch of B·N (eval-mode BN)."""
+  """[B, N, Hg, Wg, R] actor maps of B states in one network batch of B·N (eval-mode BN,
+  computing in ``config.dtype``)."""
   images = removed_images(pool_scene(scenes, config.downsample), poses, config.grid,
                           locate=config.locate)
   patches = patch_input(scenes.patches[:, :, 0], config.patch_size)
-  return all_object_maps(params, bn, images, patches, config.grid, False, features)[0]
+  return all_object_maps(params, bn, images, patches, config.grid, False, features,
+                         config.dtype)[0]
 
 
 def batch_logits(params: dict, bn: dict, scenes: PatchScene, poses: Array,

@@ -159,7 +159,7 @@ def placement_metrics(logp: Array, valid: Array, action: Array) -> dict:
 
 def _eval_chunk(params: dict, bn: dict, images, patches, valid, action, config: IQLConfig):
   maps, _ = all_object_maps(params, bn, images, patch_input(patches, config.patch_size),
-                            config.grid, False)
+                            config.grid, False, dtype=config.dtype)
   return placement_metrics(masked_log_softmax(maps, valid), valid, action)
 
 

@@ -119,24 +119,28 @@ def init(key: Array, config: ScorerConfig) -> tuple[dict, dict]:
   return resnet.init(key, network_config(config))
 
 
-def score(params: dict, state: dict, x: Array) -> Array:
-  """Ψθ(s) = sigmoid(ResNet-18(x)) with eval-mode BN: x [B, H, W_, 3] (``prepare``d) -> [B]."""
-  out, _ = resnet.apply(params, state, x, train=False)
+def score(params: dict, state: dict, x: Array, dtype: str = "float32") -> Array:
+  """Ψθ(s) = sigmoid(ResNet-18(x)) with eval-mode BN: x [B, H, W_, 3] (``prepare``d) -> [B]
+  float32; the network computes in ``dtype`` (``ScorerConfig.dtype``, static), the head
+  and the sigmoid in float32."""
+  out, _ = resnet.apply(params, state, x, train=False, dtype=dtype)
   return jax.nn.sigmoid(out[:, 0])
 
 
-def loss(params: dict, state: dict, x: Array, target: Array) -> tuple[Array, dict]:
+def loss(params: dict, state: dict, x: Array, target: Array,
+         dtype: str = "float32") -> tuple[Array, dict]:
   """Eq. 3, L(θ) = E[(Ψθ(s_t) - ψ_t)²], with train-mode BN.
 
   Args:
-    params, state: the network.
+    params, state: the network (float32).
     x: [B, H, W_, 3] prepared images.
     target: [B] labels (ψ_t, or the binary labels).
+    dtype: the network's compute dtype (static); the sigmoid and the error are float32.
 
   Returns:
-    (mean squared error [], new BN state).
+    (mean squared error [] float32, new BN state float32).
   """
-  out, new_state = resnet.apply(params, state, x, train=True)
+  out, new_state = resnet.apply(params, state, x, train=True, dtype=dtype)
   return jnp.mean(jnp.square(jax.nn.sigmoid(out[:, 0]) - target)), new_state
 
 
@@ -156,10 +160,13 @@ def optimizer(lr: float | Array = 1e-4) -> optim.Optimizer:
   return optim.adam(lr)
 
 
-@functools.partial(jax.jit, static_argnames=("aug",))
+@functools.partial(jax.jit, static_argnames=("aug", "dtype"))
 def train_step(ts: TrainState, rgb: Array, seg: Array, target: Array, key: Array,
-               lr: Array, aug: Augment | None) -> tuple[TrainState, Array]:
-  """One Adam step on eq. 3 for a batch; jitted (``aug`` static, ``lr`` traced).
+               lr: Array, aug: Augment | None, dtype: str = "float32"
+               ) -> tuple[TrainState, Array]:
+  """One Adam step on eq. 3 for a batch; jitted (``aug`` and ``dtype`` static, ``lr``
+  traced). Gradients, Adam moments, parameters and BN statistics are float32 whatever the
+  compute ``dtype``.
 
   Args:
     ts: params, BN state and Adam state.
@@ -169,6 +176,7 @@ def train_step(ts: TrainState, rgb: Array, seg: Array, target: Array, key: Array
     key: PRNG key for the augmentation (consumed).
     lr: [] learning rate of this step.
     aug: augmentation ranges, or None for none.
+    dtype: the network's compute dtype (``ScorerConfig.dtype``).
 
   Returns:
     (new TrainState, loss []).
@@ -178,19 +186,21 @@ def train_step(ts: TrainState, rgb: Array, seg: Array, target: Array, key: Array
     rgb01, mask = augment(key, rgb01, mask, aug)
   x = _normalise(rgb01, mask)
   (value, new_state), grads = jax.value_and_grad(loss, has_aux=True)(ts.params, ts.state, x,
-                                                                       target)
+                                                                       target, dtype)
   updates, opt = optimizer(lr).update(grads, ts.opt, ts.params)
   return TrainState(optim.apply_updates(ts.params, updates), new_state, opt), value
 
 
-@jax.jit
-def _predict_batch(params: dict, state: dict, rgb: Array, seg: Array) -> Array:
-  return score(params, state, prepare(rgb, object_mask(seg)))
+@functools.partial(jax.jit, static_argnames="dtype")
+def _predict_batch(params: dict, state: dict, rgb: Array, seg: Array, dtype: str) -> Array:
+  return score(params, state, prepare(rgb, object_mask(seg)), dtype)
 
 
 def predict(params: dict, state: dict, rgb: np.ndarray, seg: np.ndarray, batch: int = 64,
-            progress: bool = False, desc: str = "score") -> np.ndarray:
-  """Ψθ of every frame: rgb [F, H, W_, 3] uint8, seg [F, H, W_] -> scores [F] (numpy).
+            progress: bool = False, desc: str = "score", dtype: str = "float32"
+            ) -> np.ndarray:
+  """Ψθ of every frame: rgb [F, H, W_, 3] uint8, seg [F, H, W_] -> scores [F] (numpy),
+  the network computing in ``dtype`` (``ScorerConfig.dtype``).
 
   The last batch is padded so that every call has the same shape (one compilation).
   """
@@ -200,14 +210,16 @@ def predict(params: dict, state: dict, rgb: np.ndarray, seg: np.ndarray, batch: 
   out = np.empty((n,), np.float32)
   for start in tqdm(range(0, n, batch), desc=desc, disable=not progress, leave=False):
     idx = np.minimum(np.arange(start, start + batch), n - 1)
-    s = _predict_batch(params, state, rgb[idx], seg[idx])
+    s = _predict_batch(params, state, rgb[idx], seg[idx], dtype)
     out[start:start + batch] = np.asarray(s)[:min(batch, n - start)]
   return out
 
 
-def make_score_fn(params: dict, state: dict) -> Callable[[Array, Array], Array]:
-  """``score_fn(rgb [B,H,W,3], mask [B,H,W]) -> [B]`` for the search (not jitted here)."""
-  return lambda rgb, mask: score(params, state, prepare(rgb, mask))
+def make_score_fn(params: dict, state: dict, dtype: str = "float32"
+                  ) -> Callable[[Array, Array], Array]:
+  """``score_fn(rgb [B,H,W,3], mask [B,H,W]) -> [B]`` for the search (not jitted here), the
+  network computing in ``dtype`` (the scorer's ``ScorerConfig.dtype``)."""
+  return lambda rgb, mask: score(params, state, prepare(rgb, mask), dtype)
 
 
 def pessimistic(scores: Array, pessimism: float) -> Array:
@@ -216,11 +228,12 @@ def pessimistic(scores: Array, pessimism: float) -> Array:
   return jnp.mean(scores, 0) - pessimism * jnp.std(scores, 0)
 
 
-def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]], pessimism: float = 0.0
-                           ) -> Callable[[Array, Array], Array]:
+def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]], pessimism: float = 0.0,
+                           dtype: str = "float32") -> Callable[[Array, Array], Array]:
   """The Ψθ of scorers trained alike with different seeds: ``score_fn`` of
   ``make_score_fn``'s signature over ``members`` = [(params, state)], their mean, or with
-  ``pessimism`` κ > 0 their mean less κ standard deviations (``pessimistic``).
+  ``pessimism`` κ > 0 their mean less κ standard deviations (``pessimistic``); every member
+  computes in ``dtype`` (their recipe's ``ScorerConfig.dtype``).
 
   A search maximises its scorer, and so seeks out the states one network over-rates; the
   members' errors are partly independent, so their mean is harder to fool (one member is
@@ -232,10 +245,10 @@ def make_ensemble_score_fn(members: Sequence[tuple[dict, dict]], pessimism: floa
   if pessimism < 0:
     raise ValueError(f"make_ensemble_score_fn: pessimism must be >= 0, got {pessimism}")
   if len(members) == 1:
-    return make_score_fn(*members[0])
+    return make_score_fn(*members[0], dtype)
 
   def score_fn(rgb, mask):
     x = prepare(rgb, mask)
-    return pessimistic(jnp.stack([score(p, s, x) for p, s in members]), pessimism)
+    return pessimistic(jnp.stack([score(p, s, x, dtype) for p, s in members]), pessimism)
 
   return score_fn

@@ -34,6 +34,15 @@ def _checkpoint_meta(config: ScorerConfig, frames: int, epochs_done: int,
           "epochs_done": int(epochs_done), "train_loss": [float(v) for v in history]}
 
 
+def _saved_recipe(meta) -> dict | None:
+  """A checkpoint's scorer config in ``to_dict``'s form, a field it lacks at its default
+  (None if it holds none, or one ``ScorerConfig`` refuses)."""
+  try:
+    return config_lib.to_dict(config_lib.from_dict(meta["scorer"], ScorerConfig))
+  except (KeyError, TypeError, config_lib.ConfigError):
+    return None
+
+
 def load(path: str) -> tuple[dict, dict, ScorerConfig]:
   """(params, state, config) of a scorer checkpoint written by ``fit``.
 
@@ -51,7 +60,7 @@ def is_finished(path: str, config: ScorerConfig) -> bool:
   if not os.path.exists(path):
     return False
   _, meta = checkpoint.load(path)
-  return (meta.get("scorer") == config_lib.to_dict(config)
+  return (_saved_recipe(meta) == config_lib.to_dict(config)
           and meta.get("epochs_done") == config.epochs)
 
 
@@ -106,7 +115,7 @@ def fit(config: ScorerConfig, rgb: np.ndarray, seg: np.ndarray, psi: np.ndarray,
   epochs_done, history = 0, []
   if os.path.exists(ckpt_path):
     tree, meta = checkpoint.load(ckpt_path, like=ts._asdict())
-    if meta.get("scorer") != config_lib.to_dict(config) or meta.get("frames") != n:
+    if _saved_recipe(meta) != config_lib.to_dict(config) or meta.get("frames") != n:
       raise checkpoint.CheckpointError(
           f"checkpoint {ckpt_path}: made by another {name} config or other data; "
           "choose another run folder")
@@ -121,7 +130,7 @@ def fit(config: ScorerConfig, rgb: np.ndarray, seg: np.ndarray, psi: np.ndarray,
       step = epoch * steps_per_epoch + i
       idx = np.sort(order[i * config.batch:(i + 1) * config.batch])
       ts, value = train_step(ts, rgb[idx], seg[idx], labels[idx],
-                             jax.random.fold_in(k_aug, step), lrs[step], aug)
+                             jax.random.fold_in(k_aug, step), lrs[step], aug, config.dtype)
       value = float(value)
       if not math.isfinite(value):
         raise TrainingDiverged(name, step, epoch, epochs_done)

@@ -181,7 +181,7 @@ def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig]
     t_train = time.perf_counter() - t0
     v_rgb, v_seg, v_psi = ctx.frames("val")
     scores = scorer.predict(params, state, v_rgb, v_seg, cfg.eval_batch, ctx.progress,
-                            desc=f"{name} val")
+                            desc=f"{name} val", dtype=cfg.dtype)
     res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames,
                           groups=ctx.environments("val"))
     res.update(train_frames=int(len(psi)), train_loss=history,
@@ -207,7 +207,8 @@ def ensemble_stage(family: str) -> Stage:
     v_rgb, v_seg, v_psi = ctx.frames("val")
     batch = ctx.config.scorer.eval_batch
     scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
-                                     v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val")
+                                     v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val",
+                                     dtype=ctx.config.scorer.dtype)
                       for n in names], axis=0)
     res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames,
                           groups=ctx.environments("val"))

@@ -47,6 +47,72 @@ def test_conv_picks_im2col_on_small_maps():
   assert "conv_general_dilated" in str(large)
 
 
+def test_conv_takes_im2col_only_on_cpu():
+  """A 2x5 map is tiny: im2col on CPU, lax's convolution on a GPU or TPU; a 3x5 map takes
+  lax's convolution everywhere. ``backend=None`` decides for ``jax.default_backend()``."""
+  w = jnp.ones((3, 3, 8, 8))
+  trace = lambda h, **kw: str(jax.make_jaxpr(lambda x: layers.conv2d(w, x, 1, 1, **kw))(
+      jnp.ones((1, h, 5, 8))))
+  assert layers.use_im2col((1, 2, 5, 8), (2, 5), "cpu")
+  assert "conv_general_dilated" not in trace(2, backend="cpu")
+  for backend in ("gpu", "tpu"):
+    assert not layers.use_im2col((1, 2, 5, 8), (2, 5), backend)
+    assert "conv_general_dilated" in trace(2, backend=backend)
+  assert not layers.use_im2col((1, 3, 5, 8), (3, 5), "cpu")
+  assert "conv_general_dilated" in trace(3, backend="cpu")
+  assert ("conv_general_dilated" in trace(2)) == (jax.default_backend() not in ("cpu",))
+  assert "conv_general_dilated" not in trace(2, backend="gpu", im2col=True)  # forced
+
+
+@pytest.mark.parametrize("im2col", [False, True])
+def test_conv_and_dense_compute_in_the_input_dtype(im2col):
+  """bf16 inputs give bf16 outputs within bf16 rounding of the float32 result (8 bits of
+  mantissa: a relative error ~2^-8 per operand; over a 27-term sum, well under 3 %)."""
+  x, w = _rand(20, 2, 5, 6, 3), _rand(21, 3, 3, 3, 4)
+  want = _conv(w, x, 1, 1, im2col=im2col)
+  got = _conv(w, jnp.asarray(x, jnp.bfloat16), 1, 1, im2col=im2col)
+  assert got.dtype == jnp.bfloat16
+  scale = float(jnp.max(jnp.abs(want)))
+  np.testing.assert_allclose(np.asarray(got, np.float32), want, atol=0.03 * scale)
+  p = {"w": _rand(22, 6, 5), "b": _rand(23, 5)}
+  xd = _rand(24, 3, 6)
+  got_d = layers.dense(p, jnp.asarray(xd, jnp.bfloat16))
+  assert got_d.dtype == jnp.bfloat16
+  np.testing.assert_allclose(np.asarray(got_d, np.float32), layers.dense(p, xd),
+                             atol=0.03 * float(jnp.max(jnp.abs(layers.dense(p, xd)))))
+
+
+def test_batch_norm_of_bfloat16_keeps_float32_statistics():
+  """The statistics of a bf16 input are those of its values in float32, exactly; the
+  running statistics stay float32 and the output is bf16."""
+  x = jnp.asarray(3.0 * _rand(25, 4, 3, 5, 6) + 1.0, jnp.bfloat16)
+  p = {"scale": _rand(26, 6), "bias": _rand(27, 6)}
+  s = {"mean": _rand(28, 6), "var": 0.5 + np.abs(_rand(29, 6))}
+  for train in (True, False):
+    y, new_s = layers.batch_norm(p, s, x, train)
+    y32, s32 = layers.batch_norm(p, s, x.astype(jnp.float32), train)
+    assert y.dtype == jnp.bfloat16
+    assert all(v.dtype == jnp.float32 for v in jax.tree_util.tree_leaves(new_s))
+    for k in ("mean", "var"):
+      np.testing.assert_array_equal(new_s[k], s32[k])
+    np.testing.assert_array_equal(y, y32.astype(jnp.bfloat16))
+
+
+def test_float32_layers_trace_no_cast():
+  """On float32 inputs no cast is traced: ``cast`` is the identity, and the layers' float32
+  programs hold no convert to another dtype."""
+  w, x = jnp.ones((3, 3, 4, 4)), jnp.ones((2, 6, 6, 4))
+  assert layers.cast(x, jnp.float32) is x
+  p, s = layers.batch_norm_init(4)
+  for f in (lambda x: layers.conv2d(w, x, 1, 1, im2col=False),
+            lambda x: layers.conv2d(w, x, 1, 1, im2col=True),
+            lambda x: layers.dense({"w": w[0, 0], "b": w[0, 0, 0]}, x),
+            lambda x: layers.batch_norm(p, s, x, True),
+            lambda x: layers.max_pool(layers.relu(x))):
+    jaxpr = str(jax.make_jaxpr(f)(x))
+    assert "bf16" not in jaxpr and "new_dtype=bfloat16" not in jaxpr
+
+
 def test_conv_rejects_mismatched_channels():
   with pytest.raises(ValueError, match="Cin"):
     layers.conv2d(jnp.ones((3, 3, 4, 2)), jnp.ones((1, 5, 5, 3)))

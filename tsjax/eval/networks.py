@@ -57,7 +57,7 @@ class Networks:
     params, state, cfg = scorer.load(path("scorer"))
     self.size = tuple(cfg.size)
     members = [(params, state)] + [scorer.load(p)[:2] for p in ensemble_paths(run_dir)]
-    self.scorer = scorer.make_ensemble_score_fn(members, pessimism)
+    self.scorer = scorer.make_ensemble_score_fn(members, pessimism, cfg.dtype)
     self.ensemble = len(members)
     if self.ensemble > 1:
       self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers"
@@ -67,12 +67,15 @@ class Networks:
     self.binary = self.judge = None
     self.judge_members = 0
     if os.path.exists(path("scorer_binary")):
-      self.binary = scorer.make_score_fn(*scorer.load(path("scorer_binary"))[:2])
+      b_params, b_state, b_cfg = scorer.load(path("scorer_binary"))
+      self.binary = scorer.make_score_fn(b_params, b_state, b_cfg.dtype)
     else:
       self.notes.append("no scorer_binary.ckpt: tsmcts_binary is skipped")
     if os.path.exists(path("judge")):
       judges = [path("judge")] + ensemble_paths(run_dir, "judge")
-      self.judge = scorer.make_ensemble_score_fn([scorer.load(p)[:2] for p in judges])
+      loaded = [scorer.load(p) for p in judges]
+      self.judge = scorer.make_ensemble_score_fn([m[:2] for m in loaded],
+                                                 dtype=loaded[0][2].dtype)
       self.judge_members = len(judges)
       if len(judges) > 1:
         self.notes.append(f"the judge is the mean of {len(judges)} scorers")

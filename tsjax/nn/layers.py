@@ -7,7 +7,7 @@ dense has ``p = {"w" [Din, Dout], "b" [Dout]}``.
 
 Parameters are float32; a layer computes in the dtype of its input ``x`` (float32 or
 bfloat16), casting its weights to it, except that batch norm's statistics and normalisation
-are float32 whatever ``x`` is. On float32 inputs no cast is traced at all.
+are at least float32 whatever ``x`` is. On float32 inputs no cast is traced at all.
 
 Shapes use B batch, H x W_ feature map, C channels.
 """
@@ -118,8 +118,8 @@ def batch_norm(p: dict, s: dict, x: Array, train: bool, momentum: float = 0.1,
   ``(1 - momentum) * s + momentum * batch`` where the variance term is the *unbiased* batch
   variance (times n / (n - 1), n = B*H*W_), exactly as ``torch.nn.BatchNorm2d``. Eval mode
   normalises with ``s`` and returns it unchanged. The statistics and
-  ``y = (x - mean) * scale / sqrt(var + eps) + bias`` are float32 whatever ``x``'s dtype;
-  ``y`` comes back in ``x``'s dtype.
+  ``y = (x - mean) * scale / sqrt(var + eps) + bias`` are at least float32 whatever ``x``'s
+  dtype (a bfloat16 ``x`` is normalised in float32); ``y`` comes back in ``x``'s dtype.
 
   Args:
     p: {"scale" [C], "bias" [C]} float32.
@@ -131,7 +131,7 @@ def batch_norm(p: dict, s: dict, x: Array, train: bool, momentum: float = 0.1,
   Returns:
     (y [same shape and dtype as x], new_s float32).
   """
-  x32 = cast(x, jnp.float32)
+  x32 = cast(x, jnp.promote_types(x.dtype, jnp.float32))  # bf16 -> f32; f32, f64 kept
   if train:
     axes = tuple(range(x.ndim - 1))
     mean = jnp.mean(x32, axis=axes)

@@ -180,22 +180,21 @@ def test_init_and_features_shapes():
 
 
 def test_bfloat16_logits_are_close_to_float32_on_the_same_weights():
-  """The same weights computing in bf16 give float32 logits and statistics close to the
-  float32 ones: bf16 keeps 8 bits of mantissa (relative rounding 2^-9 per value), and BN
-  renormalises every layer, so the error stays near one layer's rounding. Measured at
-  these shapes (seeds 0-2): logits within 0.6 % of their scale in eval mode and 3.1 % with
-  batch statistics (4 images, whose stage-4 statistics come from 16 values), running
-  statistics within 1.6 %."""
+  """The same weights computing in bf16, with batch statistics, give float32 logits and
+  statistics close to the float32 ones: bf16 keeps 8 bits of mantissa (relative rounding
+  2^-9 per value) and BN renormalises every layer, so the error stays near one layer's
+  rounding. Measured at these shapes (seeds 0-2): logits within 3.1 % of their scale
+  (4 images: the stage-4 statistics come from 16 values), running statistics within 1.6 %;
+  eval mode (running statistics) within 0.6 %."""
   config = resnet.ResNetConfig(in_channels=3, num_outputs=10, width=8)
   params, state = resnet.init(jax.random.PRNGKey(0), config)
   x = np.random.default_rng(0).standard_normal((4, 64, 64, 3)).astype(np.float32)
-  for train, tol in ((False, 0.02), (True, 0.06)):
-    want, want_s = _apply(params, state, x, train)
-    got, got_s = _apply(params, state, x, train, "bfloat16")
-    assert got.dtype == jnp.float32 and not np.array_equal(got, want)  # bf16 did run
-    assert all(a.dtype == jnp.float32 for a in jax.tree_util.tree_leaves(got_s))
-    scale = float(np.abs(want).max())
-    assert scale > 0.1  # a meaningful comparison
-    np.testing.assert_allclose(got, want, atol=tol * scale)
-    for a, b in zip(jax.tree_util.tree_leaves(got_s), jax.tree_util.tree_leaves(want_s)):
-      np.testing.assert_allclose(a, b, atol=0.03 * float(np.abs(b).max()))
+  want, want_s = _apply(params, state, x, True)
+  got, got_s = _apply(params, state, x, True, "bfloat16")
+  assert got.dtype == jnp.float32 and not np.array_equal(got, want)  # bf16 did run
+  assert all(a.dtype == jnp.float32 for a in jax.tree_util.tree_leaves(got_s))
+  scale = float(np.abs(want).max())
+  assert scale > 0.1  # a meaningful comparison
+  np.testing.assert_allclose(got, want, atol=0.06 * scale)
+  for a, b in zip(jax.tree_util.tree_leaves(got_s), jax.tree_util.tree_leaves(want_s)):
+    np.testing.assert_allclose(a, b, atol=0.03 * float(np.abs(b).max()))

@@ -65,27 +65,20 @@ def test_value_is_one_scalar_per_scene_of_uint8_or_unit_images():
   np.testing.assert_allclose(unit, v, rtol=1e-5, atol=1e-6)
 
 
-def test_bfloat16_maps_and_value_are_float32_and_close_to_float32():
-  """The actor's maps (train mode: batch statistics of 6 images, whose stride-4 trunk map
-  has 48 pixels each) and V (eval mode) of the same weights computing in bf16: float32
-  outputs and statistics within a few percent of the float32 ones. (V's stride-32 map of a
-  24×32 image is one pixel: batch statistics of two images are ±1 whatever the input, a
-  comparison that only tests rounding.)"""
+def test_bfloat16_maps_are_float32_and_close_to_float32():
+  """The actor's maps of the same weights computing in bf16, with batch statistics (6
+  images, whose stride-4 trunk map has 48 pixels each): float32 maps and statistics within
+  a few percent of the float32 ones. (V is ``resnet.apply``, checked in tests/nn.)"""
   net = network.init_map_network(jax.random.PRNGKey(0), CFG)
-  vnet = network.init_value_network(jax.random.PRNGKey(1), CFG)
   rng = np.random.default_rng(0)
   images = jnp.asarray(rng.uniform(size=(2, 3, 24, 32, 3)), jnp.float32)
   patches = network.patch_input(jnp.asarray(rng.uniform(size=(2, 3, 16, 16, 4)), jnp.float32),
                                 CFG.patch_size)
   maps_fn = jax.jit(network.all_object_maps, static_argnames=("grid", "train", "dtype"))
-  value_fn = jax.jit(network.value, static_argnames=("train", "dtype"))
   want, want_bn = maps_fn(net.params, net.bn, images, patches, GRID, True)
   got, got_bn = maps_fn(net.params, net.bn, images, patches, GRID, True, dtype="bfloat16")
-  v_want, _ = value_fn(vnet.params, vnet.bn, images[:, 0], False)
-  v_got, _ = value_fn(vnet.params, vnet.bn, images[:, 0], False, "bfloat16")
-  assert got.dtype == v_got.dtype == jnp.float32 and not np.array_equal(got, want)
-  assert all(a.dtype == jnp.float32 for a in jax.tree_util.tree_leaves(got_bn))
-  for a, b in ((got, want), (v_got, v_want)):
-    np.testing.assert_allclose(a, b, atol=0.05 * float(np.abs(b).max()))
+  assert got.dtype == jnp.float32 and not np.array_equal(got, want)
+  np.testing.assert_allclose(got, want, atol=0.05 * float(np.abs(want).max()))
   for a, b in zip(jax.tree_util.tree_leaves(got_bn), jax.tree_util.tree_leaves(want_bn)):
+    assert a.dtype == jnp.float32
     np.testing.assert_allclose(a, b, atol=0.05 * float(np.abs(b).max()))

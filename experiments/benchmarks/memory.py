@@ -75,15 +75,17 @@ def analysis(scenes, search: config_lib.SearchConfig, score_fn, prior_fn) -> dic
           "arguments": int(m.argument_size_in_bytes), "output": int(m.output_size_in_bytes)}
 
 
-def measure(size, width: int, pol, b: int, k: int, max_batch: int) -> dict:
+def measure(size, width: int, pol, b: int, k: int, max_batch: int, unchunked: bool = True
+            ) -> dict:
   """The ``memory.*`` figures of ``search_paper`` at K = ``k`` over B = ``b`` compact scenes
-  at ``size``, with a width-``width`` scorer and the policy ``pol``."""
+  at ``size``, with a width-``width`` scorer and the policy ``pol`` (``unchunked``: also
+  compile the search without ``max_batch``, for ``memory.unchunked_plan_bytes_per_tree``)."""
   search = config_lib.with_simulations(config_lib.search_paper(), k).search
   score_fn, prior_fn = networks(size, width, pol)
   compact = scenes_of(size, b, compact=True)
   full = scenes_of(size, b, compact=False)
   got = analysis(compact, dataclasses.replace(search, max_batch=max_batch), score_fn, prior_fn)
-  flat = analysis(compact, search, score_fn, prior_fn)
+  flat = analysis(compact, search, score_fn, prior_fn) if unchunked else None
   per = lambda v: int(round(v / b))
   return {
       "memory.plan_bytes_per_tree": per(got["scene"] + got["temp"]),
@@ -91,7 +93,8 @@ def measure(size, width: int, pol, b: int, k: int, max_batch: int) -> dict:
       "memory.temp_bytes_per_tree": per(got["temp"]),
       "memory.float_scene_bytes_per_tree": per(sum(
           x.size * x.dtype.itemsize for x in jax.tree.leaves(full))),
-      "memory.unchunked_plan_bytes_per_tree": per(flat["scene"] + flat["temp"]),
+      "memory.unchunked_plan_bytes_per_tree": (None if flat is None
+                                               else per(flat["scene"] + flat["temp"])),
       "memory.B": b, "memory.K": k, "memory.size": f"{size[0]}x{size[1]}",
       "memory.objects": NUM_OBJECTS, "memory.patch": int(compact.patches.shape[-2]),
       "memory.max_batch": max_batch,

@@ -1,0 +1,34 @@
+"""The benchmark's device figures: ``python -m experiments.bench --preset P`` (a GPU session
+runs ``--preset paper``), here at the tiny preset."""
+
+import json
+
+import pytest
+
+from experiments import bench
+from experiments.benchmarks import memory
+from tsjax import config as config_lib
+
+
+def test_planning_memory_per_tree_from_the_compiled_search():
+  """The compact planning state (uint8, patches cut to size) is at most a quarter of the
+  float32 scene perception makes, and the search's temporaries come on top."""
+  out = memory.measure((48, 64), 8, config_lib.policy_tiny(), b=2, k=8, max_batch=8,
+                       unchunked=False)
+  assert out["memory.scene_bytes_per_tree"] * 4 <= out["memory.float_scene_bytes_per_tree"]
+  assert out["memory.temp_bytes_per_tree"] > 0
+  assert out["memory.plan_bytes_per_tree"] == (out["memory.scene_bytes_per_tree"]
+                                               + out["memory.temp_bytes_per_tree"])
+  assert out["memory.patch"] < 32  # the tiny preset's default side at 48×64
+
+
+@pytest.mark.slow
+def test_bench_preset_reports_the_scale_figures(capsys):
+  assert bench.main(["--preset", "tiny", "--quick", "--json", "--no-compile-cache"]) == 0
+  out = json.loads(capsys.readouterr().out)
+  assert out["scale.preset"] == "tiny" and out["scale.size"] == "48x64"
+  for key in ("scale.scorer.infer_img_per_s", "scale.scorer.train_img_per_s",
+              "scale.policy.steps_per_s", "scale.search.sims_per_s"):
+    assert out[key] > 0, key
+  assert "scale.memory.peak_bytes" in out  # None on CPU: the backend keeps no statistics
+  assert out["memory.plan_bytes_per_tree"] < out["memory.unchunked_plan_bytes_per_tree"]

@@ -16,13 +16,14 @@ from tsjax.config.policy import (TRUNK_STAGES, IQLConfig, PolicyError, policy_pa
 from tsjax.config.search import (SEARCH_PRESETS, PlanConfig, SearchConfig, SearchConfigError,
                                  search_paper, search_preset, search_tuned,
                                  with_simulations)
-from tsjax.config.train import (MAX_ENSEMBLE, PRESETS, DataConfig, ScorerConfig, TrainConfig,
-                                paper, preset, quick, tiny, with_seed)
+from tsjax.config.train import (ENSEMBLE_STEPS, MAX_ENSEMBLE, PRESETS, DataConfig,
+                                ScorerConfig, StreamConfig, TrainConfig, paper, preset, quick,
+                                tiny, with_seed)
 
 __all__ = [
-    "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS", "TRUNK_STAGES",
+    "ENSEMBLE_STEPS", "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS", "TRUNK_STAGES",
     "ConfigError", "DataConfig", "IQLConfig", "PlanConfig", "PolicyError", "ScorerConfig",
-    "SearchConfig", "SearchConfigError", "TrainConfig", "from_dict", "override",
+    "SearchConfig", "SearchConfigError", "StreamConfig", "TrainConfig", "from_dict", "override",
     "paper", "parse_assignment", "policy_paper", "policy_preset", "policy_quick",
     "policy_tiny", "preset", "quick", "search_paper", "search_preset", "search_tuned",
     "tiny", "to_dict", "with_seed", "with_simulations",

@@ -36,6 +36,7 @@ class ScorerConfig:
   brightness: float = 0.1  # image multiplied by U(1 - b, 1 + b)
   color: float = 0.05  # each channel multiplied by U(1 - c, 1 + c)
   eval_batch: int = 64
+  log_every: int = 50  # training losses reach the host every this many steps
 
   def __post_init__(self):
     _check(isinstance(self.width, int) and self.width > 0,
@@ -52,6 +53,27 @@ class ScorerConfig:
     _check(0.0 <= self.brightness < 1.0 and 0.0 <= self.color < 1.0,
            "scorer.brightness / scorer.color: expected in [0, 1)")
     _check(self.eval_batch > 0, f"scorer.eval_batch: expected > 0, got {self.eval_batch!r}")
+    _check(isinstance(self.log_every, int) and self.log_every > 0,
+           f"scorer.log_every: expected a positive integer, got {self.log_every!r}")
+
+
+ENSEMBLE_STEPS = ("vmap", "loop")
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamConfig:
+  """How the scorers read their frames (``tsjax.data.stream``): the compressed frames held
+  in memory at most, and the background decoding and device prefetch."""
+
+  cache_mb: int = 1024  # sidecar bytes held in memory when it fits, else read on demand
+  workers: int = 2  # background threads decoding upcoming batches
+  prefetch: int = 2  # batches decoded and on the device ahead of the running step
+
+  def __post_init__(self):
+    for name, low in (("cache_mb", 0), ("workers", 1), ("prefetch", 1)):
+      v = getattr(self, name)
+      _check(isinstance(v, int) and v >= low,
+             f"stream.{name}: expected an integer >= {low}, got {v!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +108,11 @@ class TrainConfig:
   judge, each the mean of its members: ``scorer`` and members k = 1 .. ensemble - 1 (seed
   ``scorer.seed + 2k``) on the main part, ``judge`` and its members (seed
   ``scorer.seed + 1 + 2k``) on the judge part.
+  Each family's members train together, one pass over the data feeding all (member k's
+  batches are those it would get alone): ``ensemble_step = "vmap"`` steps them as one
+  jitted ``train_step`` vmapped over their stacked parameters (equal to training alone up
+  to float rounding), ``"loop"`` steps each in turn (bitwise equal to training alone).
+  ``stream`` sets how the frames are read.
   ``policy`` is the policy's ``IQLConfig`` (None: ``policy_preset(preset)``) and
   ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
   0: no evaluation stage).
@@ -97,6 +124,8 @@ class TrainConfig:
   judge_every: int = 2
   ensemble: int = 1
   judge_ensemble: int | None = None
+  ensemble_step: str = "vmap"
+  stream: StreamConfig = StreamConfig()
   policy: IQLConfig | None = None
   evaluation: Any = None
 
@@ -107,6 +136,8 @@ class TrainConfig:
       _check((v is None and name == "judge_ensemble")
              or (isinstance(v, int) and 1 <= v <= MAX_ENSEMBLE),
              f"{name}: expected an integer in [1, {MAX_ENSEMBLE}], got {v!r}")
+    _check(self.ensemble_step in ENSEMBLE_STEPS,
+           f"ensemble_step: expected one of {ENSEMBLE_STEPS}, got {self.ensemble_step!r}")
     _check(self.data.size == self.scorer.size,
            f"scorer.size {self.scorer.size} differs from data.size {self.data.size}")
 
@@ -150,7 +181,9 @@ def quick() -> TrainConfig:
   is as well trained as the scorer it grades. ``ensemble=4, judge_ensemble=2``: the
   planner's Ψθ is the mean of four networks and the judge the mean of two (seeds differ):
   a search finds the states one network over-rates, and more are harder to fool
-  (RESULTS.md, "Four planner networks against two").
+  (RESULTS.md, "Four planner networks against two"). ``ensemble_step="loop"``: on a CPU
+  the vmapped step (grouped convolutions) is slower than the members' own steps, which
+  also give each member exactly the weights it would get alone.
   """
   size = (96, 128)
   return TrainConfig(
@@ -161,6 +194,7 @@ def quick() -> TrainConfig:
       judge_every=2,
       ensemble=4,
       judge_ensemble=2,
+      ensemble_step="loop",
   )
 
 

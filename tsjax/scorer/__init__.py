@@ -11,7 +11,8 @@ positives: precision and recall as ξ sweeps 0 -> 1 (the paper's Fig. 6 left; ξ
 success threshold), and Spearman's ρ between the score and the frame index t.
 
 Modules: ``network`` (the input, the network, the loss of Eq. 3, the score functions the
-planner calls), ``train`` (the jitted step, ``fit`` with its checkpoints, ``load``) and
+planner calls), ``train`` (the ensemble's vmapped step, ``fit`` and ``fit_ensemble`` with their
+checkpoints, ``predict`` from arrays or a streamed ``FrameStore``, ``load``) and
 ``metrics`` (precision and recall against ξ, Spearman's ρ, the plots).
 """
 
@@ -22,14 +23,16 @@ from tsjax.scorer.metrics import (SUMMARY_HEADER, THRESHOLDS, evaluate, mean_by_
 from tsjax.scorer.network import (Augment, TrainingDiverged, TrainState, augment, frame_index,
                                   init, loss, make_ensemble_score_fn, make_score_fn,
                                   network_config, object_mask, optimizer, pessimistic,
-                                  predict, prepare, score, targets, train_step)
-from tsjax.scorer.train import fit, is_finished, load
+                                  prepare, score, targets, train_step)
+from tsjax.scorer.train import (Frames, ensemble_step, fit, fit_ensemble, is_finished, load,
+                                predict, predict_members)
 
 __all__ = [
-    "Augment", "SUMMARY_HEADER", "THRESHOLDS", "TrainState", "TrainingDiverged", "augment",
-    "evaluate", "fit", "frame_index", "init", "is_finished", "load", "loss",
+    "Augment", "Frames", "SUMMARY_HEADER", "THRESHOLDS", "TrainState", "TrainingDiverged", "augment",
+    "ensemble_step", "evaluate", "fit", "fit_ensemble", "frame_index", "init", "is_finished", "load", "loss",
     "make_ensemble_score_fn", "make_score_fn", "mean_by_t", "network_config", "object_mask",
     "optimizer", "pessimistic", "plot_precision_recall", "plot_score_by_t", "pr_curve",
-    "precision_recall", "predict", "prepare", "rankdata", "recall_by_group", "score",
+    "precision_recall", "predict", "predict_members", "prepare", "rankdata",
+    "recall_by_group", "score",
     "spearman", "summary_row", "targets", "train_step",
 ]

@@ -273,3 +273,89 @@ def test_plots_are_written(tmp_path):
     with open(tmp_path / name, "rb") as f:
       assert f.read(8) == b"\x89PNG\r\n\x1a\n"
   assert sorted(os.listdir(tmp_path)) == ["pr.png", "t.png"]  # no .tmp left
+
+
+# --------------------------------------------------------------------------- ensembles
+
+
+def _members(seeds=(0, 2), epochs=1):
+  return [dataclasses.replace(CFG, epochs=epochs, seed=s) for s in seeds]
+
+
+def _max_difference(a, b):
+  return max(float(np.max(np.abs(np.asarray(x, np.float64) - np.asarray(y, np.float64))))
+             for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+
+
+def test_members_trained_together_see_their_own_batches(tmp_path):
+  """One pass feeding two members gives each the weights it gets alone: bitwise when the
+  members step in turn; when their steps are one vmapped step, up to float rounding (XLA
+  computes the vmapped convolutions as grouped ones). Measured on this CPU after one
+  epoch (4 Adam steps at lr 1e-3): weights within 3.2e-5 of training alone, losses within
+  a relative 1e-6; the bounds below leave a margin of about 6 and 10."""
+  rgb, seg, psi = _frames(n=32)
+  cfgs = _members()
+  alone = [scorer.fit(c, rgb, seg, psi, str(tmp_path / f"a{k}.ckpt"), progress=False)
+           for k, c in enumerate(cfgs)]
+  from tsjax.data import stream
+  source = stream.ArrayFrames(rgb, seg, psi)
+  loop = scorer.fit_ensemble(cfgs, source, [str(tmp_path / f"l{k}.ckpt") for k in range(2)],
+                             vmap=False, progress=False)
+  vmapped = scorer.fit_ensemble(cfgs, source, [str(tmp_path / f"v{k}.ckpt") for k in range(2)],
+                                vmap=True, progress=False)
+  for k in range(2):
+    with open(tmp_path / f"a{k}.ckpt", "rb") as f, open(tmp_path / f"l{k}.ckpt", "rb") as g:
+      assert f.read() == g.read()  # the same checkpoint, byte for byte
+    assert loop[k][2] == alone[k][2]
+    assert _max_difference(alone[k][:2], vmapped[k][:2]) < 2e-4
+    np.testing.assert_allclose(vmapped[k][2], alone[k][2], rtol=1e-5)
+    _, meta = checkpoint.load(str(tmp_path / f"v{k}.ckpt"))
+    assert meta["epochs_done"] == 1 and meta["scorer"]["seed"] == cfgs[k].seed
+  assert _max_difference(alone[0][:2], alone[1][:2]) > 1e-2  # two different networks
+  with pytest.raises(ValueError, match="more than the seed"):
+    scorer.fit_ensemble([cfgs[0], dataclasses.replace(cfgs[1], lr=0.5)], source,
+                        [str(tmp_path / "x0.ckpt"), str(tmp_path / "x1.ckpt")],
+                        progress=False)
+
+
+def test_an_interrupted_ensemble_resumes_to_the_same_weights(tmp_path):
+  """Interrupted after epoch 1, the vmapped ensemble continues to the weights of an
+  uninterrupted run; a member already further on trains in a group of its own."""
+  from tsjax.data import stream
+  rgb, seg, psi = _frames()
+  source = stream.ArrayFrames(rgb, seg, psi)
+  cfgs = _members(epochs=2)
+  full = scorer.fit_ensemble(cfgs, source, [str(tmp_path / f"f{k}.ckpt") for k in range(2)],
+                             progress=False)
+  paths = [str(tmp_path / f"r{k}.ckpt") for k in range(2)]
+  with pytest.raises(_Interrupt):
+    scorer.fit_ensemble(cfgs, source, paths, progress=False,
+                        on_epoch=_interrupt_after_first_epoch)
+  assert [checkpoint.load(p)[1]["epochs_done"] for p in paths] == [1, 1]
+  resumed = scorer.fit_ensemble(cfgs, source, paths, progress=False)
+  for a, b in zip(full, resumed):
+    assert a[2] == b[2]
+    assert _max_difference(a[:2], b[:2]) == 0.0
+  assert all(scorer.is_finished(p, c) for p, c in zip(paths, cfgs))
+  # Member 0 finished, member 1 not started: member 1 trains alone, like ``fit``.
+  os.remove(paths[1])
+  again = scorer.fit_ensemble(cfgs, source, paths, progress=False)
+  alone = scorer.fit(cfgs[1], rgb, seg, psi, str(tmp_path / "alone.ckpt"), progress=False)
+  assert _max_difference(again[1][:2], alone[:2]) == 0.0
+  assert _max_difference(again[0][:2], resumed[0][:2]) == 0.0
+
+
+def test_divergence_is_reported_at_its_first_step_whatever_log_every(tmp_path):
+  """The losses reach the host every ``log_every`` steps; a NaN is still reported at the
+  step where it first appeared, and no checkpoint is written for the bad epoch."""
+  rgb, seg, psi = _frames(n=48)  # 6 steps an epoch
+  bad = psi.copy()
+  order = np.random.default_rng((CFG.seed, 0)).permutation(len(psi))
+  bad[order[3 * CFG.batch + 1]] = np.nan  # frame of step 3
+  for log_every in (1, 4, 50):
+    cfg = dataclasses.replace(CFG, log_every=log_every)
+    path = str(tmp_path / f"n{log_every}.ckpt")
+    with pytest.raises(scorer.TrainingDiverged, match="step 3 ") as e:
+      scorer.fit(cfg, rgb, seg, bad, path, progress=False)
+    assert e.value.step == 3 and "no checkpoint kept" in str(e.value)
+    assert not os.path.exists(path)

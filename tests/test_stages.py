@@ -18,16 +18,27 @@ SINGLE = ("scorer", "scorer_binary", "judge")
 SCORER_STAGES = [s for s in stages.STAGES if s.name in ("data",) + SINGLE]  # no policy here
 
 
+def _no_image_loads(monkeypatch):
+  """Make loading every trajectory's images an error: the stages stream their frames."""
+  def refuse(*_, **__):
+    raise AssertionError("a stage loaded the whole dataset's images")
+  monkeypatch.setattr(stages.store, "load", refuse)
+  monkeypatch.setattr(stages.store, "frames", refuse)
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-  """The tiny preset's data + three scorers, run once through the stage driver."""
+  """The tiny preset's data + three scorers, run once through the stage driver, none of
+  its stages loading the dataset's images whole."""
   base = tmp_path_factory.mktemp("train")
   data_dir, run_dir = str(base / "data"), str(base / "run")
   cfg = config_lib.tiny()
   metrics = run_lib.open_run(run_dir, config_lib.to_dict(cfg))
   metrics.update(preset=cfg.preset, config=config_lib.to_dict(cfg))
   ctx = stages.Context(cfg, data_dir, run_dir, make_data=True, progress=False)
-  metrics = stages.run_stages(ctx, metrics, SCORER_STAGES)
+  with pytest.MonkeyPatch.context() as mp:
+    _no_image_loads(mp)
+    metrics = stages.run_stages(ctx, metrics, SCORER_STAGES)
   return data_dir, run_dir, metrics
 
 
@@ -92,12 +103,19 @@ def test_tiny_run_writes_metrics_checkpoints_and_plots(tiny_run):
   _, _, cfg = scorer.load(os.path.join(run_dir, "scorer_binary.ckpt"))
   assert cfg.binary and cfg == config_lib.tiny().binary()
   assert not [f for f in os.listdir(run_dir) if f.endswith(".tmp")]
+  # The run made its dataset, so the frame sidecar is the dataset's, one part per shard.
+  parts = sorted(os.listdir(os.path.join(data_dir, "frames")))
+  shards = run_lib.read_json(os.path.join(data_dir, "manifest.json"))["shards"]
+  assert parts == [s.replace(".npz", ".rgb-seg.frames") for s in shards]
+  assert not os.path.exists(os.path.join(run_dir, "frames"))
 
 
-def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, tmp_path):
+def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, tmp_path,
+                                                                     monkeypatch):
   """ensemble = 2: a second main scorer (seed + 2) and a second judge (seed + 3, on the
   judge part), the val metrics of each mean, and a planner's Ψθ that is the mean of the
-  two main networks."""
+  two main networks. The run's own frame sidecar is in RUN/frames (the dataset is not
+  the run's)."""
   import dataclasses
 
   import jax.numpy as jnp
@@ -115,10 +133,13 @@ def test_ensemble_members_train_on_the_main_part_with_their_own_seeds(tiny_run, 
   ctx = stages.Context(cfg, data_dir, run_dir, make_data=False, progress=False)
   wanted = ("data", "scorer", "scorer_e1", "scorer_e2", "scorer_ensemble", "judge",
             "judge_e1", "judge_ensemble")
+  _no_image_loads(monkeypatch)
   metrics = stages.run_stages(ctx, metrics, [s for s in stages.STAGES if s.name in wanted])
+  assert os.path.isdir(os.path.join(run_dir, "frames"))
   assert metrics["stages_done"] == ["scorer", "judge", "data", "scorer_e1", "scorer_ensemble",
                                     "judge_e1", "judge_ensemble"]
   assert metrics["scorer_e1"]["train_frames"] == base["scorer"]["train_frames"]
+  assert metrics["scorer_e1"]["trained_with"] == ["scorer", "scorer_e1"]
   assert metrics["judge_e1"]["train_frames"] == base["judge"]["train_frames"]
   seeds = {n: scorer.load(os.path.join(run_dir, f"{n}.ckpt"))[2].seed
            for n in ("scorer", "scorer_e1", "judge", "judge_e1")}

@@ -11,6 +11,12 @@ closed-loop run of every method with the tuned search unless the config's ``eval
 ``RUN/judge.ckpt``, ``RUN/policy.ckpt``, ``RUN/metrics.json`` (DESIGN.md keys) and the plots
 ``RUN/scorer_pr.png`` (precision/recall against ξ) and ``RUN/scorer_by_t.png``.
 
+The members of a family (the planner's ``scorer`` and ``scorer_e1`` .., the ``judge`` and
+``judge_e1`` ..) train together, one pass over the frames feeding all
+(``scorer.fit_ensemble``, vmapped when ``ensemble_step`` is "vmap"); each keeps its stage,
+checkpoint and metrics. The frames are streamed from a ``tsjax.data.stream.FrameStore``:
+no stage holds the dataset's images in memory.
+
 Data split of the scorers: within each environment, every ``judge_every``-th training
 trajectory (in index order) goes to the judge and the rest to the main and binary scorers
 (disjoint parts, every environment in both); the judge has seed + 1; all are validated on
@@ -30,55 +36,66 @@ import numpy as np
 from tsjax import config as config_lib
 from tsjax import names, policy, scorer
 from tsjax import run as run_lib
-from tsjax.data import schema, store, ttu
+from tsjax.data import schema, store, stream, ttu
 
 SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
 
 
 @dataclasses.dataclass
 class Context:
-  """What the stages share: the config, the folders and the (lazily loaded) dataset."""
+  """What the stages share: the config, the folders, the dataset's labels and its frame
+  store (``tsjax.data.stream``; opened on demand, images read as the scorers need them).
+
+  The store's sidecar lives in ``DATA/frames`` when the run makes its own dataset, else in
+  ``RUN/frames``: the job writes only into folders it owns.
+  """
 
   config: config_lib.TrainConfig
   data_dir: str
   run_dir: str
   make_data: bool  # generate data_dir if it is missing or unfinished
   progress: bool = True
-  _traj: store.Trajectories | None = None
-  _frames: dict = dataclasses.field(default_factory=dict)
+  _labels: dict | None = None
+  _store: stream.FrameStore | None = None
 
-  def trajectories(self) -> store.Trajectories:
-    if self._traj is None:
+  def labels(self) -> dict:
+    """The small arrays of every trajectory (``store.load_labels``; no image decoded)."""
+    if self._labels is None:
       check_dataset(self.data_dir, self.config)
-      self._traj = store.load(self.data_dir, "all")
-    return self._traj
+      self._labels = store.load_labels(self.data_dir)
+    return self._labels
 
-  def frames(self, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """rgb, seg, ψ of the frames of ``part``: "main" / "judge" (disjoint parts of the
-    training split) or "val"."""
-    if part not in self._frames:
-      traj = self.trajectories()
-      self._frames[part] = store.frames(_select(traj, self.part(part)))
-    return self._frames[part]
+  @property
+  def frame_dir(self) -> str:
+    return os.path.join(self.data_dir if self.make_data else self.run_dir, "frames")
+
+  def frames(self, part: str) -> stream.FrameStore:
+    """The rgb and seg frames of ``part`` ("main" / "judge": disjoint parts of the
+    training split; "val"), in ``store.frames``' order, with their ψ in memory."""
+    if self._store is None:
+      check_dataset(self.data_dir, self.config)
+      self._store = stream.FrameStore(self.data_dir, self.frame_dir, ("rgb", "seg"),
+                                      self.config.stream.cache_mb << 20, self.progress)
+    return self._store.subset(self.part(part))
 
   def environments(self, part: str) -> np.ndarray:
     """[F] the environment name of every frame of ``part`` (in ``frames``' order)."""
-    traj = self.trajectories()
-    env = traj.environment[self.part(part)]
+    env = self.labels()["environment"][self.part(part)]
     return np.repeat(np.asarray(names.BASE_ENVIRONMENTS)[env], self.num_frames)
 
   def part(self, name: str) -> np.ndarray:
     """[n] bool: the trajectories of part ``name`` ("main", "judge" or "val")."""
-    traj = self.trajectories()
-    return part_mask(traj.split, traj.index, name, self.config.judge_every, traj.environment)
+    labels = self.labels()
+    return part_mask(labels["split"], labels["index"], name, self.config.judge_every,
+                     labels["environment"])
 
   def release(self) -> None:
-    """Drop the loaded dataset (it is reloaded on demand)."""
-    self._traj, self._frames = None, {}
+    """Drop the labels and the frame store (they are reopened on demand)."""
+    self._labels, self._store = None, None
 
   @property
   def num_frames(self) -> int:
-    return int(self.trajectories().scores.shape[1])
+    return int(self.labels()["scores"].shape[1])
 
 
 def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
@@ -104,10 +121,6 @@ def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
   if part == "val":
     return split == 1
   raise ValueError(f"unknown part {part!r}")
-
-
-def _select(traj: store.Trajectories, keep: np.ndarray) -> store.Trajectories:
-  return store.Trajectories(*(a[keep] for a in traj))
 
 
 def check_dataset(data_dir: str, config: config_lib.TrainConfig) -> dict:
@@ -151,14 +164,14 @@ def data_stage(ctx: Context) -> dict:
     if not (existing.get("complete") and existing.get("settings") == wanted):
       ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
   m = check_dataset(ctx.data_dir, ctx.config)
-  traj = ctx.trajectories()
+  labels = ctx.labels()
   masks = {p: ctx.part(p) for p in ("main", "judge", "val")}
   parts = {p: int(mask.sum()) for p, mask in masks.items()}
   parts_by_env = {names.BASE_ENVIRONMENTS[int(e)]: {
-      p: int((masks[p] & (traj.environment == e)).sum()) for p in ("main", "judge")}
-      for e in np.unique(traj.environment)}
+      p: int((masks[p] & (labels["environment"] == e)).sum()) for p in ("main", "judge")}
+      for e in np.unique(labels["environment"])}
   return {"dir": ctx.data_dir, "renderer": m.get("renderer"), "image_size": m["image_size"],
-          "trajectories": int(len(traj.index)), "T": ctx.num_frames,
+          "trajectories": int(len(labels["index"])), "T": ctx.num_frames,
           "trajectories_by_part": parts, "trajectories_by_part_and_env": parts_by_env,
           "counts": m.get("counts")}
 
@@ -167,26 +180,53 @@ def _num_trajectories(d: config_lib.DataConfig) -> int:
   return 4 * d.trajectories_per_env if d.env == "all" else d.trajectories_per_env
 
 
+def family_members(config: config_lib.TrainConfig, family: str
+                   ) -> list[tuple[str, config_lib.ScorerConfig]]:
+  """[(stage and checkpoint name, recipe)] of every member of ``family`` ("scorer": the
+  planner's Ψθ, or "judge")."""
+  recipe = config.member if family == "scorer" else config.judge_member
+  first = config.scorer if family == "scorer" else config.judge()
+  return [(family, first)] + [(member_name(family, k), recipe(k))
+                              for k in range(1, config.members(family))]
+
+
+def _fit(ctx: Context, name: str, part: str, cfg: config_lib.ScorerConfig,
+         family: str | None) -> tuple[dict, dict, list, list]:
+  """Train scorer ``name`` (with every unfinished member of its ``family``, in one pass
+  over the frames); (params, state, train loss per epoch, names trained together)."""
+  frames = ctx.frames(part)
+  members = family_members(ctx.config, family) if family else [(name, cfg)]
+  results = scorer.fit_ensemble([c for _, c in members], frames,
+                                [os.path.join(ctx.run_dir, f"{n}.ckpt") for n, _ in members],
+                                [n for n, _ in members],
+                                vmap=ctx.config.ensemble_step == "vmap",
+                                stream_config=ctx.config.stream, progress=ctx.progress)
+  k = [n for n, _ in members].index(name)
+  return (*results[k], [n for n, _ in members])
+
+
 def scorer_stage(name: str, part: str, recipe: Callable[[config_lib.TrainConfig],
-                                                         config_lib.ScorerConfig]) -> Stage:
-  """A stage that trains one scorer on ``part`` and validates it on the val split."""
+                                                         config_lib.ScorerConfig],
+                 family: str | None = None) -> Stage:
+  """A stage that trains one scorer on ``part`` and validates it on the val split; a
+  member of ``family`` trains together with the family's other unfinished members (the
+  first of their stages to run trains them all, the others find them finished)."""
 
   def run(ctx: Context) -> dict:
     cfg = recipe(ctx.config)
-    rgb, seg, psi = ctx.frames(part)
     t0 = time.perf_counter()
-    params, state, history = scorer.fit(cfg, rgb, seg, psi,
-                                        os.path.join(ctx.run_dir, f"{name}.ckpt"), name=name,
-                                        progress=ctx.progress)
+    params, state, history, together = _fit(ctx, name, part, cfg, family)
     t_train = time.perf_counter() - t0
-    v_rgb, v_seg, v_psi = ctx.frames("val")
-    scores = scorer.predict(params, state, v_rgb, v_seg, cfg.eval_batch, ctx.progress,
-                            desc=f"{name} val")
-    res = scorer.evaluate(scores, v_psi, binary=cfg.binary, num_frames=ctx.num_frames,
+    val = ctx.frames("val")
+    scores = scorer.predict(params, state, val, batch=cfg.eval_batch, progress=ctx.progress,
+                            desc=f"{name} val", stream_config=ctx.config.stream)
+    res = scorer.evaluate(scores, val.psi, binary=cfg.binary, num_frames=ctx.num_frames,
                           groups=ctx.environments("val"))
-    res.update(train_frames=int(len(psi)), train_loss=history,
+    res.update(train_frames=int(len(ctx.frames(part))), train_loss=history,
                train_seconds=round(t_train, 1),
                val_seconds=round(time.perf_counter() - t0 - t_train, 1))
+    if len(together) > 1:
+      res["trained_with"] = together
     return res
 
   return Stage(name, run)
@@ -200,16 +240,16 @@ def member_name(family: str, k: int) -> str:
 
 def ensemble_stage(family: str) -> Stage:
   """The val metrics of the mean of ``family`` and its members (the planner's Ψθ, or the
-  judge)."""
+  judge); the val frames are decoded once for all members."""
 
   def run(ctx: Context) -> dict:
-    names = [family] + [member_name(family, k) for k in range(1, ctx.config.members(family))]
-    v_rgb, v_seg, v_psi = ctx.frames("val")
-    batch = ctx.config.scorer.eval_batch
-    scores = np.mean([scorer.predict(*scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2],
-                                     v_rgb, v_seg, batch, ctx.progress, desc=f"{n} val")
-                      for n in names], axis=0)
-    res = scorer.evaluate(scores, v_psi, binary=False, num_frames=ctx.num_frames,
+    names = [n for n, _ in family_members(ctx.config, family)]
+    val = ctx.frames("val")
+    members = [scorer.load(os.path.join(ctx.run_dir, f"{n}.ckpt"))[:2] for n in names]
+    scores = np.mean(scorer.predict_members(members, val, ctx.config.scorer.eval_batch,
+                                            ctx.progress, desc=f"{family} ensemble val",
+                                            stream_config=ctx.config.stream), axis=0)
+    res = scorer.evaluate(scores, val.psi, binary=False, num_frames=ctx.num_frames,
                           groups=ctx.environments("val"))
     res["members"] = names
     return res
@@ -221,8 +261,8 @@ def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
   """The stages of members 1 .. MAX_ENSEMBLE - 1 of ``family`` (each runs when the
   config's ensemble is larger than its k)."""
   return tuple(
-      scorer_stage(member_name(family, k), part, lambda c, k=k: recipe(c, k))._replace(
-          available=lambda ctx, k=k: ctx.config.members(family) > k)
+      scorer_stage(member_name(family, k), part, lambda c, k=k: recipe(c, k),
+                   family)._replace(available=lambda ctx, k=k: ctx.config.members(family) > k)
       for k in range(1, config_lib.MAX_ENSEMBLE))
 
 
@@ -255,11 +295,11 @@ def evaluation_stage(ctx: Context) -> dict:
 
 STAGES: tuple[Stage, ...] = (
     Stage("data", data_stage),
-    scorer_stage("scorer", "main", lambda c: c.scorer),
+    scorer_stage("scorer", "main", lambda c: c.scorer, "scorer"),
     *member_stages("scorer", "main", lambda c, k: c.member(k)),
     ensemble_stage("scorer"),
     scorer_stage("scorer_binary", "main", lambda c: c.binary()),
-    scorer_stage("judge", "judge", lambda c: c.judge()),
+    scorer_stage("judge", "judge", lambda c: c.judge(), "judge"),
     *member_stages("judge", "judge", lambda c, k: c.judge_member(k)),
     ensemble_stage("judge"),
     Stage("policy", policy_stage),

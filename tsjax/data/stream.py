@@ -100,7 +100,8 @@ def _read_header(path: str) -> tuple[dict, int, np.ndarray]:
 
 
 def _want_header(m: dict, shard_path: str, arrays: Sequence[str], n: int) -> dict:
-  return {"format": FORMAT, "arrays": [list(a) for a in _frame_layout(m, arrays)],
+  return {"format": FORMAT,
+          "arrays": [[name, dtype, list(shape)] for name, dtype, shape in _frame_layout(m, arrays)],
           "source": os.path.basename(shard_path), "source_bytes": os.path.getsize(shard_path),
           "frames": int(n)}
 

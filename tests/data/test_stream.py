@@ -135,3 +135,14 @@ def test_a_scorer_trained_from_the_store_equals_one_trained_from_arrays(small, t
   assert _digest(a) == _digest(b)
   np.testing.assert_array_equal(scorer.predict(params, state, fs, batch=16),
                                 scorer.predict(params, state, rgb, seg, batch=16))
+
+
+def test_the_benchmark_of_the_stream(small, tmp_path):
+  import shutil
+
+  from experiments.benchmarks import dataset as bench
+  data_dir, _ = small
+  copy = str(tmp_path / "ds")
+  shutil.copytree(data_dir, copy)
+  assert bench.stream_frames_per_s(copy, batch=8, passes=1) > 0
+  assert len(os.listdir(os.path.join(copy, "frames"))) == 3

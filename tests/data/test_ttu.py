@@ -160,10 +160,11 @@ def test_generate_cli_with_preview_and_stats(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_benchmark_reports_both_keys():
+def test_benchmark_reports_its_keys():
   from experiments.benchmarks import dataset as bench
   out = bench.run(quick=True)
-  assert set(out) == {"dataset.frames_per_s", "dataset.frames_per_s_2workers"}
+  assert set(out) == {"dataset.frames_per_s", "dataset.frames_per_s_2workers",
+                      "dataset.stream_frames_per_s"}
   assert all(v > 0 for v in out.values())
 
 

@@ -359,3 +359,20 @@ def test_divergence_is_reported_at_its_first_step_whatever_log_every(tmp_path):
       scorer.fit(cfg, rgb, seg, bad, path, progress=False)
     assert e.value.step == 3 and "no checkpoint kept" in str(e.value)
     assert not os.path.exists(path)
+
+
+def test_a_checkpoint_without_a_later_config_key_still_resumes(tmp_path):
+  """A checkpoint whose stored recipe lacks a key ``ScorerConfig`` has since gained (here
+  log_every) is the same recipe with that key at its default; another value is not."""
+  rgb, seg, psi = _frames(n=8)
+  cfg = dataclasses.replace(CFG, epochs=0)
+  path = str(tmp_path / "old.ckpt")
+  scorer.fit(cfg, rgb, seg, psi, path, progress=False)
+  tree, meta = checkpoint.load(path)
+  del meta["scorer"]["log_every"]
+  checkpoint.save(path, tree, meta)
+  assert scorer.is_finished(path, cfg)
+  scorer.fit(cfg, rgb, seg, psi, path, progress=False)  # resumes: no CheckpointError
+  assert not scorer.is_finished(path, dataclasses.replace(cfg, log_every=7))
+  with pytest.raises(checkpoint.CheckpointError, match="another"):
+    scorer.fit(dataclasses.replace(cfg, log_every=7), rgb, seg, psi, path, progress=False)

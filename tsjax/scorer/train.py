@@ -32,7 +32,7 @@ from tsjax.scorer.network import (Augment, TrainingDiverged, TrainState, _predic
 class Frames(Protocol):
   """What ``fit`` and ``predict`` read: ψ of every frame and a batch of images by index."""
 
-  psi: np.ndarray  # [F] float32 ψ_t (may be None for ``predict``)
+  psi: np.ndarray  # [F] float32 ψ_t
 
   @property
   def size(self) -> tuple[int, int]: ...  # (H, W_)
@@ -343,12 +343,11 @@ def fit(config: ScorerConfig, rgb, seg: np.ndarray | None = None,
 def _as_frames(rgb, seg, psi, name: str) -> Frames:
   if seg is None and psi is None and hasattr(rgb, "read"):
     return rgb
-  n = len(psi) if psi is not None else len(rgb)
-  if (seg is None or len(rgb) != n or len(seg) != n or rgb.ndim != 4
-      or rgb.shape[1:3] != seg.shape[1:3]):
+  if (seg is None or psi is None or np.ndim(rgb) != 4 or not len(rgb) == len(seg) == len(psi)
+      or np.shape(rgb)[1:3] != np.shape(seg)[1:3]):
     raise ValueError(f"{name}: rgb {np.shape(rgb)}, seg {np.shape(seg)} and psi "
                      f"{np.shape(psi)} do not match")
-  return stream.ArrayFrames(rgb, seg, None if psi is None else np.asarray(psi))
+  return stream.ArrayFrames(rgb, seg, np.asarray(psi))
 
 
 def predict_members(members: Sequence[tuple[dict, dict]], frames: Frames, batch: int = 64,
@@ -360,7 +359,7 @@ def predict_members(members: Sequence[tuple[dict, dict]], frames: Frames, batch:
   """
   from tqdm.auto import tqdm  # pylint: disable=import-outside-toplevel
 
-  n = len(frames.psi) if frames.psi is not None else len(frames.rgb)
+  n = len(frames.psi)
   out = np.empty((len(members), n), np.float32)
   starts = range(0, n, batch)
   idx = (np.minimum(np.arange(s, s + batch), n - 1) for s in starts)
@@ -381,5 +380,6 @@ def predict(params: dict, state: dict, rgb, seg: np.ndarray | None = None, batch
             stream_config: StreamConfig = StreamConfig()) -> np.ndarray:
   """Ψθ of every frame: rgb [F, H, W_, 3] uint8 and seg [F, H, W_], or a ``Frames``
   source as ``rgb`` -> scores [F] (numpy)."""
-  frames = rgb if seg is None else stream.ArrayFrames(rgb, seg, None)
+  frames = rgb if seg is None else _as_frames(rgb, seg, np.zeros(len(rgb), np.float32),
+                                              desc)
   return predict_members([(params, state)], frames, batch, progress, desc, stream_config)[0]

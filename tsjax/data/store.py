@@ -3,8 +3,9 @@ against it, all trajectories or their labels, and the views the learners take of
 
 ``load`` gives the ``Trajectories`` of a folder (or of one split), ``load_labels`` only
 their small arrays (no image is decompressed); ``frames`` are the scorer's (image, psi_t)
-pairs, ``transitions`` the policy's offline-RL tuples (s_t, a_t, s_{t+1}, r_t). Every
-problem with a folder or shard is a one-line ``DatasetError``.
+pairs, ``transitions`` the policy's offline-RL tuples (s_t, a_t, s_{t+1}, r_t). These hold
+every image in memory; ``tsjax.data.stream.FrameStore`` gives the same frames by index,
+decoded on demand. Every problem with a folder or shard is a one-line ``DatasetError``.
 """
 
 from __future__ import annotations

@@ -21,10 +21,10 @@ from tsjax.config.train import (ENSEMBLE_STEPS, MAX_ENSEMBLE, PRESETS, DataConfi
                                 tiny, with_seed)
 
 __all__ = [
-    "ENSEMBLE_STEPS", "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS", "TRUNK_STAGES",
-    "ConfigError", "DataConfig", "IQLConfig", "PlanConfig", "PolicyError", "ScorerConfig",
-    "SearchConfig", "SearchConfigError", "StreamConfig", "TrainConfig", "from_dict", "override",
-    "paper", "parse_assignment", "policy_paper", "policy_preset", "policy_quick",
-    "policy_tiny", "preset", "quick", "search_paper", "search_preset", "search_tuned",
-    "tiny", "to_dict", "with_seed", "with_simulations",
+    "ENSEMBLE_STEPS", "MAX_ENSEMBLE", "PRESETS", "RENDERERS", "SCHEDULES", "SEARCH_PRESETS",
+    "TRUNK_STAGES", "ConfigError", "DataConfig", "IQLConfig", "PlanConfig", "PolicyError",
+    "ScorerConfig", "SearchConfig", "SearchConfigError", "StreamConfig", "TrainConfig",
+    "from_dict", "override", "paper", "parse_assignment", "policy_paper", "policy_preset",
+    "policy_quick", "policy_tiny", "preset", "quick", "search_paper", "search_preset",
+    "search_tuned", "tiny", "to_dict", "with_seed", "with_simulations",
 ]

@@ -28,11 +28,10 @@ from tsjax.scorer.train import (Frames, ensemble_step, fit, fit_ensemble, is_fin
                                 predict, predict_members)
 
 __all__ = [
-    "Augment", "Frames", "SUMMARY_HEADER", "THRESHOLDS", "TrainState", "TrainingDiverged", "augment",
-    "ensemble_step", "evaluate", "fit", "fit_ensemble", "frame_index", "init", "is_finished", "load", "loss",
-    "make_ensemble_score_fn", "make_score_fn", "mean_by_t", "network_config", "object_mask",
-    "optimizer", "pessimistic", "plot_precision_recall", "plot_score_by_t", "pr_curve",
-    "precision_recall", "predict", "predict_members", "prepare", "rankdata",
-    "recall_by_group", "score",
-    "spearman", "summary_row", "targets", "train_step",
+    "Augment", "Frames", "SUMMARY_HEADER", "THRESHOLDS", "TrainState", "TrainingDiverged",
+    "augment", "ensemble_step", "evaluate", "fit", "fit_ensemble", "frame_index", "init",
+    "is_finished", "load", "loss", "make_ensemble_score_fn", "make_score_fn", "mean_by_t",
+    "network_config", "object_mask", "optimizer", "pessimistic", "plot_precision_recall",
+    "plot_score_by_t", "pr_curve", "precision_recall", "predict", "predict_members", "prepare",
+    "rankdata", "recall_by_group", "score", "spearman", "summary_row", "targets", "train_step",
 ]

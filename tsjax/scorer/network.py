@@ -196,25 +196,6 @@ def _predict_batch(params: dict, state: dict, rgb: Array, seg: Array, dtype: str
   return score(params, state, prepare(rgb, object_mask(seg)), dtype)
 
 
-def predict(params: dict, state: dict, rgb: np.ndarray, seg: np.ndarray, batch: int = 64,
-            progress: bool = False, desc: str = "score", dtype: str = "float32"
-            ) -> np.ndarray:
-  """Ψθ of every frame: rgb [F, H, W_, 3] uint8, seg [F, H, W_] -> scores [F] (numpy),
-  the network computing in ``dtype`` (``ScorerConfig.dtype``).
-
-  The last batch is padded so that every call has the same shape (one compilation).
-  """
-  from tqdm.auto import tqdm
-
-  n = len(rgb)
-  out = np.empty((n,), np.float32)
-  for start in tqdm(range(0, n, batch), desc=desc, disable=not progress, leave=False):
-    idx = np.minimum(np.arange(start, start + batch), n - 1)
-    s = _predict_batch(params, state, rgb[idx], seg[idx], dtype)
-    out[start:start + batch] = np.asarray(s)[:min(batch, n - start)]
-  return out
-
-
 def make_score_fn(params: dict, state: dict, dtype: str = "float32"
                   ) -> Callable[[Array, Array], Array]:
   """``score_fn(rgb [B,H,W,3], mask [B,H,W]) -> [B]`` for the search (not jitted here), the

@@ -61,6 +61,9 @@ def main(argv=None) -> int:
     results.update(module.run(quick=args.quick))
     print(f"[bench] {part} done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
   if args.json:
+    from tsjax.provenance import provenance  # pylint: disable=import-outside-toplevel
+    results["provenance"] = provenance(vars(args), sys.argv[1:] if argv is None else argv,
+                                       module="experiments.bench")
     print(json.dumps(results, sort_keys=True))
   else:
     width = max((len(k) for k in results), default=0)

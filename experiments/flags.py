@@ -42,6 +42,9 @@ SEARCH_FLAGS = {
                      "the move played from each tree: visits (the paper: most visited), "
                      "value (best mean value) or max (first move towards the best state)"),
     "--rollout-steps": ("search.rollout_steps", int, "moves of each rollout (T_rollout)"),
+    "--max-batch": ("search.max_batch", int,
+                    "the most images one network call inside a search sees (0: no limit); "
+                    "bounds the search's memory on an accelerator, the plans are the same"),
     "--c": ("c", float, "UCT exploration constant (Eq. 8)"),
     "--lam": ("lam", float, "λ, the weight of the rollout outcome in a leaf's value (Eq. 9)"),
     "--stop-xi": ("stop_xi", _none_or_float,

@@ -31,6 +31,7 @@ from tsjax import config as config_lib
 from tsjax import names, policy, scorer
 from tsjax import run as run_lib
 from tsjax.data import schema, store, ttu
+from tsjax.data.parts import part_mask
 
 SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
 
@@ -79,31 +80,6 @@ class Context:
   @property
   def num_frames(self) -> int:
     return int(self.trajectories().scores.shape[1])
-
-
-def part_mask(split: np.ndarray, index: np.ndarray, part: str, judge_every: int,
-              environment: np.ndarray) -> np.ndarray:
-  """[n] bool: trajectories of "main", "judge" or "val".
-
-  The judge gets every ``judge_every``-th training trajectory of each environment, counted
-  in index order. (Not ``index % judge_every`` alone: the dataset deals environments out
-  by ``index % 4``, so with ``judge_every = 2`` parity would hand the judge dining and
-  bathroom only and the main scorers coffee and office only.)
-  """
-  split, index, env = np.asarray(split), np.asarray(index), np.asarray(environment)
-  train = split == 0
-  rank = np.zeros(index.shape, np.int64)
-  for e in np.unique(env[train]):
-    at = np.flatnonzero(train & (env == e))
-    rank[at[np.argsort(index[at], kind="stable")]] = np.arange(at.size)
-  judge = train & (rank % judge_every == judge_every - 1)
-  if part == "main":
-    return (split == 0) & ~judge
-  if part == "judge":
-    return (split == 0) & judge
-  if part == "val":
-    return split == 1
-  raise ValueError(f"unknown part {part!r}")
 
 
 def _select(traj: store.Trajectories, keep: np.ndarray) -> store.Trajectories:
@@ -227,13 +203,15 @@ def member_stages(family: str, part: str, recipe) -> tuple[Stage, ...]:
 
 
 def policy_stage(ctx: Context) -> dict:
-  """IQL policy (``tsjax.policy.train_policy``) on the same dataset."""
-  ctx.release()  # train_policy loads the dataset itself
+  """IQL policy (``tsjax.policy.train_policy``) on the main part of the same dataset, the
+  one the planner's scorers train on."""
+  ctx.release()  # train_policy reads the dataset itself
   cfg = ctx.config.policy
   if cfg is None:
     cfg = config_lib.policy_preset(ctx.config.preset)
   key = jax.random.PRNGKey(cfg.seed)
-  res = policy.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress)
+  res = policy.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress,
+                            judge_every=ctx.config.judge_every)
   return {**res, "config": config_lib.to_dict(cfg)}
 
 

@@ -1,9 +1,11 @@
-"""Shared cases of the policy tests: a tiny config, synthetic PatchScenes, trajectories and
-cached transitions (imported by the tests in this folder)."""
+"""Shared cases of the policy tests: a tiny config, synthetic PatchScenes, trajectories, a
+dataset folder of them and random batches (imported by the tests in this folder)."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 from typing import NamedTuple
 
 import jax
@@ -12,13 +14,15 @@ import numpy as np
 
 from tsjax import config as config_lib
 from tsjax import perception
+from tsjax.data import schema, ttu
+from tsjax.policy import data as data_lib
 from tsjax.policy import iql
-from tsjax.policy.data import OfflineData
+from tsjax.policy.data import SceneBatch
 from tsjax.types import PatchScene
 
 SIZE = (48, 64)
 GRID = (6, 8)
-CFG = dataclasses.replace(config_lib.policy_tiny(), grid=GRID, patch_size=16)
+CFG = dataclasses.replace(config_lib.policy_tiny(), grid=GRID, patch_size=16, workers=1)
 
 train_step = jax.jit(iql.train_step, static_argnames="config")  # as ``train.fit`` runs it
 
@@ -76,19 +80,57 @@ def fake_trajectories(n: int = 2, t: int = 3, n_max: int = 3, seed: int = 0):
                           np.full(n, 2, np.int16))
 
 
-def random_data(f: int = 6, n: int = 3, seed: int = 0) -> OfflineData:
-  """Random cached arrays in OfflineData's layout (no dynamics needed)."""
+def write_dataset(d, traj: FakeTrajectories, split, shard_size: int = 2, environment=None,
+                  n_max: int = 3) -> str:
+  """A finished dataset folder (``tsjax.data.schema``) holding ``traj``: shards of
+  ``shard_size`` trajectories, the given split codes, zeros where the policy reads
+  nothing."""
+  n, t = traj.scores.shape
+  split = np.asarray(split, np.int8)
+  env = np.zeros(n, np.int8) if environment is None else np.asarray(environment, np.int8)
+  full = {"rgb": traj.rgb, "seg": traj.seg, "scores": traj.scores, "poses": traj.poses,
+          "actions": traj.actions, "num_objects": traj.num_objects,
+          "depth": np.zeros(traj.seg.shape, np.float16),
+          "categories": np.zeros((n, n_max), np.int16),
+          "instance_ids": np.zeros((n, n_max), np.int16),
+          "actions_metric": np.zeros((n, t - 1, 3), np.float32),
+          "template": np.zeros(n, np.int32), "environment": env, "split": split,
+          "index": np.arange(n, dtype=np.int64)}
+  os.makedirs(d, exist_ok=True)
+  names = []
+  for k, lo in enumerate(range(0, n, shard_size)):
+    names.append(schema.shard_name(k))
+    arrays = {name: np.asarray(full[name][lo:lo + shard_size], dtype)
+              for name, (dtype, _) in schema.ARRAYS.items()}
+    ttu.write_npz(os.path.join(d, names[-1]), arrays)
+  manifest = {"format": schema.FORMAT, "schema_version": schema.SCHEMA_VERSION,
+              "image_size": list(traj.rgb.shape[2:4]), "T": t, "max_objects": n_max,
+              "shards": names, "categories": ["bar"], "complete": True}
+  with open(os.path.join(d, schema.MANIFEST), "w", encoding="utf-8") as f:
+    json.dump(manifest, f)
+  return str(d)
+
+
+def random_batch(b: int = 4, n: int = 3, seed: int = 0) -> SceneBatch:
+  """A random SceneBatch in the tiny config's layout (pooled 24×32 images, S = 8 crops,
+  16-pixel encoder patches); transition 2 is done."""
   rng = np.random.default_rng(seed)
-  h, w = SIZE[0] // 2, SIZE[1] // 2
-  action = np.stack([rng.integers(0, 2, f), rng.integers(0, GRID[0], f),
-                     rng.integers(0, GRID[1], f), rng.integers(0, 2, f)], -1).astype(np.int32)
-  done = np.arange(f) % 3 == 2
-  frame = np.arange(f, dtype=np.int32)
-  return OfflineData(
-      images=rng.integers(0, 256, (f, n, h, w, 3), np.uint8),
-      scene=rng.integers(0, 256, (f, h, w, 3), np.uint8),
-      patches=rng.integers(0, 256, (f, n, 16, 16, 4), np.uint8),
-      objects=np.tile([True, True, False], (f, 1)),
-      valid=rng.uniform(size=(f, n, *GRID, 2)) < 0.7,
-      next_frame=np.where(done, frame, frame + 1).astype(np.int32), action=action,
-      reward=done.astype(np.float32), done=done)
+  h, w = SIZE[0] // CFG.downsample, SIZE[1] // CFG.downsample
+  side = 8
+  objects = np.tile([True, True, False], (b, 1))
+
+  def scenes():
+    observed = rng.integers(0, 256, (b, n, side, side, 4), np.uint8)
+    observed[..., 3] = np.where(observed[..., 3] > 128, 255, 0)
+    observed[..., :3] = np.where(observed[..., 3:] > 0, observed[..., :3], 0)
+    origin = np.stack([rng.integers(0, h - side, (b, n)), rng.integers(0, w - side, (b, n))],
+                      -1).astype(np.int32)
+    return data_lib.Scenes(rng.integers(0, 256, (b, h, w, 3), np.uint8), observed, origin,
+                           objects)
+
+  action = np.stack([rng.integers(0, 2, b), rng.integers(0, GRID[0], b),
+                     rng.integers(0, GRID[1], b), rng.integers(0, 2, b)], -1).astype(np.int32)
+  done = np.arange(b) == 2
+  return SceneBatch(scenes=scenes(), next_scenes=scenes(),
+                    patches=rng.integers(0, 256, (b, n, 16, 16, 4), np.uint8),
+                    action=action, reward=done.astype(np.float32), done=done)

@@ -1,13 +1,42 @@
-import jax.numpy as jnp
+import dataclasses
+import json
+import os
+
+import jax
 import numpy as np
 import pytest
 
-from policy_cases import CFG, GRID, SIZE, fake_trajectories
+from policy_cases import CFG, GRID, fake_trajectories, write_dataset
 from tsjax import dynamics, perception
 from tsjax import validity
 from tsjax.config import PolicyError
+from tsjax.data import parts
 from tsjax.policy import data as data_lib
 from tsjax.policy import prior
+
+# Four trajectories of T = 3 in two shards; trajectories 0-2 train (one environment), 3 val.
+# With judge_every = 2 the judge takes training rank 1: main = trajectories 0 and 2.
+SPLIT = [0, 0, 0, 1]
+MAIN = [0, 2]
+_composite = jax.jit(data_lib.composite, static_argnames="config")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+  traj = fake_trajectories(n=4, t=3)
+  return write_dataset(str(tmp_path_factory.mktemp("ds") / "ds"), traj, SPLIT), traj
+
+
+def _cached_images(rgb, seg, config):
+  """What a cache of composited uint8 images holds for one observed state: I_{-o_i} of
+  every object and the scene image, composited from the PatchScene pooled by
+  ``pool_scene`` (the reference the compact scenes must reproduce)."""
+  scene = perception.observe(rgb, seg, 3, config.num_bins, grid=config.grid)
+  small = prior.pool_scene(scene, config.downsample)
+  one = jax.tree_util.tree_map(lambda x: x[None], small)
+  images = prior.removed_images(one, scene.poses[None], config.grid, locate=config.locate)[0]
+  full = dynamics.composite(small, scene.poses, None, config.grid)[0]
+  return images, full, scene
 
 
 def test_sparse_reward_is_one_at_the_end_of_an_episode_only():
@@ -18,34 +47,114 @@ def test_sparse_reward_is_one_at_the_end_of_an_episode_only():
   np.testing.assert_array_equal(reward, [0, 0, 1, 0, 0, 1])
 
 
-def test_prepare_data_caches_removed_images_and_transitions():
-  traj = fake_trajectories()
-  data = data_lib.prepare_data(traj, CFG, validity=True, progress=False, chunk=3)
-  f = 4  # 2 trajectories x (T - 1) transitions
-  h, w = SIZE[0] // 2, SIZE[1] // 2  # tiny pools by 2
-  assert data.images.shape == (f, 3, h, w, 3) and data.images.dtype == np.uint8
-  assert data.scene.shape == (f, h, w, 3)
-  assert data.patches.shape == (f, 3, 16, 16, 4)
-  assert data.valid.shape == (f, 3, *GRID, 2)
-  np.testing.assert_array_equal(data.objects, [[True, True, False]] * f)
-  np.testing.assert_array_equal(data.next_frame, [1, 1, 3, 3])  # done frames point at self
+@pytest.mark.parametrize("downsample,locate", [(1, True), (2, False)])
+def test_batches_composited_on_the_device_equal_the_cached_images(dataset, tmp_path,
+                                                                   downsample, locate):
+  """The main part's compact scenes composite to the images a cache of composites held:
+  bit for bit at downsample 1 (every stored value is a uint8 of the observation), and at
+  downsample 2 within 0.5 / 255 of the float composite (the stored pooled RGB is rounded to
+  uint8; alphas are exact), so within 1 / 255 of the cache's uint8 images."""
+  data_dir, traj = dataset
+  cfg = dataclasses.replace(CFG, downsample=downsample, locate=locate)
+  data = data_lib.prepare_data(data_dir, cfg, "main", str(tmp_path), judge_every=2,
+                               progress=False, chunk=3)
+  f = 2 * len(MAIN)  # (T - 1) transitions per trajectory
+  assert data.action.shape == (f, 4)
+  np.testing.assert_array_equal(data.action, traj.actions[MAIN].reshape(-1, 4))
   np.testing.assert_array_equal(data.done, [False, True, False, True])
   np.testing.assert_array_equal(data.reward, [0.0, 1.0, 0.0, 1.0])
-  np.testing.assert_array_equal(data.action, traj.actions.reshape(-1, 4))
-  # Frame 2 (trajectory 1, t = 0): I_{-o_0} is the composite of the pooled scene with
-  # object 0 hidden, and close to the full-size composite pooled.
-  scene = perception.observe(traj.rgb[1, 0], traj.seg[1, 0], 3, 2, grid=GRID)
-  hidden = np.asarray([False, True, True])
-  ref = dynamics.composite(prior.pool_scene(scene, 2), scene.poses, hidden, GRID)[0]
-  np.testing.assert_allclose(data.images[2, 0] / 255.0, ref, atol=0.5 / 255 + 1e-6)
-  full = prior.pool(dynamics.composite(scene, scene.poses, hidden, GRID)[0], 2)
-  assert float(jnp.mean(jnp.abs(full - ref))) < 0.02
-  np.testing.assert_allclose(data.scene[2] / 255.0, dynamics.composite(
-      prior.pool_scene(scene, 2), scene.poses, None, GRID)[0], atol=0.5 / 255 + 1e-6)
-  ref_valid = validity.valid_actions(scene, scene.poses, grid=GRID)
-  np.testing.assert_array_equal(data.valid[2], ref_valid)
-  # A bad action is refused with the transition named.
-  bad = traj._replace(actions=traj.actions.copy())
-  bad.actions[0, 1, 1] = GRID[0]
-  with pytest.raises(PolicyError, match="transition 1"):
-    data_lib.prepare_data(bad, CFG, progress=False)
+  np.testing.assert_array_equal(data.next_frame, [1, 1, 3, 3])  # done frames point at self
+  idx = np.array([0, 3, 2, 1])
+  batch = _composite(jax.device_put(data_lib.gather(data, idx)), cfg)
+  h, w = 48 // downsample, 64 // downsample
+  assert batch.images.shape == (4, 3, h, w, 4 if locate else 3)
+  for b, i in enumerate(idx):
+    traj_i, t = MAIN[i // 2], i % 2  # T - 1 = 2 transitions a trajectory
+    images, full, scene = _cached_images(traj.rgb[traj_i, t], traj.seg[traj_i, t], cfg)
+    nxt = _cached_images(traj.rgb[traj_i, t + 1], traj.seg[traj_i, t + 1], cfg)[1]
+    if t == 1:  # done: s' is s itself (its V(s') is never used)
+      nxt = full
+    got = [batch.images[b], batch.scene[b], batch.next_scene[b]]
+    for g, want in zip(got, [images, full, nxt]):
+      g, want = np.asarray(g), np.asarray(want)
+      cached = np.round(np.clip(want, 0, 1) * 255).astype(np.uint8)
+      if downsample == 1:
+        np.testing.assert_array_equal(g, want)
+        np.testing.assert_array_equal(np.round(g * 255).astype(np.uint8), cached)
+      else:
+        assert np.max(np.abs(g - want)) <= 0.5 / 255 + 1e-6
+        assert np.max(np.abs(g - cached / 255.0)) <= 1 / 255 + 1e-6
+        assert np.mean(np.abs(g - want)) > 0  # the bound is not an exact match in disguise
+    np.testing.assert_array_equal(batch.objects[b], scene.valid)
+    p = jax.image.resize(scene.patches[:, 0], (3, 16, 16, 4), "linear")
+    np.testing.assert_array_equal(batch.patches[b], np.round(np.clip(p, 0, 1) * 255))
+
+
+def test_the_val_part_keeps_valid_actions_and_the_policy_trains_on_main_only(dataset,
+                                                                             tmp_path):
+  data_dir, traj = dataset
+  val = data_lib.prepare_data(data_dir, CFG, "val", str(tmp_path), validity=True,
+                              progress=False)
+  np.testing.assert_array_equal(val.action, traj.actions[3])
+  scene = perception.observe(traj.rgb[3, 1], traj.seg[3, 1], 3, 2, grid=GRID)
+  np.testing.assert_array_equal(data_lib.valid_of(val, [1])[0],
+                                validity.valid_actions(scene, scene.poses, grid=GRID))
+  main = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path), progress=False)
+  with pytest.raises(PolicyError, match="validity"):
+    data_lib.valid_of(main, [0])
+  # The trajectories of "main" are the part the planner's scorers train on.
+  mask = parts.part_mask(np.array(SPLIT), np.arange(4), "main", 2, np.zeros(4))
+  np.testing.assert_array_equal(np.flatnonzero(mask), MAIN)
+
+
+def test_preparation_resumes_and_refuses_a_foreign_cache(dataset, tmp_path, monkeypatch):
+  data_dir, _ = dataset
+  cache = str(tmp_path / "cache")
+  data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
+  (folder,) = [os.path.join(cache, d) for d in os.listdir(cache)]
+  assert sorted(os.listdir(folder)) == ["key.json", "shard_00000", "shard_00001"]
+  kept = os.path.getmtime(os.path.join(folder, "shard_00000", "rows.npy"))
+  # An interrupted preparation: one shard missing, a temporary folder left behind.
+  import shutil  # pylint: disable=import-outside-toplevel
+  shutil.rmtree(os.path.join(folder, "shard_00001"))
+  os.makedirs(os.path.join(folder, ".tmp-shard_00001-1"))
+  done = []
+  real = data_lib._prepare_shard  # pylint: disable=protected-access
+  monkeypatch.setattr(data_lib, "_prepare_shard", lambda t: done.append(t.source) or real(t))
+  again = data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
+  assert [os.path.basename(s) for s in done] == ["shard_00001.npz"]
+  assert os.path.getmtime(os.path.join(folder, "shard_00000", "rows.npy")) == kept
+  assert sorted(os.listdir(folder)) == ["key.json", "shard_00000", "shard_00001"]
+  assert again.action.shape[0] == 4
+  # Another encoder patch size is another cache folder; a folder whose key differs is
+  # refused.
+  data_lib.prepare_data(data_dir, dataclasses.replace(CFG, patch_size=8), "main", cache,
+                        progress=False)
+  assert len(os.listdir(cache)) == 2
+  with open(os.path.join(folder, "key.json"), "w", encoding="utf-8") as f:
+    json.dump({"version": -1}, f)
+  with pytest.raises(PolicyError, match="another dataset or config"):
+    data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
+
+
+def test_the_cache_key_follows_the_dataset(dataset, tmp_path):
+  """A changed dataset (its manifest or a shard's size) gives another key, hence another
+  folder: stale data is never read."""
+  data_dir, traj = dataset
+  key = data_lib.cache_key(data_dir, CFG, "main", 2, False)
+  other = write_dataset(str(tmp_path / "other"), traj._replace(rgb=traj.rgb // 2), SPLIT)
+  assert data_lib.cache_key(other, CFG, "main", 2, False)["shards"] != key["shards"]
+  assert data_lib.cache_key(data_dir, CFG, "main", 3, False) != key
+  with pytest.raises(PolicyError, match="downsample 5"):
+    data_lib.cache_key(data_dir, dataclasses.replace(CFG, downsample=5), "main", 2, False)
+
+
+def test_a_bad_action_is_refused_with_the_trajectory_named(tmp_path):
+  traj = fake_trajectories(n=4, t=3)
+  traj.actions[2, 1, 1] = GRID[0]
+  data_dir = write_dataset(str(tmp_path / "ds"), traj, SPLIT)
+  with pytest.raises(PolicyError, match="shard_00001.npz: trajectory 2 step 1"):
+    data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "c"), progress=False)
+  only_val = write_dataset(str(tmp_path / "v"), fake_trajectories(n=2, t=3), [1, 1])
+  with pytest.raises(PolicyError, match="part 'main' .* holds no transitions"):
+    data_lib.prepare_data(only_val, CFG, "main", str(tmp_path / "c"), progress=False)

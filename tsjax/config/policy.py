@@ -8,6 +8,7 @@ from tsjax import camera
 from tsjax.config.base import SCHEDULES
 
 TRUNK_STAGES = {4: 1, 8: 2, 16: 3, 32: 4}  # policy trunk stride -> ResNet-18 stages kept
+RUN_FIELDS = ("workers",)  # IQLConfig fields a resumed run may change (not what is trained)
 
 
 class PolicyError(ValueError):
@@ -47,6 +48,8 @@ class IQLConfig:
   seed: int = 0
   checkpoint_every: int = 200  # steps between checkpoints
   eval_batch: int = 16  # states per evaluation call
+  workers: int = 0  # processes observing the training states once per dataset (0: every
+  #                   local core); what is trained does not depend on it
 
   def __post_init__(self):
     def check(ok, msg):
@@ -72,6 +75,8 @@ class IQLConfig:
     check(self.num_bins >= 1, f"num_bins: expected >= 1, got {self.num_bins!r}")
     check(self.checkpoint_every > 0 and self.eval_batch > 0,
           "checkpoint_every / eval_batch: expected > 0")
+    check(isinstance(self.workers, int) and self.workers >= 0,
+          f"workers: expected an integer >= 0, got {self.workers!r}")
 
 
 def policy_quick() -> IQLConfig:

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from tsjax import losses
 from tsjax.config import IQLConfig
 from tsjax.nn import optim
-from tsjax.policy.data import Batch, OfflineData, gather_batch
+from tsjax.policy.data import Batch, SceneBatch, composite
 from tsjax.policy.network import (Network, action_map, all_object_maps, init_map_network,
                                   init_value_network, object_features, patch_input, value)
 from tsjax.policy.prior import masked_log_softmax
@@ -162,23 +162,25 @@ def update_q(state: IQLState, batch: Batch, target: Array, config: IQLConfig):
   return new, {"q_loss": loss, "q": jnp.mean(q)}
 
 
-def train_step(state: IQLState, data: OfflineData, idx: Array, config: IQLConfig):
-  """Update V, pi, Q in IQL's order on the transitions ``idx`` [B], then the target critic.
+def train_step(state: IQLState, batch: SceneBatch, config: IQLConfig):
+  """Update V, pi, Q in IQL's order on one batch of transitions, then the target critic.
 
-  Targets use batch statistics, as the online networks do in training (running
+  The batch's images (I_{-o_i} of s, the scene images of s and s') are composited here
+  from its compact scenes (``tsjax.policy.data.composite``), so only those travel to the
+  device. Targets use batch statistics, as the online networks do in training (running
   statistics are only for inference); they never update any BN state. The target moves
   by one Polyak step towards the new critic: target + target_rate * (critic - target).
 
   Args:
     state: the training state.
-    data: the cached transitions (``tsjax.policy.data.prepare_data``).
-    idx: [B] int32 transitions of this step (``data.batch_indices``).
+    batch: the transitions of this step (``tsjax.policy.data.gather`` of
+      ``data.batch_indices``).
     config: the IQL config (static under jit).
 
   Returns:
     (new_state, metrics): the losses and means of the three updates, [] each.
   """
-  batch = gather_batch(data, idx)
+  batch = composite(batch, config)
   q_hat, _ = critic_q(state.target.params, state.target.bn, batch, config.grid,
                       config.patch_size, True)
   q_hat = jax.lax.stop_gradient(q_hat)

@@ -1,8 +1,9 @@
 """Training the tidying policy: fit, checkpoints, imitation metrics, ``train_policy``.
 
-``train_policy`` caches a dataset's train and val splits (``tsjax.policy.data``), runs
-``fit`` (the jitted ``tsjax.policy.iql.train_step``, resumable from ``RUN/policy.ckpt``) and
-reports the imitation accuracy of the masked policy on the val split (``evaluate_policy``).
+``train_policy`` prepares the compact scenes of the planner's part of a dataset's training
+split and of its val split (``tsjax.policy.data``, once per dataset), runs ``fit`` (the
+jitted ``tsjax.policy.iql.train_step``, resumable from ``RUN/policy.ckpt``) and reports the
+imitation accuracy of the masked policy on the val split (``evaluate_policy``).
 Checkpoints hold the whole ``IQLState`` and its ``IQLConfig``; ``load_state`` and
 ``load_policy`` rebuild the state's NamedTuples from the types the current code expects,
 not from the class names stored in the file.
@@ -10,6 +11,8 @@ not from the class names stored in the file.
 
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import dataclasses
 import math
 import os
@@ -20,11 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax.config import IQLConfig, PolicyError
-from tsjax.data import store
+from tsjax.config.policy import RUN_FIELDS
 from tsjax.nn import checkpoint
+from tsjax.policy import data as data_lib
 from tsjax.policy.data import OfflineData, batch_indices, prepare_data
 from tsjax.policy.iql import IQLState, init, train_step
 from tsjax.policy.network import Network, all_object_maps, patch_input
+from tsjax.policy import prior
 from tsjax.policy.prior import masked_log_softmax
 from tsjax.types import Array
 
@@ -50,7 +55,8 @@ def save_state(path: str, state: IQLState, config: IQLConfig) -> None:
 
 def load_state(path: str, config: IQLConfig) -> IQLState:
   """Resume: the state saved by ``save_state`` with this exact config (a field the saved
-  config lacks, one added to ``IQLConfig`` since, counts as its default). The tree is
+  config lacks, one added to ``IQLConfig`` since, counts as its default; the ``RUN_FIELDS``,
+  which do not change what is trained, may differ). The tree is
   rebuilt on the structure of ``init``'s state, so its NamedTuples are the current types
   whatever class names the file stores.
 
@@ -61,6 +67,8 @@ def load_state(path: str, config: IQLConfig) -> IQLState:
   tree, saved = checkpoint.load(path, like=like)
   saved_config = config_from_dict(saved)
   for field in dataclasses.fields(IQLConfig):
+    if field.name in RUN_FIELDS:
+      continue
     old, new = getattr(saved_config, field.name), getattr(config, field.name)
     if old != new:
       raise checkpoint.CheckpointError(f"checkpoint {path}: config differs at "
@@ -77,12 +85,28 @@ def load_policy(path: str) -> tuple[Network, IQLConfig]:
   return Network(state.actor.params, state.actor.bn), config
 
 
+def _batches(data: OfflineData, config: IQLConfig, start: int):
+  """Yield the device batches of steps start .. config.steps - 1, each gathered from the
+  memory-mapped data and put on the device by a background thread one step ahead."""
+  size = data.action.shape[0]
+  load = lambda step: jax.device_put(
+      data_lib.gather(data, batch_indices(config.seed, step, config.batch, size)))
+  with concurrent.futures.ThreadPoolExecutor(1) as pool:
+    nxt = pool.submit(load, start) if start < config.steps else None
+    for step in range(start, config.steps):
+      batch = nxt.result()
+      nxt = pool.submit(load, step + 1) if step + 1 < config.steps else None
+      yield batch
+
+
 def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
         progress: bool = True) -> tuple[IQLState, dict]:
   """Train for ``config.steps`` steps (resuming from ``run_dir/policy.ckpt`` if present).
 
   Batches are ``batch_indices(config.seed, step, ...)``, so an interrupted and resumed run
-  takes the same steps as an uninterrupted one. ``key`` initialises the networks.
+  takes the same steps as an uninterrupted one. The device holds one batch of compact
+  scenes at a time (``tsjax.policy.data.gather``, prefetched), never the data. ``key``
+  initialises the networks.
 
   Returns:
     (state, last step's metrics as floats).
@@ -96,25 +120,24 @@ def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
   path = os.path.join(run_dir, CHECKPOINT) if run_dir else None
   if path and os.path.exists(path):
     state = load_state(path, config)
-  data = jax.device_put(train)
   metrics: dict = {}
   start = int(state.step)
   bar = tqdm(range(start, config.steps), desc="policy", unit="step", disable=not progress,
              initial=start, total=config.steps)
-  for step in bar:
-    idx = batch_indices(config.seed, step, config.batch, train.action.shape[0])
-    state, m = _train_step(state, data, jnp.asarray(idx), config)
-    last = step + 1 == config.steps
-    if step % 10 == 0 or last or (path and (step + 1) % config.checkpoint_every == 0):
-      metrics = {k: float(v) for k, v in m.items()}
-      if not all(math.isfinite(v) for v in metrics.values()):
-        raise PolicyError(f"policy: loss is not finite at step {step} ({metrics}); "
-                          "training stopped, the last checkpoint is kept")
-      bar.set_postfix(v=f"{metrics['v_loss']:.3g}", q=f"{metrics['q_loss']:.3g}",
-                      pi=f"{metrics['actor_loss']:.3g}")
-    if path and ((step + 1) % config.checkpoint_every == 0 or last):
-      os.makedirs(run_dir, exist_ok=True)
-      save_state(path, state, config)
+  with contextlib.closing(_batches(train, config, start)) as batches:
+    for step, batch in zip(bar, batches):
+      state, m = _train_step(state, batch, config)
+      last = step + 1 == config.steps
+      if step % 10 == 0 or last or (path and (step + 1) % config.checkpoint_every == 0):
+        metrics = {k: float(v) for k, v in m.items()}
+        if not all(math.isfinite(v) for v in metrics.values()):
+          raise PolicyError(f"policy: loss is not finite at step {step} ({metrics}); "
+                            "training stopped, the last checkpoint is kept")
+        bar.set_postfix(v=f"{metrics['v_loss']:.3g}", q=f"{metrics['q_loss']:.3g}",
+                        pi=f"{metrics['actor_loss']:.3g}")
+      if path and ((step + 1) % config.checkpoint_every == 0 or last):
+        os.makedirs(run_dir, exist_ok=True)
+        save_state(path, state, config)
   bar.close()
   if path and config.steps == 0:
     os.makedirs(run_dir, exist_ok=True)
@@ -157,7 +180,10 @@ def placement_metrics(logp: Array, valid: Array, action: Array) -> dict:
           "demo_valid": valid[b, o, row, col, rot]}
 
 
-def _eval_chunk(params: dict, bn: dict, images, patches, valid, action, config: IQLConfig):
+def _eval_chunk(params: dict, bn: dict, scenes: data_lib.Scenes, patches, valid, action,
+                config: IQLConfig):
+  small = data_lib.decode_scenes(scenes, config.downsample)
+  images = prior.removed_images(small, small.poses, config.grid, locate=config.locate)
   maps, _ = all_object_maps(params, bn, images, patch_input(patches, config.patch_size),
                             config.grid, False)
   return placement_metrics(masked_log_softmax(maps, valid), valid, action)
@@ -179,16 +205,18 @@ def evaluate_policy(params: dict, bn: dict, data: OfflineData, config: IQLConfig
     uniform policy scores; "object_top1": the most probable object is the moved one, and
     "chance_object_top1" its uniform-policy value; "demo_valid": the recorded action itself
     is valid under the patch-shift dynamics; "transitions"}.
+
+  Raises:
+    PolicyError: the data was prepared without validity.
   """
-  if data.valid is None:
-    raise PolicyError("evaluate_policy: prepare the data with validity=True")
   e = data.action.shape[0]
   out: dict = {}
   for start in range(0, e, config.eval_batch):
     idx = np.arange(start, start + config.eval_batch) % e  # the last chunk wraps around
     keep = min(config.eval_batch, e - start)
-    r = _eval_chunk_jit(params, bn, data.images[idx], data.patches[idx], data.valid[idx],
-                        data.action[idx], config)
+    valid = data_lib.valid_of(data, idx)
+    scenes, patches = data_lib.scenes_of(data, idx)
+    r = _eval_chunk_jit(params, bn, scenes, patches, valid, data.action[idx], config)
     for k, v in r.items():
       out.setdefault(k, []).append(np.asarray(v, np.float64)[:keep])
   metrics = {k: float(np.mean(np.concatenate(v))) for k, v in out.items()}
@@ -196,11 +224,24 @@ def evaluate_policy(params: dict, bn: dict, data: OfflineData, config: IQLConfig
   return metrics
 
 
-def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | None = None,
-                 progress: bool = True) -> dict:
-  """Train the tidying policy on a TTU dataset and evaluate it on its val split.
+CACHE = "policy_cache"  # default folder of prepared policy data, in the dataset's folder
 
-  Checkpoints to ``run_dir/policy.ckpt`` (resumable: rerunning continues where it stopped).
+
+def default_cache_dir(data_dir: str, run_dir: str) -> str:
+  """``DATA/policy_cache`` (prepared once per dataset, shared by runs) where the dataset
+  folder is writable, else ``RUN/policy_cache``."""
+  return os.path.join(data_dir if os.access(data_dir, os.W_OK) else run_dir, CACHE)
+
+
+def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | None = None,
+                 progress: bool = True, judge_every: int = 2,
+                 cache_dir: str | None = None) -> dict:
+  """Train the tidying policy on the planner's part of a TTU dataset's training split and
+  evaluate it on its val split.
+
+  The planner's part is the one its scorers train on (``tsjax.data.parts.part_mask``
+  "main"), so nothing the planner uses has seen a judge trajectory. Checkpoints to
+  ``run_dir/policy.ckpt`` (resumable: rerunning continues where it stopped).
 
   Args:
     config: the IQL config.
@@ -208,20 +249,26 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
     run_dir: where the checkpoint goes.
     key: PRNG key (default ``PRNGKey(config.seed)``). Consumed.
     progress: tqdm bars.
+    judge_every: the judge's share of the training split (``TrainConfig.judge_every``).
+    cache_dir: where the prepared data goes (default ``default_cache_dir``).
 
   Returns:
     {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
-    "train_transitions", "val_transitions", "final_losses"}.
+    "train_transitions", "val_transitions", "final_losses", "data_seconds",
+    "data_bytes_per_transition" (the prepared training part on disk)}.
   """
   t0 = time.perf_counter()
   key = jax.random.PRNGKey(config.seed) if key is None else key
-  train = prepare_data(store.load(data_dir, "train"), config, progress=progress)
-  val = prepare_data(store.load(data_dir, "val"), config, validity=True, progress=progress)
+  cache_dir = default_cache_dir(data_dir, run_dir) if cache_dir is None else cache_dir
+  train = prepare_data(data_dir, config, "main", cache_dir, judge_every, progress=progress)
+  val = prepare_data(data_dir, config, "val", cache_dir, validity=True, progress=progress)
   t_data = time.perf_counter() - t0
   state, last = fit(config, train, run_dir, key, progress)
   metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)
   metrics["val_transitions"] = metrics.pop("transitions")
-  metrics.update(train_transitions=int(train.action.shape[0]), steps=int(state.step),
-                 final_losses=last, data_seconds=round(t_data, 1),
+  e = int(train.action.shape[0])
+  metrics.update(train_transitions=e, steps=int(state.step), final_losses=last,
+                 data_seconds=round(t_data, 1),
+                 data_bytes_per_transition=round(data_lib.nbytes(train) / e),
                  seconds=round(time.perf_counter() - t0, 1))
   return metrics

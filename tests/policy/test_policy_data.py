@@ -158,3 +158,16 @@ def test_a_bad_action_is_refused_with_the_trajectory_named(tmp_path):
   only_val = write_dataset(str(tmp_path / "v"), fake_trajectories(n=2, t=3), [1, 1])
   with pytest.raises(PolicyError, match="part 'main' .* holds no transitions"):
     data_lib.prepare_data(only_val, CFG, "main", str(tmp_path / "c"), progress=False)
+
+
+@pytest.mark.slow  # spawns two processes that import JAX and compile: ~30 s here
+def test_a_pool_of_workers_prepares_what_one_process_does(dataset, tmp_path):
+  """Two spawned worker processes write the same cache shards as one process (every other
+  test here prepares in one process)."""
+  data_dir, _ = dataset
+  one = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "one"), progress=False)
+  two = data_lib.prepare_data(data_dir, dataclasses.replace(CFG, workers=2), "main",
+                              str(tmp_path / "two"), progress=False)
+  assert len(one.shards) == len(two.shards) == 2
+  for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(two)):
+    np.testing.assert_array_equal(a, b)

@@ -1,13 +1,11 @@
 import dataclasses
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from policy_cases import CFG, random_data, train_step
+from policy_cases import CFG, random_batch, train_step
 from tsjax import losses
-from tsjax.policy import data as data_lib
 from tsjax.policy import iql
 from tsjax.policy.network import Network
 
@@ -20,20 +18,19 @@ def _leaves(tree) -> list[np.ndarray]:
 
 
 def test_train_step_lowers_the_losses_and_moves_the_target_by_polyak():
-  """Twenty real jitted steps on one fixed batch of four transitions (two of them done).
+  """Twenty real jitted steps on one fixed batch of four transitions (one of them done).
 
   Every step moves the target to target + rate * (critic - target), with the critic after
   that step (computed here in float64 from the states). On the fixed batch the three
   networks fit it: after a first large Adam step the losses settle far below their start
   (measured: V 0.026 -> ~0.005, Q 0.68 -> ~0.05, pi 21 -> ~3.4 over the last five steps).
   """
-  data = jax.device_put(random_data())
-  idx = jnp.asarray([0, 1, 2, 5], jnp.int32)
+  batch = jax.device_put(random_batch())
   state = iql.init(jax.random.PRNGKey(1), STEP_CFG)
   rate = STEP_CFG.target_rate
   history = []
   for _ in range(20):
-    new, metrics = train_step(state, data, idx, STEP_CFG)
+    new, metrics = train_step(state, batch, STEP_CFG)
     history.append({k: float(v) for k, v in metrics.items()})
     moved = 0.0
     for got, t, o in zip(_leaves(new.target), _leaves(state.target), _leaves(new.critic[:2])):
@@ -51,10 +48,9 @@ def test_train_step_lowers_the_losses_and_moves_the_target_by_polyak():
 
 @pytest.mark.slow  # compiles the whole IQL step (three ResNet-18 gradients): ~1-5 min here
 def test_train_step_updates_every_network():
-  data = random_data()
+  batch = jax.device_put(random_batch())
   state = iql.init(jax.random.PRNGKey(1), CFG)
-  idx = jnp.asarray(data_lib.batch_indices(CFG.seed, 0, CFG.batch, data.action.shape[0]))
-  new, metrics = train_step(state, jax.device_put(data), idx, CFG)
+  new, metrics = train_step(state, batch, CFG)
   assert int(new.step) == 1
   assert all(np.isfinite(float(v)) for v in metrics.values())
   assert set(metrics) >= {"v_loss", "q_loss", "actor_loss", "awr_weight"}
@@ -71,6 +67,6 @@ def test_train_step_updates_every_network():
   for x, y in zip(jax.tree_util.tree_leaves(new.target), jax.tree_util.tree_leaves(expect)):
     np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-7)
   # The same transitions give the same step (determinism).
-  again, _ = train_step(state, jax.device_put(data), idx, CFG)
+  again, _ = train_step(state, batch, CFG)
   for x, y in zip(jax.tree_util.tree_leaves(new), jax.tree_util.tree_leaves(again)):
     np.testing.assert_array_equal(x, y)

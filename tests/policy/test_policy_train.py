@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from policy_cases import CFG, random_data, train_step
+from policy_cases import CFG, fake_trajectories, train_step, write_dataset
 from tsjax.config import PolicyError, policy_quick
 from tsjax.nn import checkpoint
 from tsjax.policy import data as data_lib
@@ -28,6 +28,22 @@ def test_load_state_reads_a_config_saved_before_a_field_existed(tmp_path):
   assert train.load_policy(path)[1] == CFG
   with pytest.raises(checkpoint.CheckpointError, match="'lr'"):
     train.load_state(path, dataclasses.replace(CFG, lr=0.5))
+  # How many processes prepare the data is not what is trained: a resume may change it.
+  assert int(train.load_state(path, dataclasses.replace(CFG, workers=3)).step) == 0
+
+
+def test_fit_takes_the_batches_of_batch_indices_in_order_from_the_prepared_data(tmp_path):
+  """``fit``'s batches (gathered and put on the device one step ahead) are the gathers of
+  ``batch_indices(seed, step)`` from the step it starts at: a resumed run sees the batches
+  an uninterrupted one would."""
+  data_dir = write_dataset(str(tmp_path / "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
+  data = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
+  got = list(train._batches(data, CFG, 1))  # pylint: disable=protected-access
+  assert len(got) == CFG.steps - 1
+  for step, batch in zip(range(1, CFG.steps), got):
+    want = data_lib.gather(data, data_lib.batch_indices(CFG.seed, step, CFG.batch, 4))
+    for x, y in zip(jax.tree_util.tree_leaves(batch), jax.tree_util.tree_leaves(want)):
+      np.testing.assert_array_equal(x, y)
 
 
 def _store_class_names_of(path: str, module: str) -> list[str]:
@@ -111,14 +127,17 @@ def test_config_from_dict_refuses_unknown_keys_by_name():
 
 @pytest.mark.slow  # compiles the whole IQL step (three ResNet-18 gradients): ~1-5 min here
 def test_fit_resumes_from_a_checkpoint_to_the_uninterrupted_result(tmp_path):
-  data = random_data()
+  data_dir = write_dataset(str(tmp_path / "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
+  data = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
+  val = data_lib.prepare_data(data_dir, CFG, "val", str(tmp_path / "cache"), validity=True,
+                              progress=False)
   # An interrupted run (2 of its 4 steps checkpointed) resumes to the uninterrupted result.
   key = jax.random.PRNGKey(3)
   straight, _ = train.fit(CFG, data, None, key, progress=False)
   part = iql.init(key, CFG)
   for step in range(2):
     idx = data_lib.batch_indices(CFG.seed, step, CFG.batch, data.action.shape[0])
-    part, _ = train_step(part, jax.device_put(data), jnp.asarray(idx), CFG)
+    part, _ = train_step(part, jax.device_put(data_lib.gather(data, idx)), CFG)
   resumed_dir = tmp_path / "run"
   resumed_dir.mkdir()
   train.save_state(str(resumed_dir / train.CHECKPOINT), part, CFG)
@@ -131,6 +150,8 @@ def test_fit_resumes_from_a_checkpoint_to_the_uninterrupted_result(tmp_path):
 
   net, cfg_loaded = train.load_policy(str(resumed_dir))
   assert cfg_loaded == CFG
-  m = train.evaluate_policy(net.params, net.bn, data, CFG)
+  m = train.evaluate_policy(net.params, net.bn, val, CFG)
   assert set(m) >= {"top1", "top5", "chance_top5", "object_top1"}
-  assert 0.0 <= m["top1"] <= m["top5"] <= 1.0 and m["transitions"] == data.action.shape[0]
+  assert 0.0 <= m["top1"] <= m["top5"] <= 1.0 and m["transitions"] == val.action.shape[0]
+  with pytest.raises(PolicyError, match="validity"):
+    train.evaluate_policy(net.params, net.bn, data, CFG)

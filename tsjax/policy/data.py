@@ -24,6 +24,7 @@ one batch. This is the policy's only module that reads images through
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import hashlib
 import json
@@ -328,10 +329,9 @@ def _prepare_shard(task: _Task) -> int:
   act = np.asarray(tr["action"], np.int32)
   _check_actions(act, traj.index, traj.scores.shape[1] - 1, cfg, n_max,
                  os.path.basename(task.source))
-  arrays: dict = {k: [] for k in ("background", "rows", "valid", "patches", "crop_size",
-                                  "crop_origin", "pixels")}
-  rows, objects, at = [], 0, 0
-  crop_at = []
+  arrays: dict = {k: [] for k in ("background", "valid", "rows", "patches", "crop_at",
+                                  "crop_size", "crop_origin", "pixels")}
+  objects, at = 0, 0
   for start in range(0, e, task.chunk):
     idx = np.arange(start, start + task.chunk) % e  # the last chunk wraps around: one shape
     keep = min(task.chunk, e - start)
@@ -341,32 +341,32 @@ def _prepare_shard(task: _Task) -> int:
     batch = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *scenes)
     out = {k: np.asarray(v)[:keep] for k, v in
            _compact_arrays_batch(batch, cfg, task.validity).items()}
-    valid = np.asarray(batch.valid)[:keep]
+    real = np.asarray(batch.valid)[:keep]
     arrays["background"].append(out["background"])
     if task.validity:
       arrays["valid"].append(out["valid"])
     for i in range(keep):
       row = np.full(n_max, -1, np.int32)
-      for slot in np.flatnonzero(valid[i]):
+      for slot in np.flatnonzero(real[i]):
         pixels, (r0, c0) = crop(out["observed"][i, slot])
         row[slot] = objects
         objects += 1
         arrays["patches"].append(out["patches"][i, slot])
+        arrays["crop_at"].append(at)
         arrays["crop_size"].append(pixels.shape[:2])
         arrays["crop_origin"].append(out["origin"][i, slot] + (r0, c0))
         arrays["pixels"].append(pixels.reshape(-1))
-        crop_at.append(at)
         at += pixels.size
-      rows.append(row)
+      arrays["rows"].append(row)
   p = (cfg.patch_size, cfg.patch_size, 4)
   h, w = task.manifest["image_size"]
   small = (h // cfg.downsample, w // cfg.downsample, 3)
   final = {
       "background": (np.concatenate(arrays["background"]) if e else
                      np.zeros((0,) + small, np.uint8)),
-      "rows": np.asarray(rows, np.int32).reshape(e, n_max),
+      "rows": np.asarray(arrays["rows"], np.int32).reshape(e, n_max),
       "patches": np.asarray(arrays["patches"], np.uint8).reshape((objects,) + p),
-      "crop_at": np.asarray(crop_at, np.int64),
+      "crop_at": np.asarray(arrays["crop_at"], np.int64),
       "crop_size": np.asarray(arrays["crop_size"], np.int32).reshape(objects, 2),
       "crop_origin": np.asarray(arrays["crop_origin"], np.int32).reshape(objects, 2),
       "pixels": (np.concatenate(arrays["pixels"]) if objects else np.zeros(0, np.uint8)),
@@ -421,16 +421,26 @@ def _cpu_only_children():
 
 def _run(tasks: list, workers: int):
   """Yield ``_prepare_shard(task)`` of every task: in this process for one worker, else in
-  a pool of ``workers`` spawned processes (in completion order)."""
+  ``workers`` spawned processes (in completion order; a worker that dies raises
+  ``BrokenProcessPool`` here rather than leaving the preparation waiting).
+
+  The script that runs this must guard its entry point (``if __name__ == "__main__"``), as
+  every spawning program must.
+  """
   if workers <= 1 or len(tasks) <= 1:
     for t in tasks:
       yield _prepare_shard(t)
     return
   ctx = multiprocessing.get_context("spawn")
-  with _cpu_only_children():
-    pool = ctx.Pool(min(workers, len(tasks)))  # starts every worker now
-  with pool:
-    yield from pool.imap_unordered(_prepare_shard, tasks)
+  with concurrent.futures.ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
+    with _cpu_only_children():  # the workers start as the tasks are submitted
+      futures = [pool.submit(_prepare_shard, t) for t in tasks]
+    try:
+      for done in concurrent.futures.as_completed(futures):
+        yield done.result()
+    except BaseException:
+      pool.shutdown(wait=True, cancel_futures=True)  # finish the running shards, no more
+      raise
 
 
 def local_cores() -> int:
@@ -524,7 +534,7 @@ def _part_masks(data_dir: str, m: dict, part: str, judge_every: int) -> list[np.
 
 def prepare_data(data_dir: str, config: IQLConfig, part: str, cache_dir: str,
                  judge_every: int = 2, validity: bool = False, progress: bool = True,
-                 chunk: int = 32) -> OfflineData:
+                 chunk: int = 8) -> OfflineData:
   """Observe every state of ``part`` of a dataset once, keep the compact scenes on disk
   (under ``cache_dir``), and load them (``load_data``).
 
@@ -540,7 +550,8 @@ def prepare_data(data_dir: str, config: IQLConfig, part: str, cache_dir: str,
     validity: also keep ``validity_lib.valid_actions`` of every state (for evaluation; ~0.1 s
       a state on 2 cores, training does not need it).
     progress: a tqdm bar over the states.
-    chunk: states observed and pooled per jitted call.
+    chunk: states pooled (and checked for valid actions) per jitted call; the last call of
+      a shard fills up with copies of its first state, so keep it small.
 
   Raises:
     PolicyError: the part holds no transitions, a recorded action is off the grid, the

@@ -27,16 +27,22 @@ def dataset(tmp_path_factory):
   return write_dataset(str(tmp_path_factory.mktemp("ds") / "ds"), traj, SPLIT), traj
 
 
+def _reference(scene, config):
+  small = prior.pool_scene(scene, config.downsample)
+  one = jax.tree_util.tree_map(lambda x: x[None], small)
+  images = prior.removed_images(one, scene.poses[None], config.grid, locate=config.locate)[0]
+  return images, dynamics.composite(small, scene.poses, None, config.grid)[0]
+
+
+_reference_jit = jax.jit(_reference, static_argnames="config")
+
+
 def _cached_images(rgb, seg, config):
   """What a cache of composited uint8 images holds for one observed state: I_{-o_i} of
   every object and the scene image, composited from the PatchScene pooled by
   ``pool_scene`` (the reference the compact scenes must reproduce)."""
   scene = perception.observe(rgb, seg, 3, config.num_bins, grid=config.grid)
-  small = prior.pool_scene(scene, config.downsample)
-  one = jax.tree_util.tree_map(lambda x: x[None], small)
-  images = prior.removed_images(one, scene.poses[None], config.grid, locate=config.locate)[0]
-  full = dynamics.composite(small, scene.poses, None, config.grid)[0]
-  return images, full, scene
+  return (*_reference_jit(scene, config), scene)
 
 
 def test_sparse_reward_is_one_at_the_end_of_an_episode_only():
@@ -131,6 +137,10 @@ def test_preparation_resumes_and_refuses_a_foreign_cache(dataset, tmp_path, monk
   data_lib.prepare_data(data_dir, dataclasses.replace(CFG, patch_size=8), "main", cache,
                         progress=False)
   assert len(os.listdir(cache)) == 2
+  with open(os.path.join(folder, "shard_00000", "rows.npy"), "wb") as f:
+    f.write(b"not an array")
+  with pytest.raises(PolicyError, match="shard_00000 is damaged"):
+    data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
   with open(os.path.join(folder, "key.json"), "w", encoding="utf-8") as f:
     json.dump({"version": -1}, f)
   with pytest.raises(PolicyError, match="another dataset or config"):

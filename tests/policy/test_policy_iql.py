@@ -18,18 +18,19 @@ def _leaves(tree) -> list[np.ndarray]:
 
 
 def test_train_step_lowers_the_losses_and_moves_the_target_by_polyak():
-  """Twenty real jitted steps on one fixed batch of four transitions (one of them done).
+  """Twenty-five real jitted steps on one fixed batch of four transitions (one of them
+  done), its images composited from random compact scenes.
 
   Every step moves the target to target + rate * (critic - target), with the critic after
   that step (computed here in float64 from the states). On the fixed batch the three
-  networks fit it: after a first large Adam step the losses settle far below their start
-  (measured: V 0.026 -> ~0.005, Q 0.68 -> ~0.05, pi 21 -> ~3.4 over the last five steps).
+  networks fit it: the losses settle far below their start (measured: V 0.086 -> ~0.003,
+  Q 0.19 -> ~0.011, pi 4.5 -> ~1.5 over the last five steps).
   """
   batch = jax.device_put(random_batch())
   state = iql.init(jax.random.PRNGKey(1), STEP_CFG)
   rate = STEP_CFG.target_rate
   history = []
-  for _ in range(20):
+  for _ in range(25):
     new, metrics = train_step(state, batch, STEP_CFG)
     history.append({k: float(v) for k, v in metrics.items()})
     moved = 0.0

@@ -186,9 +186,9 @@ def scenes_of(data: OfflineData, idx: np.ndarray) -> tuple[Scenes, np.ndarray]:
   [B, N, p, p, 4] (numpy, copied out of the memory-mapped shards).
 
   A crop of c rows whose top row is y goes in its S-row buffer at row y - T, with the
-  buffer's top row T = min(y, H' - S): the buffer then lies in rows [-1, H'] of the
-  image (a pooled crop starts at row -1 or below the image's top at most), which
-  ``dynamics.paint``'s canvas holds; likewise for columns.
+  buffer's top row T = min(y, H' - S): a pooled crop starts no higher than row -1 and ends
+  inside the image, so the buffer lies in rows [-1, H'), which ``dynamics.paint``'s canvas
+  holds; likewise for columns.
   """
   idx = np.asarray(idx)
   sh0 = data.shards[0]
@@ -591,7 +591,7 @@ def load_data(folder: str, names: list[str]) -> OfflineData:
   """The prepared part in ``folder`` with cache shards ``names`` (in order), memory-mapped.
 
   Raises:
-    PolicyError: a shard is missing, or the part holds no transitions.
+    PolicyError: a shard is missing or damaged, or the part holds no transitions.
   """
   with open(os.path.join(folder, KEY), encoding="utf-8") as f:
     key = json.load(f)
@@ -600,11 +600,19 @@ def load_data(folder: str, names: list[str]) -> OfflineData:
     d = os.path.join(folder, name)
     if not os.path.isdir(d):
       raise PolicyError(f"{folder}: shard {name} is missing (prepare the data again)")
-    arr = {k: _load_array(os.path.join(d, k + ".npy")) for k in
-           ("background", "rows", "patches", "crop_at", "crop_size", "crop_origin", "pixels",
-            "action", "done")}
-    if os.path.exists(os.path.join(d, "valid.npy")):
-      arr["valid"] = _load_array(os.path.join(d, "valid.npy"))
+    try:
+      with open(os.path.join(d, SHARD_INFO), encoding="utf-8") as f:
+        info = json.load(f)
+      arr = {k: _load_array(os.path.join(d, k + ".npy")) for k in
+             ("background", "rows", "patches", "crop_at", "crop_size", "crop_origin",
+              "pixels", "action", "done")}
+      if key["validity"]:
+        arr["valid"] = _load_array(os.path.join(d, "valid.npy"))
+      ok = arr["rows"].shape[0] == info["states"] == arr["background"].shape[0]
+    except (OSError, ValueError, KeyError):
+      ok = False
+    if not ok:
+      raise PolicyError(f"{folder}: shard {name} is damaged (remove it to prepare it again)")
     if arr["rows"].shape[0] == 0:
       continue
     shards.append(Shard(**{k: arr.get(k) for k in Shard._fields}))

@@ -123,14 +123,16 @@ def test_preparation_resumes_and_refuses_a_foreign_cache(dataset, tmp_path, monk
   # An interrupted preparation: one shard missing, a temporary folder left behind.
   import shutil  # pylint: disable=import-outside-toplevel
   shutil.rmtree(os.path.join(folder, "shard_00001"))
-  os.makedirs(os.path.join(folder, ".tmp-shard_00001-1"))
+  os.makedirs(os.path.join(folder, ".tmp-shard_00001-999999999"))  # no such process
+  os.makedirs(os.path.join(folder, f".tmp-shard_00007-{os.getpid()}"))  # one writing now
   done = []
   real = data_lib._prepare_shard  # pylint: disable=protected-access
   monkeypatch.setattr(data_lib, "_prepare_shard", lambda t: done.append(t.source) or real(t))
   again = data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
   assert [os.path.basename(s) for s in done] == ["shard_00001.npz"]
   assert os.path.getmtime(os.path.join(folder, "shard_00000", "rows.npy")) == kept
-  assert sorted(os.listdir(folder)) == ["key.json", "shard_00000", "shard_00001"]
+  assert sorted(os.listdir(folder)) == [f".tmp-shard_00007-{os.getpid()}", "key.json",
+                                        "shard_00000", "shard_00001"]
   assert again.action.shape[0] == 4
   # Another encoder patch size is another cache folder; a folder whose key differs is
   # refused.

@@ -490,7 +490,8 @@ def _folder(cache_dir: str, key: dict) -> str:
 
 def _open_folder(folder: str, key: dict) -> None:
   """Create the part's folder with its key, or check the key of the one there; remove the
-  temporary folders an interrupted preparation left.
+  temporary folders an interrupted preparation left (those of processes still running are
+  another preparation's, writing).
 
   Raises:
     PolicyError: the folder holds data prepared for another key.
@@ -512,8 +513,19 @@ def _open_folder(folder: str, key: dict) -> None:
       json.dump(key, f, sort_keys=True)
     os.replace(tmp, path)
   for name in os.listdir(folder):
-    if name.startswith(".tmp-"):
+    if name.startswith(".tmp-") and not _alive(name.rpartition("-")[2]):
       shutil.rmtree(os.path.join(folder, name), ignore_errors=True)
+
+
+def _alive(pid: str) -> bool:
+  """Whether process ``pid`` (a temporary folder's suffix) still runs on this machine."""
+  try:
+    os.kill(int(pid), 0)
+  except (ValueError, ProcessLookupError):
+    return False
+  except PermissionError:
+    return True
+  return True
 
 
 def _part_masks(data_dir: str, m: dict, part: str, judge_every: int) -> list[np.ndarray]:

@@ -22,7 +22,7 @@ from tsjax.types import PatchScene
 
 SIZE = (48, 64)
 GRID = (6, 8)
-CFG = dataclasses.replace(config_lib.policy_tiny(), grid=GRID, patch_size=16, workers=1)
+CFG = dataclasses.replace(config_lib.policy_tiny(), grid=GRID, patch_size=16)
 
 train_step = jax.jit(iql.train_step, static_argnames="config")  # as ``train.fit`` runs it
 

@@ -103,9 +103,10 @@ def policy_paper() -> IQLConfig:
 
 
 def policy_tiny() -> IQLConfig:
-  """Tests and CI: width 8, a handful of steps."""
+  """Tests and CI: width 8, a handful of steps, the data observed in one process (starting
+  workers costs more than a tiny dataset's states)."""
   return IQLConfig(width=8, downsample=2, trunk_stride=4, batch=4, steps=4, lr=1e-3,
-                   checkpoint_every=2, eval_batch=4)
+                   checkpoint_every=2, eval_batch=4, workers=1)
 
 
 def policy_preset(name: str) -> IQLConfig:

@@ -87,9 +87,12 @@ def policy_quick() -> IQLConfig:
   pixels of the full image's stride-8 map at half the cost per step, and as accurate
   (measured: top5 0.117 vs 0.094 after 200 steps). A larger, warm-up-cosine learning rate than the published 1e-4, which is
   too slow for ~1k steps; batch 8 (as good as 16 per step here, at half the cost).
-  1,600 steps: about one pass over the quick dataset's transitions. ``locate``: with the
-  object's own footprint as a 4th trunk channel, val top5 0.221 and object_top1 0.301
-  against 0.195 and 0.276 without (chance 0.019 and 0.242; 2,264 val transitions).
+  1,600 steps: about two passes over the 6,872 transitions of the quick dataset's main part
+  (the planner's half of the training split), and as accurate as one pass over the whole
+  split (measured: val top5 0.208 / object_top1 0.334 against 0.211 / 0.320). ``locate``:
+  with the object's own footprint as a 4th trunk channel, val top5 0.221 and object_top1
+  0.301 against 0.195 and 0.276 without, on the whole split (chance 0.019 and 0.242; 2,264
+  val transitions).
   """
   return IQLConfig(width=16, downsample=2, trunk_stride=4, batch=8, steps=1600, lr=1e-3,
                    schedule="warmup_cosine", warmup=80, checkpoint_every=100, locate=True)

@@ -404,19 +404,30 @@ def _write_shard(folder: str, name: str, arrays: dict, info: dict) -> None:
       raise
 
 
+WORKER_ENV = {"JAX_PLATFORMS": "cpu", "OMP_NUM_THREADS": "1",
+              "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
+
+
 @contextlib.contextmanager
-def _cpu_only_children():
-  """Processes started inside see ``JAX_PLATFORMS=cpu``: perception workers never take an
-  accelerator from the training process."""
-  old = os.environ.get("JAX_PLATFORMS")
-  os.environ["JAX_PLATFORMS"] = "cpu"
+def _worker_env():
+  """Processes started inside get ``WORKER_ENV``: they never take an accelerator from the
+  training process, and each computes on one thread (the pool is the parallelism; threads
+  of every worker on every core would contend)."""
+  old = {k: os.environ.get(k) for k in WORKER_ENV}
+  os.environ.update(WORKER_ENV)
   try:
     yield
   finally:
-    if old is None:
-      del os.environ["JAX_PLATFORMS"]
-    else:
-      os.environ["JAX_PLATFORMS"] = old
+    for k, v in old.items():
+      if v is None:
+        del os.environ[k]
+      else:
+        os.environ[k] = v
+
+
+def _init_worker() -> None:
+  import cv2  # pylint: disable=import-outside-toplevel
+  cv2.setNumThreads(1)
 
 
 def _run(tasks: list, workers: int):
@@ -432,8 +443,9 @@ def _run(tasks: list, workers: int):
       yield _prepare_shard(t)
     return
   ctx = multiprocessing.get_context("spawn")
-  with concurrent.futures.ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
-    with _cpu_only_children():  # the workers start as the tasks are submitted
+  with concurrent.futures.ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx,
+                                              initializer=_init_worker) as pool:
+    with _worker_env():  # the workers start as the tasks are submitted
       futures = [pool.submit(_prepare_shard, t) for t in tasks]
     try:
       for done in concurrent.futures.as_completed(futures):

@@ -124,7 +124,7 @@ def test_preparation_resumes_and_refuses_a_foreign_cache(dataset, tmp_path, monk
   import shutil  # pylint: disable=import-outside-toplevel
   shutil.rmtree(os.path.join(folder, "shard_00001"))
   os.makedirs(os.path.join(folder, ".tmp-shard_00001-999999999"))  # no such process
-  os.makedirs(os.path.join(folder, f".tmp-shard_00007-{os.getpid()}"))  # one writing now
+  os.makedirs(os.path.join(folder, f".tmp-shard_00007-{os.getpid()}"))  # a preparation writing
   done = []
   real = data_lib._prepare_shard  # pylint: disable=protected-access
   monkeypatch.setattr(data_lib, "_prepare_shard", lambda t: done.append(t.source) or real(t))

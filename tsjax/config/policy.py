@@ -8,6 +8,7 @@ from tsjax import camera
 from tsjax.config.base import DTYPES, SCHEDULES, ConfigError
 
 TRUNK_STAGES = {4: 1, 8: 2, 16: 3, 32: 4}  # policy trunk stride -> ResNet-18 stages kept
+RUN_FIELDS = ("workers",)  # IQLConfig fields a resumed run may change (not what is trained)
 
 
 class PolicyError(ValueError):
@@ -51,6 +52,8 @@ class IQLConfig:
   checkpoint_every: int = 200  # steps between checkpoints
   eval_batch: int = 16  # states per evaluation call
   dtype: str = "float32"  # compute dtype, one of DTYPES; parameters are float32 either way
+  workers: int = 0  # processes observing the training states once per dataset (0: every
+  #                   local core); what is trained does not depend on it
 
   def __post_init__(self):
     def check(ok, msg):
@@ -78,6 +81,8 @@ class IQLConfig:
           "checkpoint_every / eval_batch: expected > 0")
     if self.dtype not in DTYPES:
       raise ConfigError(f"IQLConfig.dtype: expected one of {DTYPES}, got {self.dtype!r}")
+    check(isinstance(self.workers, int) and self.workers >= 0,
+          f"workers: expected an integer >= 0, got {self.workers!r}")
 
 
 def policy_quick() -> IQLConfig:
@@ -88,9 +93,12 @@ def policy_quick() -> IQLConfig:
   pixels of the full image's stride-8 map at half the cost per step, and as accurate
   (measured: top5 0.117 vs 0.094 after 200 steps). A larger, warm-up-cosine learning rate than the published 1e-4, which is
   too slow for ~1k steps; batch 8 (as good as 16 per step here, at half the cost).
-  1,600 steps: about one pass over the quick dataset's transitions. ``locate``: with the
-  object's own footprint as a 4th trunk channel, val top5 0.221 and object_top1 0.301
-  against 0.195 and 0.276 without (chance 0.019 and 0.242; 2,264 val transitions).
+  1,600 steps: about two passes over the 6,872 transitions of the quick dataset's main part
+  (the planner's half of the training split), and as accurate as one pass over the whole
+  split (measured: val top5 0.208 / object_top1 0.334 against 0.211 / 0.320). ``locate``:
+  with the object's own footprint as a 4th trunk channel, val top5 0.221 and object_top1
+  0.301 against 0.195 and 0.276 without, on the whole split (chance 0.019 and 0.242; 2,264
+  val transitions).
   """
   return IQLConfig(width=16, downsample=2, trunk_stride=4, batch=8, steps=1600, lr=1e-3,
                    schedule="warmup_cosine", warmup=80, checkpoint_every=100, locate=True)
@@ -104,9 +112,10 @@ def policy_paper() -> IQLConfig:
 
 
 def policy_tiny() -> IQLConfig:
-  """Tests and CI: width 8, a handful of steps."""
+  """Tests and CI: width 8, a handful of steps, the data observed in one process (starting
+  workers costs more than a tiny dataset's states)."""
   return IQLConfig(width=8, downsample=2, trunk_stride=4, batch=4, steps=4, lr=1e-3,
-                   checkpoint_every=2, eval_batch=4)
+                   checkpoint_every=2, eval_batch=4, workers=1)
 
 
 def policy_preset(name: str) -> IQLConfig:

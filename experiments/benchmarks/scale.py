@@ -31,7 +31,8 @@ import numpy as np
 
 from experiments.benchmarks import memory
 from tsjax import config as config_lib
-from tsjax import mcts, scorer
+from tsjax import mcts, perception, policy, scorer
+from tsjax.policy import data as policy_data
 
 PRESETS = ("paper", "quick", "tiny")
 SEARCH_B = {"paper": 8, "quick": 16, "tiny": 2}
@@ -78,6 +79,42 @@ def _scorer(cfg: config_lib.ScorerConfig, iters: int) -> dict:
           "scale.scorer.train_img_per_s": b / train_s}
 
 
+def _policy(pol: config_lib.IQLConfig, size, iters: int, n: int = memory.NUM_OBJECTS) -> dict:
+  """IQL training steps per second on one batch of synthetic compact transitions (random
+  pixels; what a step costs does not depend on them)."""
+  rng = np.random.default_rng(0)
+  b, f = pol.batch, pol.downsample
+  h, w = size[0] // f, size[1] // f
+  side = perception.default_patch_size(size) // f
+  hg, wg = pol.grid
+
+  def scenes():
+    return policy_data.Scenes(
+        background=jnp.asarray(rng.integers(0, 256, (b, h, w, 3), np.uint8)),
+        observed=jnp.asarray(rng.integers(0, 256, (b, n, side, side, 4), np.uint8)),
+        origin=jnp.asarray(np.stack([rng.integers(0, h - side, (b, n)),
+                                     rng.integers(0, w - side, (b, n))], -1), jnp.int32),
+        objects=jnp.ones((b, n), bool))
+
+  action = np.stack([rng.integers(0, n, b), rng.integers(0, hg, b), rng.integers(0, wg, b),
+                     rng.integers(0, pol.num_bins, b)], -1).astype(np.int32)
+  batch = policy_data.SceneBatch(
+      scenes=scenes(), next_scenes=scenes(),
+      patches=jnp.asarray(rng.integers(0, 256, (b, n, pol.patch_size, pol.patch_size, 4),
+                                       np.uint8)),
+      action=jnp.asarray(action), reward=jnp.zeros((b,), jnp.float32),
+      done=jnp.zeros((b,), bool))
+  step = jax.jit(policy.train_step, static_argnames="config")
+  carry = [policy.init(jax.random.PRNGKey(0), pol)]
+
+  def one():
+    carry[0], metrics = step(carry[0], batch, pol)
+    return metrics
+
+  return {"scale.policy.steps_per_s": 1.0 / _median_seconds(one, iters),
+          "scale.policy.batch": b}
+
+
 def _search(preset: str, size, width: int, pol: config_lib.IQLConfig, iters: int) -> dict:
   b, k, max_batch = SEARCH_B[preset], SEARCH_K[preset], MAX_BATCH[preset]
   search = config_lib.with_simulations(config_lib.search_paper(), k).search
@@ -108,6 +145,7 @@ def run(quick: bool = False, preset: str = "paper") -> dict:
   out = {"scale.preset": preset, "scale.device": jax.devices()[0].device_kind,
          "scale.size": f"{train.scorer.size[0]}x{train.scorer.size[1]}"}
   out.update(_scorer(train.scorer, iters))
+  out.update(_policy(pol, train.scorer.size, iters))
   out.update(_search(preset, train.scorer.size, train.scorer.width, pol, iters))
   out.update(memory.measure(train.scorer.size, train.scorer.width, pol, SEARCH_B[preset],
                             SEARCH_K[preset], MAX_BATCH[preset]))

@@ -47,6 +47,9 @@ def parser() -> argparse.ArgumentParser:
                       "object at the place")
   p.add_argument("--no-grasp-retry", dest="grasp_retry", action="store_false",
                  help="arms: plan a grasp that missed an object again for it")
+  p.add_argument("--observer", default=None, choices=("pybullet", "mujoco"),
+                 help="the renderer every state is observed through (default: the one the "
+                      "run learned from); the judge grades through the learned one")
   flags.add_search_flags(p)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -64,7 +67,8 @@ def main(argv=None) -> int:
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, plan=plan, batch=args.batch, max_steps=args.max_steps,
         executor=args.executor, seed=args.seed, progress=True, fallback=args.fallback,
-        pessimism=args.pessimism, place_check=args.place_check, grasp_retry=args.grasp_retry)
+        pessimism=args.pessimism, place_check=args.place_check, grasp_retry=args.grasp_retry,
+        observer=args.observer)
   except closed_loop.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

@@ -89,6 +89,7 @@ def test_load_one_and_many(tmp_path):
     (lambda d: d.update(table={"x": [0.3, -0.3], "y": [-0.4, 0.4]}), r"table x must be"),
     (lambda d: d.update(table={"x": [-0.5, 0.5], "y": [-0.4, 0.4]}), r"leaves the camera view"),
     (lambda d: d["objects"].append("cup"), r"object 5: an object must be a JSON object"),
+    (lambda d: d.update(objects=[]), r"scene 0: no objects \(a scene to tidy needs at least"),
 ])
 def test_each_error_names_the_problem(tmp_path, mutate, message):
   data = _dining()
@@ -142,6 +143,10 @@ def test_file_errors(tmp_path):
     spec.load_scenes(_write(tmp_path, {"scenes": [_dining(), {"objects": []}]}))
   with pytest.raises(SpecError, match='"scenes" must be a non-empty list'):
     spec.load_scenes(_write(tmp_path, {"scenes": []}))
+  binary = tmp_path / "photo.png"
+  binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe")
+  with pytest.raises(SpecError, match=re.escape(f"{binary}: not UTF-8 text (byte ")):
+    spec.load_scenes(binary)
 
 
 @pytest.mark.parametrize("backend", ["pybullet", "mujoco"])

@@ -29,7 +29,8 @@ class AgentConfig:
   num_bins: int = 2  # R
   max_objects: int = 6  # N slots of a PatchScene
   patch: int | None = None  # P (None: perception's default for the size)
-  renderer: str = "pybullet"
+  renderer: str = "pybullet"  # what every state is observed through (the planner's input)
+  judge_renderer: str | None = None  # what the judge grades states through (None: renderer)
   batch: int = 8  # B episodes in lockstep
   off_tolerance: float = 0.01  # metres an object may reach past the workspace before it fails
   overlap_tolerance: float = 0.005  # metres two bodies may interpenetrate before it fails

@@ -200,7 +200,8 @@ def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentC
 
 
 def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
-  """Render, perceive and score every episode whose state changed; returns
+  """Render, perceive and score every episode whose state changed (the judge grades a
+  render of its own when ``config.judge_renderer`` differs from ``config.renderer``); returns
   {episode index: (Observation, PatchScene)} of those still acting. An episode's step is
   the number of its observations before this one."""
   pending = [k for k, e in enumerate(chunk) if e.pending]
@@ -210,6 +211,10 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
   rgbs = [seen[k][0].rgb for k in pending]
   masks = [seen[k][0].seg > 0 for k in pending]
   psi = _scores(compiled.score, rgbs, masks, config.batch)
+  if compiled.judge is not None and config.judge_renderer not in (None, config.renderer):
+    graded = [render.render(chunk[k].scene, config.size, config.judge_renderer)
+              for k in pending]
+    rgbs, masks = [o.rgb for o in graded], [o.seg > 0 for o in graded]
   judge = _scores(compiled.judge, rgbs, masks, config.batch)
   acting = {}
   for k, s, j in zip(pending, psi, judge):

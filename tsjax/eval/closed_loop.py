@@ -13,9 +13,11 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 from tqdm.auto import tqdm
 
-from tsjax import agent, names, robot
+from tsjax import agent, dynamics, names, perception, robot
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
@@ -25,6 +27,7 @@ from tsjax.eval.networks import Networks, check_run_dir
 from tsjax.config import PlanConfig
 from tsjax.eval.options import DEFAULT_BATCH, DEFAULT_SCENARIOS, check_plan, parse_names
 from tsjax.nn import checkpoint
+from tsjax.render import BACKENDS
 from tsjax.world import physics, spec
 
 # names.EXECUTORS -> the kind of ``robot.make_executor``
@@ -37,6 +40,19 @@ def input_errors() -> tuple[type[Exception], ...]:
             run_lib.RunError, config_lib.ConfigError, checkpoint.CheckpointError]
   errors.append(config_lib.PolicyError)
   return tuple(errors)
+
+
+def learned_renderer(run_dir: str) -> str:
+  """The renderer of the dataset a run's networks learned from (its ``config.json``'s
+  ``data.renderer``; "pybullet" when the run does not say)."""
+  path = os.path.join(run_dir, run_lib.CONFIG)
+  if not os.path.exists(path):
+    return "pybullet"
+  data = run_lib.read_json(path).get("data") or {}
+  renderer = data.get("renderer", "pybullet")
+  if renderer not in BACKENDS:
+    raise EvaluationError(f"{path}: unknown data.renderer {renderer!r}")
+  return renderer
 
 
 def sampled_episodes(envs: Sequence[str], count: int, seed: int, scenario_config=None):
@@ -77,7 +93,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  executor: str = "teleport", seed: int = 0, progress: bool = True,
                  keep_frames: bool = False, networks: Networks | None = None,
                  fallback: str | None = None, pessimism: float = 0.0,
-                 place_check: bool = True, grasp_retry: bool = True) -> dict:
+                 place_check: bool = True, grasp_retry: bool = True,
+                 observer: str | None = None) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -103,10 +120,14 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       the place (``AgentConfig``; no effect on the teleport executor).
     grasp_retry: a grasp that missed an object is not planned for it again
       (``AgentConfig``; no effect on the teleport executor).
+    observer: the renderer every state is observed through, "pybullet" or "mujoco" (None:
+      the one the run's networks learned from, ``learned_renderer``). The judge grades
+      through the learned one whatever the observer, so it measures the table, not the
+      renderer.
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}, the config with
-    the resolved ``plan``.
+    the resolved ``plan``, ``observer`` and ``judge_renderer``.
 
   Raises:
     The types of ``input_errors()`` on bad input, before any episode runs.
@@ -125,7 +146,11 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   check_plan(plan)
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
+  if observer not in (None,) + BACKENDS:
+    raise EvaluationError(f"unknown observer {observer!r} (known: {', '.join(BACKENDS)})")
   check_run_dir(run_dir)
+  learned = learned_renderer(run_dir)
+  observer = observer or learned
   if scenes_file is not None:
     episodes = file_episodes(scenes_file)
   else:
@@ -138,7 +163,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   n_obj = max(len(e.scene.objects) for e in episodes)
   cfg = nets.agent_config(plan, max_steps=max_steps, batch=min(batch, len(episodes)),
                           max_objects=n_obj, keep_frames=keep_frames,
-                          place_check=place_check, grasp_retry=grasp_retry)
+                          place_check=place_check, grasp_retry=grasp_retry,
+                          renderer=observer, judge_renderer=learned)
   records = []
   kind = EXECUTOR_KIND[executor]
   runner = robot.make_executor(kind, fallback=None if kind == "teleport" else fallback)
@@ -158,7 +184,8 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "max_steps": max_steps, "executor": executor, "fallback": fallback,
             "pessimism": pessimism, "place_check": place_check, "grasp_retry": grasp_retry,
             "seed": seed, "stop": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
-            "size": list(cfg.size), "num_bins": cfg.num_bins}
+            "size": list(cfg.size), "num_bins": cfg.num_bins, "observer": cfg.renderer,
+            "judge_renderer": cfg.judge_renderer}
   return results(records, notes=list(nets.notes), config=config)
 
 
@@ -253,3 +280,70 @@ def plan_once(nets: Networks, scene, method: str = "tsmcts", plan: PlanConfig | 
   action, tree = agent.make_plan_fn(planner, cfg)(agent.stack([ps]), jax.random.PRNGKey(seed))
   return PlanStep(obs, float(psi[0]), ps, tuple(int(v) for v in action[0]), tree, cfg,
                   planner.score_fn, planner.prior_fn)
+
+
+class PhotoPlan(NamedTuple):
+  """Moves planned on one perceived image (``experiments.plan``)."""
+
+  scene: Any  # the PatchScene of the image (one example, no batch axis)
+  score: float  # the planner's Ψθ of the image
+  actions: list  # per move: (object, row, col, bin); the list stops at a state with none
+  poses: list  # per move: [N, 3] int32 poses after it
+  predicted: list  # per move: [H, W, 3] uint8 composite of the state after it
+  predicted_scores: list  # per move: Ψθ of that composite
+  config: Any  # the agent.AgentConfig planned with
+
+
+def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
+               plan: PlanConfig | None = None, steps: int = 1, seed: int = 0) -> PhotoPlan:
+  """Perceive an image with its object masks and plan ``steps`` moves, each later one on
+  the state the previous one predicts (patch-shift dynamics; nothing is executed).
+
+  Move k uses the key ``fold_in(fold_in(PRNGKey(seed), 0), k)``, the key of the k-th plan
+  of episode 0 in ``agent.run_pool``: an image rendered from a scene gives the move the
+  closed loop (``tidy_scene``, same seed) makes on that scene first.
+
+  Args:
+    nets: the run's networks.
+    rgb: [H, W, 3] uint8 in the networks' view and size; masks: [N, H, W] bool disjoint;
+    depth: [H, W] metres from the training camera, or None (the masks' axes then).
+    method: a search method of ``names.SEARCH_METHODS`` or greedy_policy / random.
+    plan: how each move is planned (None: the ``tuned`` preset).
+    steps: moves to plan (>= 1).
+    seed: the search keys.
+
+  Raises:
+    EvaluationError: bad arguments; perception.ObservationError: a bad image.
+  """
+  plan = plan or config_lib.search_tuned()
+  if method not in names.METHODS:
+    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
+  if steps < 1:
+    raise EvaluationError(f"--steps must be >= 1, got {steps}")
+  check_plan(plan)
+  if method not in nets.methods([method]):
+    raise EvaluationError(f"{nets.run_dir}: method {method!r} needs scorer_binary.ckpt")
+  masks = np.asarray(masks, bool)
+  if tuple(np.shape(rgb)[:2]) != tuple(nets.size):
+    raise EvaluationError(f"the image is {np.shape(rgb)[:2]}, the networks' {nets.size}")
+  cfg = nets.agent_config(plan, batch=1, max_objects=len(masks))
+  ps = perception.observe_masks(rgb, masks, cfg.max_objects, cfg.num_bins, cfg.patch,
+                                cfg.grid, depth=depth if cfg.plan.depth_axis else None)
+  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
+  compiled = agent.compile_planner(planner, cfg, None)
+  score = float(compiled.score(np.asarray(rgb)[None], masks.any(0)[None])[0])
+  key = jax.random.fold_in(jax.random.PRNGKey(seed), 0)
+  scene, out = ps, PhotoPlan(ps, score, [], [], [], [], cfg)
+  for k in range(steps):
+    batch = agent.stack([scene])
+    actions, _ = compiled.plan_rows(batch, jax.random.fold_in(key, k)[None])
+    action = tuple(int(v) for v in np.asarray(actions)[0])
+    if action[0] < 0:  # no valid action: a terminal state
+      break
+    rgb_k, psi_k = compiled.predict(batch, jnp.asarray(actions))
+    scene = scene._replace(poses=dynamics.apply(scene, scene.poses, jnp.asarray(action)))
+    out.actions.append(action)
+    out.poses.append(np.asarray(scene.poses))
+    out.predicted.append(agent.to_uint8(np.asarray(rgb_k)[0]))
+    out.predicted_scores.append(float(np.asarray(psi_k)[0]))
+  return out

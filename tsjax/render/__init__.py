@@ -79,4 +79,28 @@ def render(scene: Scene, size=camera.DEFAULT_SIZE, backend: str = "pybullet") ->
   return get_renderer(backend, size).render(scene)
 
 
-__all__ = ["BACKENDS", "Observation", "RenderError", "check_size", "get_renderer", "render"]
+def render_camera(scene: Scene, cam: camera.Camera, backend: str = "pybullet") -> Observation:
+  """Render ``scene`` through any pinhole ``cam`` (a ``tsjax.camera.Camera``, e.g. from a
+  camera JSON) with a renderer of its own, closed afterwards.
+
+  Returns:
+    Observation at ``cam.size``; depth is the z-distance along ``cam``'s optical axis.
+
+  Raises:
+    RenderError: an unknown backend, or a camera that sees past the table's edge.
+  """
+  if backend == "pybullet":
+    from tsjax.render import pybullet as backend_module
+  elif backend == "mujoco":
+    from tsjax.render import mujoco as backend_module
+  else:
+    raise RenderError(f"unknown render backend {backend!r} (one of {', '.join(BACKENDS)})")
+  renderer = backend_module.Renderer(cam.size, cam=cam)
+  try:
+    return renderer.render(scene)
+  finally:
+    renderer.close()
+
+
+__all__ = ["BACKENDS", "Observation", "RenderError", "check_size", "get_renderer", "render",
+           "render_camera"]

@@ -60,17 +60,38 @@ def body_xml(i: int, placed: PlacedObject, table_z: float = 0.0) -> tuple[str, l
   return body, assets
 
 
-def scene_xml(scene: Scene, size=camera.DEFAULT_SIZE, table_z: float = 0.0) -> str:
+def camera_xml(cam: camera.Camera, table_z: float = 0.0) -> str:
+  """The MJCF ``<camera name="top">`` of any pinhole ``cam``: MuJoCo's camera x is OpenCV's x
+  and its y is OpenCV's -y (it looks down its -z); the intrinsics in pixels
+  (``focalpixel``, and ``principalpixel``: the principal point's offset from the image
+  centre, +x to the left and +y up in the image)."""
+  pose = np.asarray(cam.world_from_camera, np.float64)
+  x_axis, y_axis = pose[:3, 0], -pose[:3, 1]
+  pos = pose[:3, 3] + (0.0, 0.0, table_z)
+  px = cam.width / 2.0 - (cam.cx + 0.5)
+  py = cam.height / 2.0 - (cam.cy + 0.5)
+  return (f'<camera name="top" pos="{_f(pos)}" xyaxes="{_f(x_axis)} {_f(y_axis)}" '
+          f'resolution="{cam.width} {cam.height}" focalpixel="{cam.fx:.10g} {cam.fy:.10g}" '
+          f'principalpixel="{px:.10g} {py:.10g}" '
+          f'sensorsize="{cam.width * 1e-5:.10g} {cam.height * 1e-5:.10g}"/>')
+
+
+def scene_xml(scene: Scene, size=camera.DEFAULT_SIZE, table_z: float = 0.0,
+              cam: camera.Camera | None = None) -> str:
   """A complete MJCF model of ``scene``: table, floor, lights, camera ``top`` and objects.
 
   Args:
     scene: the objects and their poses (table frame, z = 0 on the table top).
     size: (H, W) of the images to render (sets the offscreen buffer, 3:4 aspect).
     table_z: world height of the table top.
+    cam: any pinhole camera to be ``top`` instead of THE camera (``size`` is then its own).
   """
-  h, w = check_size(size)
+  h, w = check_size(size) if cam is None else cam.size
   fovy = camera.intrinsics((h, w)).fovy_deg
   eye, _, _ = camera.eye_target_up()
+  top = (f'<camera name="top" pos="{eye[0]:.6g} {eye[1]:.6g} {eye[2] + table_z:.6g}"\n'
+         f'            xyaxes="0 -1 0 1 0 0" fovy="{fovy:.8g}"/>' if cam is None
+         else camera_xml(cam, table_z))
   hx, hy, hz = TABLE_HALF
   bodies, assets = [], []
   for i, obj in enumerate(scene.objects):
@@ -100,8 +121,7 @@ def scene_xml(scene: Scene, size=camera.DEFAULT_SIZE, table_z: float = 0.0) -> s
           rgba="{_f(FLOOR_RGBA)}"/>
     <geom name="table" type="box" size="{hx} {hy} {hz}" pos="0 0 {table_z - hz:.6g}"
           rgba="{_f(TABLE_RGBA)}" friction="0.8 0.01 0.001"/>
-    <camera name="top" pos="{eye[0]:.6g} {eye[1]:.6g} {eye[2] + table_z:.6g}"
-            xyaxes="0 -1 0 1 0 0" fovy="{fovy:.8g}"/>
+    {top}
     {"".join(bodies)}
   </worldbody>
 </mujoco>
@@ -136,13 +156,15 @@ class _SwappableRenderer(mujoco.Renderer):
 class Renderer:
   """Offscreen MuJoCo rendering; the model is rebuilt from ``scene_xml`` for each scene."""
 
-  def __init__(self, size=camera.DEFAULT_SIZE, table_z: float = 0.0):
-    self.size = check_size(size)
+  def __init__(self, size=camera.DEFAULT_SIZE, table_z: float = 0.0,
+               cam: camera.Camera | None = None):
+    self.size = check_size(size) if cam is None else cam.size
     self.table_z = float(table_z)
+    self.cam = cam
     self._renderer: _SwappableRenderer | None = None
 
   def model(self, scene: Scene) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    model = mujoco.MjModel.from_xml_string(scene_xml(scene, self.size, self.table_z))
+    model = mujoco.MjModel.from_xml_string(scene_xml(scene, self.size, self.table_z, self.cam))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return model, data

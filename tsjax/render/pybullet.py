@@ -22,7 +22,7 @@ import pybullet as pb
 
 from tsjax import camera, geometry
 from tsjax.render import FLOOR_RGBA, TABLE_HALF, TABLE_HEIGHT, TABLE_RGBA, Observation
-from tsjax.render import check_size
+from tsjax.render import RenderError, check_size
 from tsjax.world.objects import hull_faces
 from tsjax.world.scene import Instance, Part, PlacedObject, Scene
 
@@ -186,8 +186,11 @@ def load_scene(client: int, scene: Scene, table_z: float = 0.0) -> list[int]:
   return [build_body(client, obj, table_z) for obj in scene.objects]
 
 
-def camera_matrices(size, table_z: float = 0.0):
-  """PyBullet view and projection matrices of THE camera (``camera.eye_target_up``)."""
+def camera_matrices(size, table_z: float = 0.0, cam: camera.Camera | None = None):
+  """PyBullet view and projection matrices of THE camera (``camera.eye_target_up``), or of
+  ``cam`` (any pinhole ``camera.Camera``; ``size`` is then its own)."""
+  if cam is not None:
+    return camera_view(cam, table_z), camera_projection(cam)
   h, w = check_size(size)
   eye, target, up = camera.eye_target_up()
   eye = (eye[0], eye[1], eye[2] + table_z)
@@ -200,6 +203,31 @@ def camera_matrices(size, table_z: float = 0.0):
   proj[8] += 1.0 / w
   proj[9] += 1.0 / h
   return view, proj
+
+
+def camera_view(cam: camera.Camera, table_z: float = 0.0) -> list[float]:
+  """Column-major OpenGL view matrix of ``cam``: (world_from_camera · diag(1, -1, -1))⁻¹,
+  OpenGL's camera looking down its -z with y up, the table top at world height table_z."""
+  pose = np.array(cam.world_from_camera, np.float64)
+  pose[2, 3] += table_z
+  gl = pose @ np.diag([1.0, -1.0, -1.0, 1.0])
+  return [float(v) for v in np.linalg.inv(gl).T.ravel()]
+
+
+def camera_projection(cam: camera.Camera) -> list[float]:
+  """Column-major OpenGL projection of ``cam``'s intrinsics, pixel (v, u) of OpenCV
+  (centres at integers) landing on NDC (1 - 2(v + 0.5)/H, 2(u + 0.5)/W - 1), plus the
+  TinyRenderer's half-pixel shift of ``camera_matrices``."""
+  w, h, near, far = cam.width, cam.height, camera.NEAR, camera.FAR
+  p = np.zeros((4, 4))
+  p[0, 0] = 2.0 * cam.fx / w
+  p[1, 1] = 2.0 * cam.fy / h
+  p[0, 2] = 1.0 - 2.0 * (cam.cx + 0.5) / w + 1.0 / w
+  p[1, 2] = 2.0 * (cam.cy + 0.5) / h - 1.0 + 1.0 / h
+  p[2, 2] = -(far + near) / (far - near)
+  p[2, 3] = -2.0 * far * near / (far - near)
+  p[3, 2] = -1.0
+  return [float(v) for v in p.T.ravel()]
 
 
 def depth_to_metres(buffer: np.ndarray) -> np.ndarray:
@@ -243,19 +271,22 @@ class Renderer:
 
   PARK = (1000.0, 1000.0, 0.0)
 
-  def __init__(self, size=camera.DEFAULT_SIZE, table_z: float = 0.0):
-    self.size = check_size(size)
+  def __init__(self, size=camera.DEFAULT_SIZE, table_z: float = 0.0,
+               cam: camera.Camera | None = None):
+    self.size = check_size(size) if cam is None else cam.size
     self.table_z = float(table_z)
+    self.cam = cam
     self.client = pb.connect(pb.DIRECT)
     self._setup()
 
   def _setup(self) -> None:
-    self._view, self._proj = camera_matrices(self.size, self.table_z)
+    self._view, self._proj = camera_matrices(self.size, self.table_z, self.cam)
     table, floor = build_table(self.client, self.table_z)
     empty = capture(self.client, self.size, self._view, self._proj,
                     np.array([table, floor]), np.array([0, -1], np.int16))
     if not (empty.seg == 0).all():
-      raise RuntimeError("the table does not cover the camera view")
+      raise RenderError("the camera sees past the table's edge (the table must fill its "
+                        "view)")
     self._table_rgb, self._table_depth = empty.rgb, empty.depth
     pb.removeBody(table, physicsClientId=self.client)
     pb.removeBody(floor, physicsClientId=self.client)

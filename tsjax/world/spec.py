@@ -126,8 +126,8 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
   rectangles intersect (``physics.polygons_intersect``).
 
   Raises:
-    SpecError: malformed spec, unknown environment/category/colour/instance, more than
-      ``max_objects`` objects, an object off the table or overlapping another one.
+    SpecError: malformed spec, unknown environment/category/colour/instance, no objects
+      or more than ``max_objects``, an object off the table or overlapping another one.
   """
   where = f"scene {index}"
   if not isinstance(spec, dict):
@@ -141,6 +141,8 @@ def scene_from_spec(spec: Any, max_objects: int = DEFAULT_MAX_OBJECTS,
   objs = spec["objects"]
   if not isinstance(objs, list):
     raise SpecError(f'{where}: "objects" must be a list, got {type(objs).__name__}')
+  if not objs:
+    raise SpecError(f'{where}: no objects (a scene to tidy needs at least one)')
   placed = []
   for j, obj in enumerate(objs):
     label = obj.get("category") if isinstance(obj, dict) else None
@@ -190,14 +192,17 @@ def load_scenes(path: str | os.PathLike, max_objects: int = DEFAULT_MAX_OBJECTS)
   """Read and validate a scene-spec JSON file (one scene or ``{"scenes": [...]}``).
 
   Raises:
-    SpecError: unreadable file, invalid JSON, or an invalid scene (see ``scene_from_spec``);
-      the message starts with the file name.
+    SpecError: unreadable file, not UTF-8 text, invalid JSON, or an invalid scene (see
+      ``scene_from_spec``); the message starts with the file name.
   """
   try:
     with open(path, encoding="utf-8") as f:
       text = f.read()
   except OSError as e:
     raise SpecError(f"{path}: cannot read the scene spec ({e.strerror})") from None
+  except UnicodeDecodeError as e:
+    raise SpecError(f"{path}: not UTF-8 text (byte {e.start}); a scene spec is JSON"
+                    ) from None
   try:
     data = json.loads(text)
   except json.JSONDecodeError as e:

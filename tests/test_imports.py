@@ -98,3 +98,12 @@ def test_names_and_configs_import_no_jax():
   code = ("import sys, tsjax.names, tsjax.config, tsjax.eval.options, tsjax.eval.report; "
           "sys.exit('jax' in sys.modules)")
   assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
+
+
+def test_reading_photographs_never_imports_the_renderers():
+  graph = _graph()
+  bad = sorted(m for m in _reachable(graph, "tsjax.photo") if m.startswith("tsjax.render"))
+  assert not bad, bad
+  code = ("import sys, tsjax.photo; "
+          "sys.exit(any(m in sys.modules for m in ('pybullet', 'mujoco', 'tsjax.render')))")
+  assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agent_toys import CFG, left_half_score, two_object_scene, with_plan, with_search
-from tsjax import agent, camera, geometry, robot
+from tsjax import agent, camera, geometry, render, robot
 from tsjax.agent import loop
 from tsjax.world import objects
 from tsjax.world.scene import PlacedObject, Scene
@@ -233,3 +233,31 @@ def test_a_missed_grasp_is_not_planned_again_for_the_same_object(retry):
   first, second = arm.plans[0].grasp, arm.plans[1].grasp
   assert robot.same_grasp(first, second) == (not retry)
   assert e.missed[0][0] == first
+
+
+def test_the_judge_grades_through_its_own_renderer():
+  """Observed through MuJoCo, judged through PyBullet (``evaluate --observer mujoco``): the
+  planner's scorer sees MuJoCo's image, the judge PyBullet's, of the same state."""
+  seen = {}
+
+  def recorder(name):
+    def fn(rgb, mask):
+      seen[name] = np.asarray(rgb)[0]
+      return np.zeros(len(rgb), np.float32)
+    return fn
+
+  cfg = dataclasses.replace(CFG, renderer="mujoco", judge_renderer="pybullet", batch=1)
+  compiled = agent.Compiled(None, recorder("score"), recorder("judge"), None)
+  e = agent.Episode("x", "coffee", two_object_scene())
+  acting = loop._observe_all([e], cfg, compiled)
+  assert list(acting) == [0]
+  mj = render.render(e.scene, cfg.size, "mujoco").rgb
+  pb = render.render(e.scene, cfg.size, "pybullet").rgb
+  assert np.abs(mj.astype(int) - pb).mean() > 1  # the two renderers differ
+  np.testing.assert_array_equal(seen["score"], mj)
+  np.testing.assert_array_equal(seen["judge"], pb)
+  np.testing.assert_array_equal(acting[0][0].rgb, mj)  # what the planner plans on
+  seen.clear()
+  loop._observe_all([agent.Episode("y", "coffee", two_object_scene())],
+                    dataclasses.replace(cfg, judge_renderer=None), compiled)
+  np.testing.assert_array_equal(seen["judge"], mj)  # by default the judge sees the same

@@ -133,3 +133,44 @@ def test_tidy_end_to_end(tmp_path):
   assert {"episode.json", "episode.gif", "episode.png", "step_00_observed.png"} <= names
   rec = json.loads((out / "episode.json").read_text())
   assert len(rec["frames"]) >= 1 and rec["scene"] == "scene.json#0"
+
+
+@pytest.mark.parametrize("content, needle", [
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff", "not UTF-8 text"),
+    (json.dumps({"environment": "dining", "objects": []}).encode(), "no objects"),
+])
+def test_scene_files_a_new_user_tries_are_one_line(tmp_path, capsys, content, needle):
+  """A photograph passed as a scene spec, and a table with nothing on it: one line naming
+  the file, exit 2, nothing written (not a traceback from the reader or the search)."""
+  from experiments import evaluate, tidy
+  run = tmp_path / "run"
+  run.mkdir()
+  scene = tmp_path / "scene.json"
+  scene.write_bytes(content)
+  out = tmp_path / "out"
+  for main, args in ((evaluate.main, ["--scenes", str(scene), "--out", str(out) + ".json"]),
+                     (tidy.main, ["--scene", str(scene), "--out", str(out)])):
+    code = main(["--run", str(run)] + args)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and f"{scene}: " in err and needle in err, err
+  assert sorted(os.listdir(tmp_path)) == ["run", "scene.json"]
+
+
+def test_the_observer_is_checked_and_defaults_to_the_learned_renderer(tmp_path):
+  with pytest.raises(EvaluationError, match="unknown observer 'blender'"):
+    closed_loop.evaluate_run(str(tmp_path), methods="random", observer="blender")
+  assert closed_loop.learned_renderer(str(tmp_path)) == "pybullet"  # no config.json
+  (tmp_path / "config.json").write_text(json.dumps({"data": {"renderer": "mujoco"}}))
+  assert closed_loop.learned_renderer(str(tmp_path)) == "mujoco"
+
+
+@pytest.mark.slow
+def test_evaluate_observed_through_mujoco_records_both_renderers(tmp_path):
+  from experiments import evaluate as cli
+  run = networks.untrained_run(str(tmp_path / "run"), "tiny")
+  out = tmp_path / "res.json"
+  assert cli.main(["--run", run, "--env", "coffee", "--scenarios", "1", "--max-steps", "1",
+                   "--methods", "random", "--observer", "mujoco", "--out", str(out)]) == 0
+  res = json.loads(out.read_text())
+  assert res["config"]["observer"] == "mujoco" and res["config"]["judge_renderer"] == "pybullet"
+  assert "--observer mujoco" in res["provenance"]["command"]

@@ -1,10 +1,14 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
-[--scenes FILE] [--methods tsmcts,...] [--search tuned|paper] [--K K] ... --out FILE.json``:
+[--scenes FILE] [--methods tsmcts,...] [--search tuned|paper] [--K K] ...
+[--observer pybullet|mujoco] --out FILE.json``:
 closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Every search method plans with ``--search`` (default ``tuned``, the best measured setting;
 ``paper`` the paper's); each single search flag overrides one field of the preset, and the
-results JSON records the resolved setting and the command's provenance. Writes FILE.json
+results JSON records the resolved setting and the command's provenance. ``--observer mujoco``
+observes every state through MuJoCo renders while the judge grades the states rendered the
+way the run's networks learned (PyBullet for the presets), so it measures the table, not the
+renderer; the results' config records both. Writes FILE.json
 and its Markdown table FILE.md (both atomically, only once every episode is done) and
 prints the table. Bad input (an unknown method or environment, a bad scene file, a folder
 that is not a run, a search setting that cannot run) is one line on stderr and exit

@@ -5,7 +5,9 @@ surface. "Front" is -x (the robot's and viewer's side), "left" is +y. The image 
 person at the front sees from above: row 0 is the far edge (+x), column 0 is the left (+y).
 
 Every module converts table metres <-> pixels <-> grid cells through these functions and
-never re-derives them. Because the image plane is parallel to the table, the map from the
+never re-derives them. ``Camera`` describes any other pinhole camera (the camera JSON of
+``experiments.render`` and ``experiments.plan``); ``training_camera`` is this one as a
+``Camera``, and ``plane_homography`` maps one camera's view of the table plane onto another's. Because the image plane is parallel to the table, the map from the
 table plane (z = 0) to pixels is affine; points above the table project further out by the
 factor ``HEIGHT / (HEIGHT - z)`` (see ``project``).
 """

@@ -294,8 +294,23 @@ class PhotoPlan(NamedTuple):
   config: Any  # the agent.AgentConfig planned with
 
 
+_PHOTO_PLANNERS: dict = {}  # (method, AgentConfig) -> (Networks, Compiled), the latest nets
+
+
+def _photo_planner(nets: Networks, method: str, cfg) -> agent.Compiled:
+  """The jitted pieces of ``method`` on ``nets`` at ``cfg``, made once per (nets, method,
+  cfg) so that images planned one after another compile the search once."""
+  key = (method, cfg)
+  held = _PHOTO_PLANNERS.get(key)
+  if held is None or held[0] is not nets:
+    planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
+    held = _PHOTO_PLANNERS[key] = (nets, agent.compile_planner(planner, cfg, None))
+  return held[1]
+
+
 def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
-               plan: PlanConfig | None = None, steps: int = 1, seed: int = 0) -> PhotoPlan:
+               plan: PlanConfig | None = None, steps: int = 1, seed: int = 0,
+               max_objects: int | None = None) -> PhotoPlan:
   """Perceive an image with its object masks and plan ``steps`` moves, each later one on
   the state the previous one predicts (patch-shift dynamics; nothing is executed).
 
@@ -311,6 +326,8 @@ def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
     plan: how each move is planned (None: the ``tuned`` preset).
     steps: moves to plan (>= 1).
     seed: the search keys.
+    max_objects: N slots of the PatchScene (None: one per mask); planning many images with
+      one N compiles the search once.
 
   Raises:
     EvaluationError: bad arguments; perception.ObservationError: a bad image.
@@ -326,11 +343,10 @@ def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
   masks = np.asarray(masks, bool)
   if tuple(np.shape(rgb)[:2]) != tuple(nets.size):
     raise EvaluationError(f"the image is {np.shape(rgb)[:2]}, the networks' {nets.size}")
-  cfg = nets.agent_config(plan, batch=1, max_objects=len(masks))
+  cfg = nets.agent_config(plan, batch=1, max_objects=max_objects or len(masks))
   ps = perception.observe_masks(rgb, masks, cfg.max_objects, cfg.num_bins, cfg.patch,
                                 cfg.grid, depth=depth if cfg.plan.depth_axis else None)
-  planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
-  compiled = agent.compile_planner(planner, cfg, None)
+  compiled = _photo_planner(nets, method, cfg)
   score = float(compiled.score(np.asarray(rgb)[None], masks.any(0)[None])[0])
   key = jax.random.fold_in(jax.random.PRNGKey(seed), 0)
   scene, out = ps, PhotoPlan(ps, score, [], [], [], [], cfg)

@@ -193,23 +193,17 @@ def read_masks(path, size: tuple[int, int], max_objects: int) -> tuple[np.ndarra
   return _label_masks(path, size, max_objects)
 
 
-def label_image(masks: np.ndarray) -> np.ndarray:
-  """[N, H, W] bool disjoint masks -> [H, W] uint16 labels (0 background, k + 1 object k)."""
-  labels = np.zeros(masks.shape[1:], np.uint16)
-  for k, m in enumerate(masks):
-    labels[m] = k + 1
-  return labels
-
-
 # --------------------------------------------------------------------------- warping
 
 
 def _sample_nearest(src: np.ndarray, map_u: np.ndarray, map_v: np.ndarray, fill):
   """src sampled at the nearest pixel of (map_u, map_v) (OpenCV pixels; rounded, not
   truncated), ``fill`` outside."""
-  u, v = np.rint(map_u).astype(np.int64), np.rint(map_v).astype(np.int64)
+  seen = np.isfinite(map_u) & np.isfinite(map_v)
+  u = np.rint(np.where(seen, map_u, -1.0)).astype(np.int64)
+  v = np.rint(np.where(seen, map_v, -1.0)).astype(np.int64)
   h, w = src.shape[:2]
-  inside = (u >= 0) & (u < w) & (v >= 0) & (v < h) & np.isfinite(map_u)
+  inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
   out = np.full(map_u.shape + src.shape[2:], fill, src.dtype)
   out[inside] = src[v[inside], u[inside]]
   return out
@@ -240,12 +234,14 @@ def warp(rgb: np.ndarray, masks: np.ndarray, depth: np.ndarray | None, src: came
   with np.errstate(divide="ignore", invalid="ignore"):
     map_u = np.where(ahead, q[0] / q[2], np.nan).reshape(h, w)
     map_v = np.where(ahead, q[1] / q[2], np.nan).reshape(h, w)
-  far = np.where(np.isfinite(map_u), map_u, -1e6).astype(np.float32)
-  far_v = np.where(np.isfinite(map_v), map_v, -1e6).astype(np.float32)
-  out_rgb = cv2.remap(np.ascontiguousarray(rgb), far, far_v, cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE)
-  out_masks = np.stack([_sample_nearest(m, map_u, map_v, False) for m in masks]) \
-      if len(masks) else np.zeros((0, h, w), bool)
+  outside = -1e6  # a source pixel far off the image: the border colour
+  out_rgb = cv2.remap(np.ascontiguousarray(rgb),
+                      np.where(np.isfinite(map_u), map_u, outside).astype(np.float32),
+                      np.where(np.isfinite(map_v), map_v, outside).astype(np.float32),
+                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+  out_masks = np.zeros((len(masks), h, w), bool)
+  for k, m in enumerate(masks):
+    out_masks[k] = _sample_nearest(m, map_u, map_v, False)
   out_depth = None
   if depth is not None:
     height = camera.backproject_heights(src, depth)

@@ -62,7 +62,8 @@ def test_backends_agree_through_an_odd_camera():
   np.testing.assert_allclose(a.depth[both], b.depth[both], atol=3e-3)
 
 
-def test_a_camera_that_sees_past_the_table_is_refused():
-  far = camera.moved(camera.training_camera(SIZE), (3.0, 0.0, 0.0))
+@pytest.mark.parametrize("backend", render.BACKENDS)
+def test_a_camera_that_sees_past_the_table_is_refused(backend):
+  far = camera.moved(camera.training_camera(SIZE), (0.3, 0.0, 0.0))
   with pytest.raises(render.RenderError, match="sees past the table"):
-    render.render_camera(_scene(), far, "pybullet")
+    render.render_camera(_scene(), far, backend)

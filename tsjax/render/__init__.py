@@ -97,9 +97,12 @@ def render_camera(scene: Scene, cam: camera.Camera, backend: str = "pybullet") -
     raise RenderError(f"unknown render backend {backend!r} (one of {', '.join(BACKENDS)})")
   renderer = backend_module.Renderer(cam.size, cam=cam)
   try:
-    return renderer.render(scene)
+    obs = renderer.render(scene)
   finally:
     renderer.close()
+  if (obs.seg < 0).any():  # the floor, past the table's edge
+    raise RenderError("the camera sees past the table's edge (the table must fill its view)")
+  return obs
 
 
 __all__ = ["BACKENDS", "Observation", "RenderError", "check_size", "get_renderer", "render",

@@ -1,10 +1,14 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
-[--scenes FILE] [--methods tsmcts,...] [--search tuned|paper] [--K K] ... --out FILE.json``:
+[--scenes FILE] [--methods tsmcts,...] [--search tuned|paper] [--K K] ...
+[--observer pybullet|mujoco] --out FILE.json``:
 closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Every search method plans with ``--search`` (default ``tuned``, the best measured setting;
 ``paper`` the paper's); each single search flag overrides one field of the preset, and the
-results JSON records the resolved setting and the command's provenance. Writes FILE.json
+results JSON records the resolved setting and the command's provenance. ``--observer mujoco``
+observes every state through MuJoCo renders while the judge grades the states rendered the
+way the run's networks learned (PyBullet for the presets), so it measures the table, not the
+renderer; the results' config records both. Writes FILE.json
 and its Markdown table FILE.md (both atomically, only once every episode is done) and
 prints the table. Bad input (an unknown method or environment, a bad scene file, a folder
 that is not a run, a search setting that cannot run) is one line on stderr and exit
@@ -47,6 +51,9 @@ def parser() -> argparse.ArgumentParser:
                       "object at the place")
   p.add_argument("--no-grasp-retry", dest="grasp_retry", action="store_false",
                  help="arms: plan a grasp that missed an object again for it")
+  p.add_argument("--observer", default=None, choices=("pybullet", "mujoco"),
+                 help="the renderer every state is observed through (default: the one the "
+                      "run learned from); the judge grades through the learned one")
   flags.add_search_flags(p)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
@@ -65,7 +72,8 @@ def main(argv=None) -> int:
         args.run, envs=args.env, scenarios=args.scenarios, scenes_file=args.scenes,
         methods=args.methods, plan=plan, batch=args.batch, max_steps=args.max_steps,
         executor=args.executor, seed=args.seed, progress=True, fallback=args.fallback,
-        pessimism=args.pessimism, place_check=args.place_check, grasp_retry=args.grasp_retry)
+        pessimism=args.pessimism, place_check=args.place_check, grasp_retry=args.grasp_retry,
+        observer=args.observer)
   except closed_loop.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2

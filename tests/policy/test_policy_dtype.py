@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from policy_cases import CFG, blob_scene, random_data
+from policy_cases import CFG, blob_scene, random_batch
 from tsjax.policy import iql, prior
 from tsjax.policy.train import config_from_dict
 
@@ -21,10 +21,9 @@ def _dtypes(tree):
 
 
 def test_bfloat16_iql_step_keeps_the_float32_state():
-  data = jax.device_put(random_data())
-  idx = jnp.arange(BF16.batch, dtype=jnp.int32)
+  batch = jax.device_put(random_batch(b=BF16.batch))
   state = jax.eval_shape(lambda: iql.init(jax.random.PRNGKey(0), BF16))
-  step = lambda s, cfg: iql.train_step(s, data, idx, cfg)
+  step = lambda s, cfg: iql.train_step(s, batch, cfg)
   new, metrics = jax.eval_shape(lambda s: step(s, BF16), state)
   assert jax.tree_util.tree_structure(new) == jax.tree_util.tree_structure(state)
   assert _dtypes(new) == _dtypes(state)

@@ -3,7 +3,7 @@
 ``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
   memory.plan_bytes_per_tree      the planning state (the PatchScenes as the search receives
                                   them) plus the search's peak temporaries, per tree, for
-                                  B trees at 360×480 with the paper preset's networks
+                                  B = 16 trees at 360×480 with the paper preset's networks
                                   (ResNet-18 width 64 scorer, ``policy_paper`` prior and
                                   rollouts), ``search_paper`` at K = 256, compact scenes
                                   (``perception.compact``) and network calls chunked to
@@ -37,6 +37,8 @@ from tsjax.nn import resnet
 
 NUM_OBJECTS = 6  # AgentConfig.max_objects
 K = 256
+B = 16  # trees searched together
+MAX_BATCH = 32  # images per network call when chunked
 
 
 def networks(size, width: int, policy_config):
@@ -103,8 +105,8 @@ def measure(size, width: int, pol, b: int, k: int, max_batch: int, unchunked: bo
 
 def run(quick: bool = False) -> dict:
   if quick:
-    return measure((96, 128), 16, config_lib.policy_quick(), 2, K, 64)
-  return measure((360, 480), 64, config_lib.policy_paper(), 2, K, 64)
+    return measure((96, 128), 16, config_lib.policy_quick(), B, K, MAX_BATCH)
+  return measure((360, 480), 64, config_lib.policy_paper(), B, K, MAX_BATCH)
 
 
 def main(argv=None) -> int:

@@ -166,7 +166,7 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
   mug = objects.instances("mug")[0]  # its mask's axis is 22° off its footprint's there
   scene = physics.settle(Scene("office", (PlacedObject(mug, -0.15, 0.25, 0.0),)))
   for depth_axis in (False, True):
-    config = with_plan(agent.AgentConfig(max_objects=2), depth_axis=depth_axis)
+    config = with_plan(agent.AgentConfig(max_objects=2, compact=False), depth_axis=depth_axis)
     obs, ps = agent.observe(scene, config)
     mask = obs.seg == 1
     e = perception.fit_ellipse(mask, obs.depth if depth_axis else None)

@@ -123,7 +123,6 @@ def test_pybullet_kit_mug_by_its_wall_or_handle(pybullet_arm):
   from tsjax.world import objects
   mug = objects.instances("mug")[1]
   scene = pybullet_arm.settle(make_scene(PlacedObject(mug, 0.05, -0.05, 0.0)))
-  o = scene.objects[0]
   plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.15, 0.0)
   assert plan.grasp.strategy in ("rim", "part")  # 8.2 cm across: no centroid grasp
   _, rep = pybullet_arm.execute(scene, plan)

@@ -48,7 +48,6 @@ CACHE_VERSION = 1  # of the compact scenes' layout on disk (part of ``cache_key`
 KEY = "key.json"
 SHARD_INFO = "shard.json"
 MAX_DOWNSAMPLE = 15  # pooled alpha k / f^2 survives uint8 rounding while f^2 < 255
-UNIT = np.arange(256, dtype=np.float32) / np.float32(255.0)  # [256] k / 255 as numpy
 #     rounds it, the value ``perception.observed_patch`` gives a pixel of colour k
 
 
@@ -132,18 +131,18 @@ def decode_scenes(scenes: Scenes, factor: int) -> PatchScene:
   """Compact scenes -> a batched PatchScene of float images, every object ``AS_OBSERVED``
   (its observed patch at its origin; one rotation bin, unused).
 
-  Colours are k / 255 through ``UNIT`` (numpy's float32 division, as ``perception.observe``
-  makes the patches and the background); alpha snaps
-  back to the multiple of 1 / f^2 it was stored from (exact while f^2 < 255), so footprints
-  (alpha > ``dynamics.ALPHA_ON``) are those of the pooled observation.
+  Colours are k / 255 through ``dynamics.to_unit`` (numpy's float32 division, as
+  ``perception.observe`` makes the patches and the background); alpha snaps back to the
+  multiple of 1 / f^2 it was stored from (exact while f^2 < 255), so footprints (alpha >
+  ``dynamics.ALPHA_ON``) are those of the pooled observation.
   """
   f2 = float(factor * factor)
   x = scenes.observed
   alpha = jnp.round(x[..., 3:].astype(jnp.float32) * (f2 / 255.0)) * (1.0 / f2)
-  observed = jnp.concatenate([jnp.asarray(UNIT)[x[..., :3]], alpha], -1)
+  observed = jnp.concatenate([dynamics.to_unit(x[..., :3]), alpha], -1)
   b, n = scenes.objects.shape
   poses = jnp.zeros((b, n, 3), jnp.int32).at[..., 2].set(AS_OBSERVED)
-  return PatchScene(background=jnp.asarray(UNIT)[scenes.background],
+  return PatchScene(background=dynamics.to_unit(scenes.background),
                     patches=observed[:, :, None], valid=scenes.objects, poses=poses,
                     observed=observed, origin=scenes.origin)
 

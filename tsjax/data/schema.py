@@ -19,6 +19,7 @@ Per-shard arrays (n trajectories, T frames, N = ``max_objects``, padded):
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -49,6 +50,22 @@ ARRAYS = {
 
 class DatasetError(ValueError):
   """A dataset folder, shard or generation request that cannot be used (one-line message)."""
+
+
+def read_manifest_file(path: str, verb: str = "reads") -> dict:
+  """A manifest file's JSON, checked for this format and schema version (``verb``: what
+  this tsjax does with that version, for the message: "reads" or "writes")."""
+  try:
+    with open(path, encoding="utf-8") as f:
+      m = json.load(f)
+  except (OSError, ValueError) as e:
+    raise DatasetError(f"{path}: unreadable manifest ({type(e).__name__})") from None
+  if not isinstance(m, dict) or m.get("format") != FORMAT:
+    raise DatasetError(f"{path}: not a {FORMAT} manifest")
+  if m.get("schema_version") != SCHEMA_VERSION:
+    raise DatasetError(f"{path}: schema version {m.get('schema_version')!r}, this tsjax "
+                       f"{verb} version {SCHEMA_VERSION}")
+  return m
 
 
 def shard_name(k: int) -> str:

@@ -10,14 +10,12 @@ decoded on demand. Every problem with a folder or shard is a one-line ``DatasetE
 
 from __future__ import annotations
 
-import json
 import os
 from typing import NamedTuple
 
 import numpy as np
 
-from tsjax.data.schema import (ARRAYS, FORMAT, MANIFEST, SCHEMA_VERSION, DatasetError,
-                               array_shape)
+from tsjax.data.schema import ARRAYS, MANIFEST, DatasetError, array_shape, read_manifest_file
 
 
 class Trajectories(NamedTuple):
@@ -47,16 +45,7 @@ def read_manifest(data_dir: str) -> dict:
   path = os.path.join(data_dir, MANIFEST)
   if not os.path.exists(path):
     raise DatasetError(f"{data_dir}: no {MANIFEST} (not a dataset folder, or empty)")
-  try:
-    with open(path, encoding="utf-8") as f:
-      m = json.load(f)
-  except (OSError, ValueError) as e:
-    raise DatasetError(f"{path}: unreadable manifest ({type(e).__name__})") from None
-  if not isinstance(m, dict) or m.get("format") != FORMAT:
-    raise DatasetError(f"{path}: not a {FORMAT} manifest")
-  if m.get("schema_version") != SCHEMA_VERSION:
-    raise DatasetError(f"{path}: schema version {m.get('schema_version')!r}, this tsjax "
-                       f"reads version {SCHEMA_VERSION}")
+  m = read_manifest_file(path)
   for key in ("image_size", "T", "max_objects", "shards", "categories"):
     if key not in m:
       raise DatasetError(f"{path}: missing {key!r}")

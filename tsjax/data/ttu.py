@@ -32,7 +32,7 @@ from tsjax import camera, geometry, names, perception
 from tsjax.data import store
 from tsjax.data.schema import (ARRAYS, FORMAT, MANIFEST, SCHEMA_VERSION, SPLITS, DatasetError,
                                array_shape, parse_part_manifest_name, part_manifest_name,
-                               shard_name)
+                               read_manifest_file, shard_name)
 
 T_DEFAULT = 5
 MAX_OBJECTS = 9  # the largest template has 9 objects
@@ -223,20 +223,6 @@ def _write_json(path: str, obj) -> None:
   os.replace(tmp, path)
 
 
-def _read_json(path: str) -> dict:
-  try:
-    with open(path, encoding="utf-8") as f:
-      m = json.load(f)
-  except (OSError, ValueError) as e:
-    raise DatasetError(f"{path}: unreadable manifest ({type(e).__name__})") from None
-  if not isinstance(m, dict) or m.get("format") != FORMAT:
-    raise DatasetError(f"{path}: not a {FORMAT} manifest")
-  if m.get("schema_version") != SCHEMA_VERSION:
-    raise DatasetError(f"{path}: schema version {m.get('schema_version')!r}, this tsjax "
-                       f"writes version {SCHEMA_VERSION}")
-  return m
-
-
 def make_shard(out_dir: str, k: int, cfg: GenerateConfig, renderer) -> int:
   """Generate and write shard k; returns its number of trajectories.
 
@@ -379,7 +365,7 @@ def _check_records(out_dir: str, cfg: GenerateConfig, part: tuple[int, int] | No
       raise DatasetError(f"{out_dir} holds parts of {n} ({f}), not of {part[1]}: the parts "
                          f"of one dataset share N")
     try:
-      record = _read_json(os.path.join(out_dir, f))
+      record = read_manifest_file(os.path.join(out_dir, f), "writes")
     except DatasetError:
       if os.path.exists(os.path.join(out_dir, f)):
         raise
@@ -436,7 +422,7 @@ def merge(out_dir: str) -> dict:
         return m
     raise DatasetError(f"{out_dir} holds no part manifests "
                        f"({part_manifest_name(1, 2)}, ...) to merge")
-  first = _read_json(os.path.join(out_dir, next(iter(parts.values()))))
+  first = read_manifest_file(os.path.join(out_dir, next(iter(parts.values()))), "writes")
   cfg = GenerateConfig.from_settings(first.get("settings", {}), where=out_dir)
   ns = sorted({n for _, n in parts})
   if len(ns) > 1:

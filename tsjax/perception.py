@@ -430,31 +430,39 @@ def tight_patch_size(patches: np.ndarray, observed: np.ndarray | None, quantum: 
   return p - quantum * min(most, margin // (quantum // 2))
 
 
+def fit_side(patches, side: int):
+  """RGBA patches [..., P, P, 4] (numpy or JAX) cropped or zero-padded about their centres
+  to side ``side`` (P - ``side`` even), as a JAX array; pixels keep their offsets from the
+  centre."""
+  import jax.numpy as jnp  # local: perception's ellipse helpers stay importable without jax
+
+  p = patches.shape[-2]
+  if (p - side) % 2:
+    raise ObservationError(f"fit_side: {p} -> {side} is not an even change")
+  d = (p - side) // 2
+  if d == 0:
+    return jnp.asarray(patches)
+  if d > 0:
+    return jnp.asarray(patches[..., d:d + side, d:d + side, :])
+  return jnp.pad(jnp.asarray(patches), [(0, 0)] * (patches.ndim - 3) + [(-d, -d)] * 2
+                 + [(0, 0)])
+
+
 def resize_patches(scene, patch: int):
   """The PatchScene with patches (and observed patches) cropped or zero-padded about their
-  centres to side ``patch``, observed origins moved to match: the composites, footprints
-  and validity of every state stay the same as long as the crop cuts only zero pixels and
-  ``patch`` differs from P by an even number."""
-  import jax.numpy as jnp  # local: perception's ellipse helpers stay importable without jax
+  centres to side ``patch`` (``fit_side``), observed origins moved to match: the
+  composites, footprints and validity of every state stay the same as long as the crop cuts
+  only zero pixels and ``patch`` differs from P by an even number."""
+  import jax.numpy as jnp
 
   p = scene.patches.shape[-2]
   if patch == p:
     return scene
-  if (p - patch) % 2:
-    raise ObservationError(f"resize_patches: {p} -> {patch} is not an even change")
-  d = (p - patch) // 2
-
-  def fit(x):
-    x = np.asarray(x)
-    if d > 0:
-      return x[..., d:d + patch, d:d + patch, :]
-    pad = [(0, 0)] * (x.ndim - 3) + [(-d, -d), (-d, -d), (0, 0)]
-    return np.pad(x, pad)
-
-  out = scene._replace(patches=jnp.asarray(fit(scene.patches)))
+  out = scene._replace(patches=fit_side(scene.patches, patch))
   if scene.observed is not None:
-    out = out._replace(observed=jnp.asarray(fit(scene.observed)),
-                       origin=jnp.asarray(np.asarray(scene.origin) + d, jnp.int32))
+    out = out._replace(observed=fit_side(scene.observed, patch),
+                       origin=jnp.asarray(np.asarray(scene.origin) + (p - patch) // 2,
+                                          jnp.int32))
   return out
 
 

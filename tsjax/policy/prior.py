@@ -86,13 +86,9 @@ def encoder_patches(patches: Array, size: tuple[int, int]) -> Array:
   show the encoder its objects at the scale of its training data. An odd difference is
   left as it is."""
   ref = perception.default_patch_size(size)
-  p = patches.shape[-2]
-  if p == ref or (ref - p) % 2:
+  if (ref - patches.shape[-2]) % 2:
     return patches
-  d = (ref - p) // 2
-  if d < 0:
-    return patches[..., -d:-d + ref, -d:-d + ref, :]
-  return jnp.pad(patches, [(0, 0)] * (patches.ndim - 3) + [(d, d), (d, d), (0, 0)])
+  return perception.fit_side(patches, ref)
 
 
 class PolicyCache(NamedTuple):

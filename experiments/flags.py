@@ -150,3 +150,30 @@ def add_common(p: argparse.ArgumentParser) -> None:
                       "mujoco (the Panda in MuJoCo)")
   p.add_argument("--seed", type=int, default=0, help="scenarios and search keys")
   add_compile_cache(p)
+
+
+def add_distributed(p: argparse.ArgumentParser) -> None:
+  """``--coordinator HOST:PORT --num-processes N --process-id I`` (``tsjax.parallel``): join
+  N processes with ``jax.distributed``; none of them: one process, or the cluster a launcher
+  such as SLURM describes."""
+  g = p.add_argument_group("many hosts", "processes joined with jax.distributed; process 0 "
+                                         "writes")
+  g.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                 help="process 0's address and a free port, the same on every process")
+  g.add_argument("--num-processes", type=int, default=None, metavar="N")
+  g.add_argument("--process-id", type=int, default=None, metavar="I", help="0 .. N-1")
+  g.add_argument("--join-timeout", type=int, default=None, metavar="S",
+                 help="seconds to wait for every process to join (default 60)")
+
+
+def start_distributed(args: argparse.Namespace) -> None:
+  """Join the other processes named by ``add_distributed``'s flags; call before any JAX
+  computation.
+
+  Raises:
+    ParallelError: inconsistent flags, or the others did not join in time (one line).
+  """
+  from tsjax import parallel  # pylint: disable=import-outside-toplevel
+  dist = parallel.Distributed(args.coordinator, args.num_processes, args.process_id,
+                              args.join_timeout or parallel.DEFAULT_TIMEOUT_S)
+  parallel.initialize(dist)

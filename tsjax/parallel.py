@@ -1,0 +1,265 @@
+"""Many devices and many hosts: one mesh over every device, with JAX's own machinery.
+
+A run sees ``jax.devices()`` (all processes' devices once ``initialize`` has joined them)
+as one 1-D mesh whose axis is ``data`` (``AXIS``). Training shards its batch on ``data`` and
+replicates parameters and optimizer state (GSPMD then reduces gradients and batch-norm
+statistics over the global batch); planning shards its trees on ``data``. The arrays a
+process feeds in are its own rows of the global batch (``process_rows``), made global by
+``jax.make_array_from_process_local_data``; results come back to every process with
+``to_host``. Only process 0 writes (``is_main``).
+
+Random numbers do not depend on the sharding: a jitted function draws the same values on
+one device and on many (checked in ``tests/test_parallel.py``), with the classic threefry
+stream tsjax uses (see ``tsjax/__init__.py``).
+
+On a CPU machine ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` gives N devices,
+and processes joined over 127.0.0.1 use gloo collectives, so all of this runs and is tested
+on one machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import socket
+import time
+from typing import Any
+
+import numpy as np
+
+AXIS = "data"
+DEFAULT_TIMEOUT_S = 60  # how long ``initialize`` waits for every process to join
+
+
+class ParallelError(ValueError):
+  """A distributed set-up or a batch layout that cannot run; the message is one line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Distributed:
+  """How this process joins the others (``--coordinator --num-processes --process-id``).
+
+  All three None: one process, unless a cluster launcher (SLURM, Open MPI) is detected.
+  """
+  coordinator: str | None = None      # HOST:PORT of process 0's coordinator service
+  num_processes: int | None = None
+  process_id: int | None = None
+  timeout_s: int = DEFAULT_TIMEOUT_S  # bounded wait for the others, then an error
+
+  def check(self) -> None:
+    """Raises ParallelError on a partial or inconsistent set of flags."""
+    given = [v is not None for v in (self.coordinator, self.num_processes, self.process_id)]
+    if any(given) and not all(given):
+      raise ParallelError("--coordinator, --num-processes and --process-id go together "
+                          "(or none of them, for one process or a detected cluster)")
+    if self.coordinator is not None and not re.fullmatch(r"[^\s:]+:\d+", self.coordinator):
+      raise ParallelError(f"--coordinator {self.coordinator!r}: expected HOST:PORT")
+    if self.num_processes is not None and self.num_processes < 1:
+      raise ParallelError(f"--num-processes {self.num_processes}: expected at least 1")
+    if self.process_id is not None and not 0 <= self.process_id < self.num_processes:
+      raise ParallelError(f"--process-id {self.process_id} is not in 0..{self.num_processes - 1}"
+                          f" (--num-processes {self.num_processes})")
+    if self.timeout_s < 1:
+      raise ParallelError(f"timeout {self.timeout_s} s: expected at least 1")
+
+
+def _cluster_detected() -> bool:
+  """True under a launcher ``jax.distributed.initialize`` configures on its own."""
+  env = os.environ
+  return (int(env.get("SLURM_NTASKS", "1") or 1) > 1
+          or int(env.get("OMPI_COMM_WORLD_SIZE", "1") or 1) > 1)
+
+
+def _wait_for(address: str, timeout_s: float) -> bool:
+  """True once a TCP connection to HOST:PORT opens, retried until ``timeout_s``."""
+  host, port = address.rsplit(":", 1)
+  deadline = time.monotonic() + timeout_s
+  while True:
+    try:
+      with socket.create_connection((host, int(port)), timeout=1.0):
+        return True
+    except OSError:
+      if time.monotonic() >= deadline:
+        return False
+      time.sleep(0.2)
+
+
+def initialize(dist: Distributed = Distributed()) -> None:
+  """Join the other processes (``jax.distributed.initialize``), before any JAX computation.
+
+  One process (no flags, no detected cluster, or ``num_processes == 1``) does nothing. CPU
+  collectives go through gloo, so processes on CPU devices reduce across each other.
+
+  Raises:
+    ParallelError: bad flags, or the others did not join within ``dist.timeout_s``.
+  """
+  dist.check()
+  explicit = dist.coordinator is not None
+  if explicit and dist.num_processes == 1:
+    return
+  if not explicit and not _cluster_detected():
+    return
+  # JAX's client aborts the process when the coordinator never answers: look first.
+  if explicit and dist.process_id != 0 and not _wait_for(dist.coordinator, dist.timeout_s):
+    raise ParallelError(f"coordinator {dist.coordinator} did not answer within "
+                        f"{dist.timeout_s} s (process {dist.process_id} of "
+                        f"{dist.num_processes}); start process 0 there first")
+  import jax  # pylint: disable=import-outside-toplevel
+  jax.config.update("jax_cpu_collectives_implementation", "gloo")
+  try:
+    if explicit:
+      jax.distributed.initialize(dist.coordinator, dist.num_processes, dist.process_id,
+                                 initialization_timeout=dist.timeout_s)
+    else:
+      jax.distributed.initialize(initialization_timeout=dist.timeout_s)
+  except Exception as e:  # pylint: disable=broad-except
+    where = dist.coordinator or "the detected cluster"
+    first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    raise ParallelError(f"could not join {where} within {dist.timeout_s} s "
+                        f"(process {dist.process_id} of {dist.num_processes}): "
+                        f"{first[:200]}") from None
+
+
+def mesh():
+  """The 1-D mesh over every device of every process, axis ``data`` (GSPMD-style, auto
+  axis types)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from jax.sharding import AxisType  # pylint: disable=import-outside-toplevel
+  return jax.make_mesh((jax.device_count(),), (AXIS,), axis_types=(AxisType.Auto,))
+
+
+def batch_sharding(m):
+  """Leading axis split over ``data``, the rest whole."""
+  from jax.sharding import NamedSharding, PartitionSpec  # pylint: disable=import-outside-toplevel
+  return NamedSharding(m, PartitionSpec(AXIS))
+
+
+def replicated(m):
+  """A whole copy on every device."""
+  from jax.sharding import NamedSharding, PartitionSpec  # pylint: disable=import-outside-toplevel
+  return NamedSharding(m, PartitionSpec())
+
+
+def devices(m) -> int:
+  return int(m.devices.size)
+
+
+def per_device(global_batch: int, m, what: str = "batch") -> int:
+  """The per-device share of a global batch.
+
+  Raises:
+    ParallelError: ``global_batch`` does not divide over the mesh's devices.
+  """
+  d = devices(m)
+  if global_batch % d:
+    raise ParallelError(f"{what} {global_batch} does not divide over {d} devices "
+                        f"(choose a multiple of {d})")
+  return global_batch // d
+
+
+def padded(n: int, m) -> int:
+  """``n`` rounded up to a multiple of the mesh's device count."""
+  d = devices(m)
+  return -(-n // d) * d
+
+
+def pad_rows(tree: Any, n: int) -> Any:
+  """Every leaf's leading axis padded to ``n`` rows by repeating its last row (so padding
+  is a valid example whose results are dropped). numpy leaves stay numpy."""
+  import jax  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+
+  def one(x):
+    extra = n - x.shape[0]
+    if extra < 0:
+      raise ValueError(f"pad_rows: {x.shape[0]} rows are more than {n}")
+    if extra == 0:
+      return x
+    xp = np if isinstance(x, np.ndarray) else jnp
+    return xp.concatenate([x, xp.repeat(x[-1:], extra, axis=0)], axis=0)
+
+  return jax.tree_util.tree_map(one, tree)
+
+
+def process_rows(n: int) -> slice:
+  """This process's rows of a global batch of ``n`` sharded on ``data`` over the mesh of
+  ``mesh()``: the processes' devices come in process order, so each process holds one
+  contiguous block of n / processes rows."""
+  import jax  # pylint: disable=import-outside-toplevel
+  p, i = jax.process_count(), jax.process_index()
+  if n % p:
+    raise ParallelError(f"batch {n} does not divide over {p} processes")
+  return slice(i * n // p, (i + 1) * n // p)
+
+
+def shard(m, tree: Any, global_rows: int | None = None) -> Any:
+  """Global arrays sharded on ``data`` from this process's rows (``process_rows``) of
+  every leaf; with one process, the whole batch. ``global_rows``: the global leading size
+  (default: the local size × processes)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  sh = batch_sharding(m)
+
+  def one(x):
+    x = np.asarray(x)
+    rows = global_rows if global_rows is not None else x.shape[0] * jax.process_count()
+    return jax.make_array_from_process_local_data(sh, x, (rows,) + x.shape[1:])
+
+  return jax.tree_util.tree_map(one, tree)
+
+
+def replicate(m, tree: Any) -> Any:
+  """Every leaf copied whole onto every device of the mesh (each process passes the same
+  values)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  sh = replicated(m)
+
+  def one(x):
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sh, lambda idx: x[idx])
+
+  return jax.tree_util.tree_map(one, tree)
+
+
+def to_host(tree: Any) -> Any:
+  """numpy copies of (possibly sharded, possibly other processes') arrays, on every
+  process."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from jax.experimental import multihost_utils  # pylint: disable=import-outside-toplevel
+  if jax.process_count() == 1:
+    return jax.tree_util.tree_map(np.asarray, tree)
+
+  def one(x):
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+      return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+    return np.asarray(x)
+
+  return jax.tree_util.tree_map(one, tree)
+
+
+def is_main() -> bool:
+  """True on the process that writes checkpoints, metrics, results and progress bars."""
+  import jax  # pylint: disable=import-outside-toplevel
+  return jax.process_index() == 0
+
+
+def barrier(name: str) -> None:
+  """Every process waits here for the others (nothing with one process)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  if jax.process_count() > 1:
+    from jax.experimental import multihost_utils  # pylint: disable=import-outside-toplevel
+    multihost_utils.sync_global_devices(name)
+
+
+def record(m=None) -> dict:
+  """``{"devices", "processes"}`` of the mesh actually used, for metrics and results."""
+  import jax  # pylint: disable=import-outside-toplevel
+  return {"devices": devices(m) if m is not None else jax.device_count(),
+          "processes": jax.process_count()}
+
+
+def describe(m=None) -> str:
+  """The progress line's words for the mesh: '4 devices, 2 processes'."""
+  r = record(m)
+  d, p = r["devices"], r["processes"]
+  return f"{d} device{'s' * (d != 1)}, {p} process{'es' * (p != 1)}"

@@ -12,13 +12,16 @@ from tsjax import config as config_lib
 
 def test_planning_memory_per_tree_from_the_compiled_search():
   """The compact planning state (uint8, patches cut to size) is at most a quarter of the
-  float32 scene perception makes, and the search's temporaries come on top."""
-  out = memory.measure((48, 64), 8, config_lib.policy_tiny(), b=2, k=8, max_batch=8,
+  float32 scene perception makes; a tree's share of the temporaries comes on top, and the
+  fixed part (one chunk's network workspace) does not count per tree."""
+  out = memory.measure((48, 64), 8, config_lib.policy_tiny(), b=4, k=8, max_batch=4,
                        unchunked=False)
   assert out["memory.scene_bytes_per_tree"] * 4 <= out["memory.float_scene_bytes_per_tree"]
-  assert out["memory.temp_bytes_per_tree"] > 0
-  assert out["memory.plan_bytes_per_tree"] == (out["memory.scene_bytes_per_tree"]
-                                               + out["memory.temp_bytes_per_tree"])
+  assert out["memory.temp_bytes_per_tree"] > 0 and out["memory.temp_bytes_fixed"] > 0
+  assert abs(out["memory.plan_bytes_per_tree"] - out["memory.scene_bytes_per_tree"]
+             - out["memory.temp_bytes_per_tree"]) <= 1
+  fits = (80e9 - out["memory.temp_bytes_fixed"]) / out["memory.plan_bytes_per_tree"]
+  assert abs(out["memory.trees_per_80gb"] - fits) <= 1
   assert out["memory.patch"] < 32  # the tiny preset's default side at 48×64
 
 

@@ -1,23 +1,33 @@
 """Planning memory from XLA's compiled memory analysis (no search is run).
 
+The search's peak temporaries are affine in the number of trees B once its network calls
+are chunked (``SearchConfig.max_batch``): a fixed part, the networks' workspace for one
+chunk of images, and a part per tree (its tree, candidates, logits, masks, footprints).
+Compiling the same search at B and 2·B separates the two.
+
 ``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
-  memory.plan_bytes_per_tree      the planning state (the PatchScenes as the search receives
-                                  them) plus the search's peak temporaries, per tree, for
-                                  B = 16 trees at 360×480 with the paper preset's networks
-                                  (ResNet-18 width 64 scorer, ``policy_paper`` prior and
-                                  rollouts), ``search_paper`` at K = 256, compact scenes
-                                  (``perception.compact``) and network calls chunked to
+  memory.plan_bytes_per_tree      what one more tree costs: its planning state (the compact
+                                  PatchScene as the search receives it) plus its share of
+                                  the search's peak temporaries, (temp(2B) − temp(B)) / B,
+                                  at 360×480 with the paper preset's networks (ResNet-18
+                                  width 64 scorer, ``policy_paper`` prior and rollouts),
+                                  ``search_paper`` at K = 256, compact scenes
+                                  (``perception.compact``), network calls chunked to
                                   ``memory.max_batch`` images
   memory.scene_bytes_per_tree     the planning state alone, per tree
-  memory.temp_bytes_per_tree      the peak temporaries alone, per tree
+  memory.temp_bytes_per_tree      the temporaries' part per tree alone
+  memory.temp_bytes_fixed         the temporaries' fixed part (one chunk's workspace)
+  memory.trees_per_80gb           trees searched at once in 80 GB: (80e9 − fixed) / per tree
   memory.float_scene_bytes_per_tree  the planning state as ``perception.observe`` gives it
                                   (float32, the default patch side), per tree
-  memory.unchunked_plan_bytes_per_tree  plan_bytes_per_tree without chunking
+  memory.unchunked_plan_bytes_per_tree  (scene + temporaries) / B at B trees without
+                                  chunking: every network call sees all B trees' images
 and context: memory.B / K / size / objects / patch / max_batch.
 
 Compiling the paper-size search takes minutes on a CPU; ``quick`` measures it at 96×128
 with width-16 networks instead (the keys then describe that setting, ``memory.size`` says
-which).
+which). The analysis is XLA's for the backend it runs on; a GPU's buffer assignment may
+differ somewhat.
 """
 
 from __future__ import annotations
@@ -37,7 +47,8 @@ from tsjax.nn import resnet
 
 NUM_OBJECTS = 6  # AgentConfig.max_objects
 K = 256
-B = 16  # trees searched together
+B = 64  # trees searched together (and 2·B, to separate the per-tree part)
+DEVICE_BYTES = 80e9  # an 80 GB accelerator
 MAX_BATCH = 32  # images per network call when chunked
 
 
@@ -79,24 +90,33 @@ def analysis(scenes, search: config_lib.SearchConfig, score_fn, prior_fn) -> dic
 
 def measure(size, width: int, pol, b: int, k: int, max_batch: int, unchunked: bool = True
             ) -> dict:
-  """The ``memory.*`` figures of ``search_paper`` at K = ``k`` over B = ``b`` compact scenes
-  at ``size``, with a width-``width`` scorer and the policy ``pol`` (``unchunked``: also
-  compile the search without ``max_batch``, for ``memory.unchunked_plan_bytes_per_tree``)."""
+  """The ``memory.*`` figures of ``search_paper`` at K = ``k`` over B = ``b`` and 2·``b``
+  compact scenes at ``size``, with a width-``width`` scorer and the policy ``pol``
+  (``unchunked``: also compile the search at B without ``max_batch``, for
+  ``memory.unchunked_plan_bytes_per_tree``)."""
   search = config_lib.with_simulations(config_lib.search_paper(), k).search
   score_fn, prior_fn = networks(size, width, pol)
-  compact = scenes_of(size, b, compact=True)
+  chunked = dataclasses.replace(search, max_batch=max_batch)
+  compact = scenes_of(size, 2 * b, compact=True)
+  half = jax.tree.map(lambda x: x[:b], compact)
   full = scenes_of(size, b, compact=False)
-  got = analysis(compact, dataclasses.replace(search, max_batch=max_batch), score_fn, prior_fn)
-  flat = analysis(compact, search, score_fn, prior_fn) if unchunked else None
-  per = lambda v: int(round(v / b))
+  one = analysis(half, chunked, score_fn, prior_fn)
+  two = analysis(compact, chunked, score_fn, prior_fn)
+  flat = analysis(half, search, score_fn, prior_fn) if unchunked else None
+  scene = one["scene"] / b
+  temp = max(0.0, (two["temp"] - one["temp"]) / b)
+  fixed = max(0.0, one["temp"] - b * temp)
+  per_tree = scene + temp
   return {
-      "memory.plan_bytes_per_tree": per(got["scene"] + got["temp"]),
-      "memory.scene_bytes_per_tree": per(got["scene"]),
-      "memory.temp_bytes_per_tree": per(got["temp"]),
-      "memory.float_scene_bytes_per_tree": per(sum(
-          x.size * x.dtype.itemsize for x in jax.tree.leaves(full))),
-      "memory.unchunked_plan_bytes_per_tree": (None if flat is None
-                                               else per(flat["scene"] + flat["temp"])),
+      "memory.plan_bytes_per_tree": int(round(per_tree)),
+      "memory.scene_bytes_per_tree": int(round(scene)),
+      "memory.temp_bytes_per_tree": int(round(temp)),
+      "memory.temp_bytes_fixed": int(round(fixed)),
+      "memory.trees_per_80gb": int((DEVICE_BYTES - fixed) // per_tree),
+      "memory.float_scene_bytes_per_tree": int(round(sum(
+          x.size * x.dtype.itemsize for x in jax.tree.leaves(full)) / b)),
+      "memory.unchunked_plan_bytes_per_tree": (None if flat is None else int(round(
+          (flat["scene"] + flat["temp"]) / b))),
       "memory.B": b, "memory.K": k, "memory.size": f"{size[0]}x{size[1]}",
       "memory.objects": NUM_OBJECTS, "memory.patch": int(compact.patches.shape[-2]),
       "memory.max_batch": max_batch,

@@ -147,7 +147,9 @@ def run(quick: bool = False, preset: str = "paper") -> dict:
   out.update(_scorer(train.scorer, iters))
   out.update(_policy(pol, train.scorer.size, iters))
   out.update(_search(preset, train.scorer.size, train.scorer.width, pol, iters))
-  out.update(memory.measure(train.scorer.size, train.scorer.width, pol, SEARCH_B[preset],
+  # B at least one chunk of trees, so that 2·B separates the per-tree part (memory.py)
+  out.update(memory.measure(train.scorer.size, train.scorer.width, pol,
+                            max(SEARCH_B[preset], MAX_BATCH[preset]),
                             SEARCH_K[preset], MAX_BATCH[preset]))
   out["scale.memory.peak_bytes"] = _peak_bytes()
   return out

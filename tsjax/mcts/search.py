@@ -228,14 +228,20 @@ def over_trees(fn: Callable, xs, images_per_tree: int, max_batch: int):
   return jax.tree.map(lambda y: y.reshape((k * per,) + y.shape[2:])[:b], out)
 
 
-def _score(score_fn: ScoreFn, lay: dynamics.Layers, poses: Array, grid,
+def _score(score_fn: ScoreFn, lay: dynamics.Layers | PatchScene, poses: Array, grid,
            max_batch: int = 0) -> Array:
   """Ψθ of poses [B, W, N, 3] -> [B, W]: one network call of B·W images, or calls of at
-  most ``max_batch`` images (``over_trees``)."""
+  most ``max_batch`` images (``over_trees``).
+
+  ``lay`` is the B scenes' ``Layers``, or the PatchScenes themselves, whose float32 layers
+  are then made per call from their (uint8) pixels: only one chunk's layers exist at once.
+  """
   b, w = poses.shape[:2]
 
   def one_call(x):
     l, q = x
+    if isinstance(l, PatchScene):
+      l = jax.vmap(dynamics.layers)(l)
     rgb, mask = dynamics.paint_batch(l, q, grid)
     psi = score_fn(_flat(rgb), _flat(mask))
     if psi.shape != (q.shape[0] * w,):
@@ -347,7 +353,10 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
   k, w, grid = config.num_simulations, config.leaves_per_step, config.grid
   c, lam = jnp.asarray(params.c, jnp.float32), jnp.asarray(params.lam, jnp.float32)
 
-  lay = jax.vmap(dynamics.layers)(scenes)
+  # Chunked network calls (max_batch) bound the memory: each chunk then makes its own
+  # trees' float32 layers (~4× the compact scene), instead of all B trees' living through
+  # the search. The values are the same either way.
+  lay = scenes if config.max_batch else jax.vmap(dynamics.layers)(scenes)
   fp = validity.footprints_batch(scenes, grid, clearance=config.clearance)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop),
                             (None, None, 0)))

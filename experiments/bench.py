@@ -20,6 +20,7 @@ import time
 from experiments import flags
 
 PARTS = ("nn", "dataset", "search", "policy", "memory")
+OPTIONAL_PARTS = ("host_memory",)  # run only when named: minutes of rendering and training
 SCALE_PRESETS = ("paper", "quick", "tiny")
 
 
@@ -27,9 +28,10 @@ def _parts(only: str | None) -> tuple[str, ...]:
   if not only:
     return PARTS
   names = tuple(p.strip() for p in only.split(",") if p.strip())
-  unknown = [p for p in names if p not in PARTS]
+  unknown = [p for p in names if p not in PARTS + OPTIONAL_PARTS]
   if unknown:
-    raise SystemExit(f"bench: unknown part {unknown[0]!r} (known: {', '.join(PARTS)})")
+    raise SystemExit(f"bench: unknown part {unknown[0]!r} "
+                     f"(known: {', '.join(PARTS + OPTIONAL_PARTS)})")
   return names
 
 
@@ -37,7 +39,8 @@ def main(argv=None) -> int:
   parser = argparse.ArgumentParser(prog="python -m experiments.bench", description=__doc__)
   parser.add_argument("--json", action="store_true", help="print one flat JSON object")
   parser.add_argument("--quick", action="store_true", help="fewer iterations per figure")
-  parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS))
+  parser.add_argument("--only", default=None, help="comma-separated parts: " + ",".join(PARTS)
+                      + " (default), or " + ",".join(OPTIONAL_PARTS))
   parser.add_argument("--preset", default=None, choices=SCALE_PRESETS,
                       help="measure one device at this preset's scale instead of the parts")
   flags.add_compile_cache(parser)

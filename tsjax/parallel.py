@@ -263,3 +263,19 @@ def describe(m=None) -> str:
   r = record(m)
   d, p = r["devices"], r["processes"]
   return f"{d} device{'s' * (d != 1)}, {p} process{'es' * (p != 1)}"
+
+
+def shard_along(m, tree: Any, axis: int, global_size: int) -> Any:
+  """Global arrays split over ``data`` along ``axis`` (the others whole), from this
+  process's block of that axis (``process_rows(global_size)``) of every leaf: e.g. a
+  stacked ensemble's batches [M, B / processes, ...] -> [M, B, ...] sharded on B."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from jax.sharding import NamedSharding, PartitionSpec  # pylint: disable=import-outside-toplevel
+  sh = NamedSharding(m, PartitionSpec(*([None] * axis + [AXIS])))
+
+  def one(x):
+    x = np.asarray(x)
+    shape = x.shape[:axis] + (global_size,) + x.shape[axis + 1:]
+    return jax.make_array_from_process_local_data(sh, x, shape)
+
+  return jax.tree_util.tree_map(one, tree)

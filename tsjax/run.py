@@ -70,7 +70,8 @@ def _first_difference(a, b, where: str = "") -> str | None:
 
 
 def open_run(run_dir: str, config: Mapping, resume: bool = False,
-             normalize: Callable[[Mapping], Mapping] | None = None) -> dict:
+             normalize: Callable[[Mapping], Mapping] | None = None,
+             write: bool = True) -> dict:
   """Create a new run folder, or reopen an unfinished one made with the same config.
 
   Args:
@@ -81,6 +82,8 @@ def open_run(run_dir: str, config: Mapping, resume: bool = False,
       (``to_dict(from_dict(d))`` fills in a key added since the run was made with its
       default, so that it is no difference); a stored config it refuses (ValueError) is
       another config.
+    write: create a new run's folder and ``config.json``; False checks the same and
+      writes nothing (a process other than 0 of a distributed run).
 
   Returns:
     The metrics so far (``{}`` for a new run).
@@ -113,8 +116,9 @@ def open_run(run_dir: str, config: Mapping, resume: bool = False,
     return metrics
   if os.path.exists(run_dir) and not os.path.isdir(run_dir):
     raise RunError(f"{run_dir} exists and is not a folder")
-  os.makedirs(run_dir, exist_ok=True)
-  write_json(config_path, config)
+  if write:
+    os.makedirs(run_dir, exist_ok=True)
+    write_json(config_path, config)
   return {}
 
 

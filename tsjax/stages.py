@@ -17,6 +17,14 @@ The members of a family (the planner's ``scorer`` and ``scorer_e1`` .., the ``ju
 checkpoint and metrics. The frames are streamed from a ``tsjax.data.stream.FrameStore``:
 no stage holds the dataset's images in memory.
 
+Many devices and processes: every network trains data-parallel over ``ctx.mesh`` (by
+default ``tsjax.parallel.mesh()``, every device of every process), each process reading
+its rows of every global batch. Only process 0 writes (the frame sidecar, the policy's
+prepared data, checkpoints, ``metrics.json``, plots; the others wait for it at a barrier
+and read what it wrote: the run and data folders are one shared file system). With more
+than one process the ``evaluation`` stage is not run (``evaluation_skipped``): run
+``python -m experiments.evaluate --run RUN`` on the finished run.
+
 Data split of the scorers: within each environment, every ``judge_every``-th training
 trajectory (in index order) goes to the judge and the rest to the main and binary scorers
 (disjoint parts, every environment in both); the judge has seed + 1; all are validated on
@@ -28,13 +36,13 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import numpy as np
 
 from tsjax import config as config_lib
-from tsjax import names, policy, scorer
+from tsjax import names, parallel, policy, scorer
 from tsjax import run as run_lib
 from tsjax.data import schema, store, stream, ttu
 from tsjax.data.parts import part_mask
@@ -56,6 +64,7 @@ class Context:
   run_dir: str
   make_data: bool  # generate data_dir if it is missing or unfinished
   progress: bool = True
+  mesh: Any = None  # the devices training runs on (None: ``parallel.mesh()``)
   _labels: dict | None = None
   _store: stream.FrameStore | None = None
 
@@ -75,6 +84,9 @@ class Context:
     training split; "val"), in ``store.frames``' order, with their ψ in memory."""
     if self._store is None:
       check_dataset(self.data_dir, self.config)
+      if parallel.is_main():  # the others find its parts current and write nothing
+        stream.build_sidecar(self.data_dir, self.frame_dir, ("rgb", "seg"), self.progress)
+      parallel.barrier("frame sidecar")
       self._store = stream.FrameStore(self.data_dir, self.frame_dir, ("rgb", "seg"),
                                       self.config.stream.cache_mb << 20, self.progress)
     return self._store.subset(self.part(part))
@@ -89,6 +101,12 @@ class Context:
     labels = self.labels()
     return part_mask(labels["split"], labels["index"], name, self.config.judge_every,
                      labels["environment"])
+
+  def devices(self):
+    """The mesh training runs on."""
+    if self.mesh is None:
+      self.mesh = parallel.mesh()
+    return self.mesh
 
   def release(self) -> None:
     """Drop the labels and the frame store (they are reopened on demand)."""
@@ -139,8 +157,10 @@ def data_stage(ctx: Context) -> dict:
     wanted = ttu.check_config(ttu.GenerateConfig(**kwargs)).settings()
     manifest = os.path.join(ctx.data_dir, schema.MANIFEST)
     existing = store.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
-    if not (existing.get("complete") and existing.get("settings") == wanted):
+    if parallel.is_main() and not (existing.get("complete")
+                                   and existing.get("settings") == wanted):
       ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
+    parallel.barrier("dataset")  # made by process 0 alone
   m = check_dataset(ctx.data_dir, ctx.config)
   labels = ctx.labels()
   masks = {p: ctx.part(p) for p in ("main", "judge", "val")}
@@ -178,7 +198,8 @@ def _fit(ctx: Context, name: str, part: str, cfg: config_lib.ScorerConfig,
                                 [os.path.join(ctx.run_dir, f"{n}.ckpt") for n, _ in members],
                                 [n for n, _ in members],
                                 vmap=ctx.config.ensemble_step == "vmap",
-                                stream_config=ctx.config.stream, progress=ctx.progress)
+                                stream_config=ctx.config.stream, progress=ctx.progress,
+                                mesh=ctx.devices())
   k = [n for n, _ in members].index(name)
   return (*results[k], [n for n, _ in members])
 
@@ -255,7 +276,7 @@ def policy_stage(ctx: Context) -> dict:
     cfg = config_lib.policy_preset(ctx.config.preset)
   key = jax.random.PRNGKey(cfg.seed)
   res = policy.train_policy(cfg, ctx.data_dir, ctx.run_dir, key, progress=ctx.progress,
-                            judge_every=ctx.config.judge_every)
+                            judge_every=ctx.config.judge_every, mesh=ctx.devices())
   return {**res, "config": config_lib.to_dict(cfg)}
 
 
@@ -263,6 +284,12 @@ def _evaluation_scenarios(config: config_lib.TrainConfig) -> int:
   """Scenarios per environment of the closing evaluation: ``config.evaluation`` (an int;
   None means 1, 0 skips the stage)."""
   return 1 if config.evaluation is None else int(config.evaluation)
+
+
+def evaluation_skipped(config: config_lib.TrainConfig) -> bool:
+  """Whether the closing evaluation is configured but not run here: with more than one
+  process (the closed loop runs on one; ``experiments.evaluate`` runs it afterwards)."""
+  return _evaluation_scenarios(config) > 0 and jax.process_count() > 1
 
 
 def evaluation_stage(ctx: Context) -> dict:
@@ -285,7 +312,9 @@ STAGES: tuple[Stage, ...] = (
     *member_stages("judge", "judge", lambda c, k: c.judge_member(k)),
     ensemble_stage("judge"),
     Stage("policy", policy_stage),
-    Stage("evaluation", evaluation_stage, lambda ctx: _evaluation_scenarios(ctx.config) > 0),
+    Stage("evaluation", evaluation_stage,
+          lambda ctx: _evaluation_scenarios(ctx.config) > 0
+          and not evaluation_skipped(ctx.config)),
 )
 
 
@@ -293,16 +322,28 @@ STAGES: tuple[Stage, ...] = (
 
 
 def write_plots(run_dir: str, metrics: dict) -> None:
+  """``scorer_pr.png`` and ``scorer_by_t.png`` of the scorers in ``metrics`` (process 0
+  only)."""
+  if not parallel.is_main():
+    return
   results = {n: metrics[n] for n in SCORERS if n in metrics and "pr_curve" in metrics[n]}
   if results:
     scorer.plot_precision_recall(results, os.path.join(run_dir, "scorer_pr.png"))
     scorer.plot_score_by_t(results, os.path.join(run_dir, "scorer_by_t.png"))
 
 
+def _save(ctx: Context, metrics: dict, name: str) -> None:
+  """``metrics.json`` written by process 0, every process waiting until it is."""
+  if parallel.is_main():
+    run_lib.save_metrics(ctx.run_dir, metrics)
+  parallel.barrier(f"metrics {name}")
+
+
 def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
   """Run every available stage not yet done (``data`` always: it checks the dataset),
   saving ``metrics.json`` after each; wall seconds per stage and in total (resumed runs
-  included)."""
+  included). Every process runs every stage (their steps are collective); process 0
+  writes. ``metrics["parallel"]`` is ``parallel.record`` of the mesh."""
   t_start = time.perf_counter()
   seconds = metrics.setdefault("seconds", {})
   before = seconds.get("total", 0.0)
@@ -311,6 +352,7 @@ def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
   load.setdefault("start", round(os.getloadavg()[0], 2))
   active = [s for s in stages if s.available(ctx)]
   metrics["finished"] = False
+  metrics["parallel"] = parallel.record(ctx.devices())
   for stage in active:
     if stage.name in done and stage.name != "data":
       continue
@@ -323,10 +365,10 @@ def run_stages(ctx: Context, metrics: dict, stages=STAGES) -> dict:
     if stage.name in SCORERS:
       write_plots(ctx.run_dir, metrics)
     seconds["total"] = round(before + time.perf_counter() - t_start, 1)
-    run_lib.save_metrics(ctx.run_dir, metrics)
+    _save(ctx, metrics, stage.name)
   seconds["total"] = round(before + time.perf_counter() - t_start, 1)
   metrics["finished"] = all(s.name in done for s in active)
-  run_lib.save_metrics(ctx.run_dir, metrics)
+  _save(ctx, metrics, "finished")
   return metrics
 
 

@@ -15,8 +15,9 @@ Host memory is bounded by ``cache_bytes`` whatever the dataset's size: when the 
 parts together fit in it they are held in memory, otherwise they are read from disk on
 demand (the operating system's page cache, not the process, keeps what is hot).
 
-``prefetch`` decodes upcoming batches in background threads and puts them on the device
-while the caller's previous step runs.
+``prefetch`` decodes upcoming batches in background threads and puts them on the devices
+(or this process's rows of them, sharded over a mesh) while the caller's previous step
+runs.
 
 Part file layout: ``MAGIC`` (8 bytes), the header's length (uint64 little-endian), the
 header (JSON: format, arrays, per-frame shapes and dtypes, the source shard's name and
@@ -288,18 +289,23 @@ class FrameStore:
 
 
 def prefetch(load: Callable[[object], object], items: Iterable, workers: int = 2,
-             depth: int = 2, device_put: bool = True) -> Iterator:
+             depth: int = 2, device_put: bool = True,
+             put: Callable[[object], object] | None = None) -> Iterator:
   """``load(item)`` of each item in order, computed ``depth`` items ahead by ``workers``
-  background threads and (with ``device_put``) put on the default device
-  (``jax.device_put``, asynchronous) before it is yielded.
+  background threads and (with ``device_put``) put on the devices before it is yielded:
+  by ``put`` (e.g. this process's rows of a batch sharded over a mesh,
+  ``tsjax.parallel.shard``), by default on the default device (``jax.device_put``,
+  asynchronous).
 
   Closing the iterator (or an exception in the caller's loop) cancels what is pending.
   """
   import jax  # pylint: disable=import-outside-toplevel
 
+  put = jax.device_put if put is None else put
+
   def job(item):
     out = load(item)
-    return jax.device_put(out) if device_put else out
+    return put(out) if device_put else out
 
   pool = concurrent.futures.ThreadPoolExecutor(max(1, workers), "tsjax-prefetch")
   pending: collections.deque = collections.deque()

@@ -7,6 +7,11 @@ imitation accuracy of the masked policy on the val split (``evaluate_policy``).
 Checkpoints hold the whole ``IQLState`` and its ``IQLConfig``; ``load_state`` and
 ``load_policy`` rebuild the state's NamedTuples from the types the current code expects,
 not from the class names stored in the file.
+
+``fit`` is data-parallel over a mesh (``tsjax.parallel.mesh``): each global batch of
+``config.batch`` transitions sharded on ``data`` (each process gathers only its rows), the
+``IQLState`` replicated; the steps' means run over the global batch. Only process 0
+writes checkpoints and prepared data; the others wait for it.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tsjax import parallel
 from tsjax.config import IQLConfig, PolicyError
 from tsjax.config.policy import RUN_FIELDS
 from tsjax.nn import checkpoint
@@ -49,8 +55,13 @@ def config_from_dict(d: dict) -> IQLConfig:
 
 
 def save_state(path: str, state: IQLState, config: IQLConfig) -> None:
-  """Checkpoint the whole training state (atomic, ``tsjax.nn.checkpoint``)."""
-  checkpoint.save(path, jax.device_get(state), dataclasses.asdict(config))
+  """Checkpoint the whole training state (atomic, ``tsjax.nn.checkpoint``); every process
+  calls it (the state reaches every host, ``parallel.to_host``), process 0 writes and the
+  others wait until it has."""
+  host = parallel.to_host(state)
+  if parallel.is_main():
+    checkpoint.save(path, host, dataclasses.asdict(config))
+  parallel.barrier(f"policy checkpoint {int(host.step)}")
 
 
 def load_state(path: str, config: IQLConfig) -> IQLState:
@@ -85,12 +96,17 @@ def load_policy(path: str) -> tuple[Network, IQLConfig]:
   return Network(state.actor.params, state.actor.bn), config
 
 
-def _batches(data: OfflineData, config: IQLConfig, start: int):
-  """Yield the device batches of steps start .. config.steps - 1, each gathered from the
-  memory-mapped data and put on the device by a background thread one step ahead."""
+def _batches(data: OfflineData, config: IQLConfig, start: int, mesh=None):
+  """Yield the batches of steps start .. config.steps - 1, this process's rows of each
+  (``parallel.process_rows``) gathered from the memory-mapped data and put on the devices
+  by a background thread one step ahead: sharded on ``data`` over ``mesh``, or on the
+  default device when ``mesh`` is None."""
   size = data.action.shape[0]
-  load = lambda step: jax.device_put(
-      data_lib.gather(data, batch_indices(config.seed, step, config.batch, size)))
+  rows = parallel.process_rows(config.batch) if mesh is not None else slice(None)
+  put = (jax.device_put if mesh is None
+         else lambda tree: parallel.shard(mesh, tree, config.batch))
+  load = lambda step: put(
+      data_lib.gather(data, batch_indices(config.seed, step, config.batch, size)[rows]))
   with concurrent.futures.ThreadPoolExecutor(1) as pool:
     nxt = pool.submit(load, start) if start < config.steps else None
     for step in range(start, config.steps):
@@ -100,49 +116,56 @@ def _batches(data: OfflineData, config: IQLConfig, start: int):
 
 
 def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
-        progress: bool = True) -> tuple[IQLState, dict]:
-  """Train for ``config.steps`` steps (resuming from ``run_dir/policy.ckpt`` if present).
+        progress: bool = True, mesh=None) -> tuple[IQLState, dict]:
+  """Train for ``config.steps`` steps (resuming from ``run_dir/policy.ckpt`` if present),
+  data-parallel over ``mesh`` (default ``parallel.mesh()``: every device of every process).
 
   Batches are ``batch_indices(config.seed, step, ...)``, so an interrupted and resumed run
-  takes the same steps as an uninterrupted one. The device holds one batch of compact
-  scenes at a time (``tsjax.policy.data.gather``, prefetched), never the data. ``key``
-  initialises the networks.
+  takes the same steps as an uninterrupted one, on any mesh. The devices hold one batch of
+  compact scenes at a time (``tsjax.policy.data.gather``, prefetched), never the data.
+  ``key`` initialises the networks.
 
   Returns:
-    (state, last step's metrics as floats).
+    (state as numpy, last step's metrics as floats).
 
   Raises:
     PolicyError: a loss became NaN / infinite (the last checkpoint is kept).
+    ParallelError: the batch does not divide over the mesh's devices.
   """
   from tqdm import tqdm  # pylint: disable=import-outside-toplevel
 
+  mesh = parallel.mesh() if mesh is None else mesh
+  parallel.per_device(config.batch, mesh, "policy.batch")
   state = init(key, config)
   path = os.path.join(run_dir, CHECKPOINT) if run_dir else None
   if path and os.path.exists(path):
     state = load_state(path, config)
+  state = parallel.replicate(mesh, state)
   metrics: dict = {}
   start = int(state.step)
   bar = tqdm(range(start, config.steps), desc="policy", unit="step", disable=not progress,
              initial=start, total=config.steps)
-  with contextlib.closing(_batches(train, config, start)) as batches:
+  with contextlib.closing(_batches(train, config, start, mesh)) as batches:
     for step, batch in zip(bar, batches):
       state, m = _train_step(state, batch, config)
       last = step + 1 == config.steps
       if step % 10 == 0 or last or (path and (step + 1) % config.checkpoint_every == 0):
-        metrics = {k: float(v) for k, v in m.items()}
+        metrics = {k: float(v) for k, v in parallel.to_host(m).items()}
         if not all(math.isfinite(v) for v in metrics.values()):
           raise PolicyError(f"policy: loss is not finite at step {step} ({metrics}); "
                             "training stopped, the last checkpoint is kept")
         bar.set_postfix(v=f"{metrics['v_loss']:.3g}", q=f"{metrics['q_loss']:.3g}",
                         pi=f"{metrics['actor_loss']:.3g}")
       if path and ((step + 1) % config.checkpoint_every == 0 or last):
-        os.makedirs(run_dir, exist_ok=True)
+        if parallel.is_main():
+          os.makedirs(run_dir, exist_ok=True)
         save_state(path, state, config)
   bar.close()
   if path and config.steps == 0:
-    os.makedirs(run_dir, exist_ok=True)
+    if parallel.is_main():
+      os.makedirs(run_dir, exist_ok=True)
     save_state(path, state, config)
-  return state, metrics
+  return parallel.to_host(state), metrics
 
 
 def placement_metrics(logp: Array, valid: Array, action: Array) -> dict:
@@ -235,7 +258,7 @@ def default_cache_dir(data_dir: str, run_dir: str) -> str:
 
 def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | None = None,
                  progress: bool = True, judge_every: int = 2,
-                 cache_dir: str | None = None) -> dict:
+                 cache_dir: str | None = None, mesh=None) -> dict:
   """Train the tidying policy on the planner's part of a TTU dataset's training split and
   evaluate it on its val split.
 
@@ -251,6 +274,7 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
     progress: tqdm bars.
     judge_every: the judge's share of the training split (``TrainConfig.judge_every``).
     cache_dir: where the prepared data goes (default ``default_cache_dir``).
+    mesh: the devices ``fit`` runs on (default ``parallel.mesh()``).
 
   Returns:
     {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
@@ -260,10 +284,18 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
   t0 = time.perf_counter()
   key = jax.random.PRNGKey(config.seed) if key is None else key
   cache_dir = default_cache_dir(data_dir, run_dir) if cache_dir is None else cache_dir
-  train = prepare_data(data_dir, config, "main", cache_dir, judge_every, progress=progress)
-  val = prepare_data(data_dir, config, "val", cache_dir, validity=True, progress=progress)
+
+  def prepared() -> tuple[OfflineData, OfflineData]:
+    return (prepare_data(data_dir, config, "main", cache_dir, judge_every, progress=progress),
+            prepare_data(data_dir, config, "val", cache_dir, validity=True, progress=progress))
+
+  if parallel.is_main():
+    train, val = prepared()
+  parallel.barrier("policy data")  # prepared by process 0: the others load what it wrote
+  if not parallel.is_main():
+    train, val = prepared()
   t_data = time.perf_counter() - t0
-  state, last = fit(config, train, run_dir, key, progress)
+  state, last = fit(config, train, run_dir, key, progress, mesh)
   metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)
   metrics["val_transitions"] = metrics.pop("transitions")
   e = int(train.action.shape[0])

@@ -7,6 +7,14 @@ memory) or a ``tsjax.data.stream.FrameStore`` (decoded on demand); both give the
 batches, so the same weights. Batches are decoded in background threads and put on the
 device ahead of the running step (``stream.prefetch``); the losses reach the host every
 ``config.log_every`` steps and at the end of each epoch.
+
+Training is data-parallel over a mesh (``tsjax.parallel.mesh``: every device of every
+process, axis ``data``): each global batch of ``config.batch`` frames is sharded on
+``data`` (each process decodes only its rows, ``parallel.process_rows``), the parameters
+and the Adam state are replicated, and the jitted step's means (the loss, batch-norm
+statistics) run over the global batch. The batches are the same whatever the mesh; on
+one device the weights are those of an unsharded step. Only process 0 writes checkpoints
+(after the weights reach every host, ``parallel.to_host``).
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax import config as config_lib
+from tsjax import parallel
 from tsjax.config import ScorerConfig, StreamConfig
 from tsjax.data import stream
 from tsjax.nn import checkpoint, optim
@@ -157,8 +166,8 @@ def _open_member(config: ScorerConfig, path: str, name: str, n: int) -> _Member:
 
 
 def _batch_reader(frames: Frames, labels: np.ndarray, per_member: bool):
-  """idx [M, B] -> the members' batches, the union of their frames decoded once: stacked
-  (rgb [M,B,H,W_,3], seg [M,B,H,W_], target [M,B]), or a list of M (rgb, seg, target)."""
+  """idx [M, b] -> the members' batches, the union of their frames decoded once: stacked
+  (rgb [M,b,H,W_,3], seg [M,b,H,W_], target [M,b]), or a list of M (rgb, seg, target)."""
 
   def read(idx):
     union, inverse = np.unique(idx, return_inverse=True)
@@ -171,30 +180,42 @@ def _batch_reader(frames: Frames, labels: np.ndarray, per_member: bool):
   return read
 
 
+def _putter(mesh, batch: int, stacked: bool) -> Callable:
+  """This process's rows of a step's batches -> global arrays sharded on ``data``: the
+  batch axis of the stacked [M, B, ...] arrays, or of each member's [B, ...] ones."""
+  if stacked:
+    return lambda tree: parallel.shard_along(mesh, tree, 1, batch)
+  return lambda tree: parallel.shard(mesh, tree, batch)
+
+
 def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap: bool,
                  stream_config: StreamConfig, progress: bool,
-                 on_epoch: Callable[[int, list], None] | None) -> list[_Member]:
+                 on_epoch: Callable[[int, list], None] | None, mesh) -> list[_Member]:
   """Train members that have finished the same epochs to the end, one pass over the
-  frames a step feeding all; checkpoint each after every epoch."""
+  frames a step feeding all, data-parallel over ``mesh``; checkpoint each after every
+  epoch (process 0 writes, every process waits for it)."""
   from tqdm.auto import tqdm  # pylint: disable=import-outside-toplevel
 
   config, n, m = group[0].config, len(labels), len(group)
   b, start = config.batch, group[0].epochs_done
+  rows = parallel.process_rows(b)  # this process's block of every global batch
   steps_per_epoch = n // b
   lrs = _lr_schedule(config, steps_per_epoch * config.epochs)
   aug = (Augment(config.translate_px, config.brightness, config.color)
          if config.augment else None)
   stacked = vmap and m > 1
   ts = _stack([g.ts for g in group]) if stacked else [g.ts for g in group]
-  keys = jnp.stack([g.key for g in group])
+  ts = parallel.replicate(mesh, ts)
+  keys = np.stack([np.asarray(g.key) for g in group])  # [M, 2]
   histories = [list(g.history) for g in group]
   desc = group[0].name if m == 1 else f"{group[0].name} (+{m - 1})"
   for epoch in range(start, config.epochs):
     orders = [np.random.default_rng((g.config.seed, epoch)).permutation(n) for g in group]
-    idx = [np.stack([np.sort(o[i * b:(i + 1) * b]) for o in orders])
-           for i in range(steps_per_epoch)]  # [M, B] per step
+    idx = [np.stack([np.sort(o[i * b:(i + 1) * b]) for o in orders])[:, rows]
+           for i in range(steps_per_epoch)]  # [M, B / processes] per step
     batches = stream.prefetch(_batch_reader(frames, labels, per_member=not stacked), idx,
-                              stream_config.workers, stream_config.prefetch)
+                              stream_config.workers, stream_config.prefetch,
+                              put=_putter(mesh, b, stacked))
     totals, pending = [0.0] * m, []
     bar = tqdm(total=steps_per_epoch, desc=f"{desc} epoch {epoch + 1}/{config.epochs}",
                disable=not progress, leave=False)
@@ -206,13 +227,14 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
           ts, value = ensemble_step(ts, rgb, seg, y, keys, np.int32(step), lrs[step], aug,
                                     config.dtype)
         else:
-          out = [train_step(t, *one, jax.random.fold_in(g.key, step), lrs[step], aug,
+          out = [train_step(t, *one, np.asarray(jax.random.fold_in(k, step)), lrs[step], aug,
                             config.dtype)
-                 for t, one, g in zip(ts, batch, group)]
-          ts, value = [o[0] for o in out], jnp.stack([o[1] for o in out])
+                 for t, one, k in zip(ts, batch, keys)]
+          ts, value = [o[0] for o in out], [o[1] for o in out]
         pending.append(value)
         if len(pending) == config.log_every or i == steps_per_epoch - 1:
-          values = np.asarray(jnp.stack(pending))  # [S, M]: the host syncs here only
+          # [S, M]: the host syncs here only
+          values = np.stack([np.reshape(v, (m,)) for v in parallel.to_host(pending)])
           first = step - len(pending) + 1
           bad = np.argwhere(~np.isfinite(values))
           if len(bad):
@@ -227,15 +249,18 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
     finally:
       batches.close()
       bar.close()
-    members = _unstack(ts, m) if stacked else ts
+    host = parallel.to_host(ts)  # every process takes part
+    members = _unstack(host, m) if stacked else host
     for k, g in enumerate(group):
       histories[k].append(totals[k] / steps_per_epoch)
-      checkpoint.save(g.path, members[k]._asdict(),
-                      _checkpoint_meta(g.config, n, epoch + 1, histories[k]))
+      if parallel.is_main():
+        checkpoint.save(g.path, members[k]._asdict(),
+                        _checkpoint_meta(g.config, n, epoch + 1, histories[k]))
+    parallel.barrier(f"{group[0].name} epoch {epoch + 1}")  # the checkpoints are written
     start = epoch + 1
     if on_epoch is not None:
       on_epoch(epoch + 1, [h[-1] for h in histories])
-  members = _unstack(ts, m) if stacked else ts
+  members = _unstack(parallel.to_host(ts), m) if stacked else parallel.to_host(ts)
   return [g._replace(ts=t, epochs_done=config.epochs, history=h)
           for g, t, h in zip(group, members, histories)]
 
@@ -243,7 +268,7 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
 def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Sequence[str],
                  names: Sequence[str] | None = None, vmap: bool = True,
                  stream_config: StreamConfig = StreamConfig(), progress: bool = True,
-                 on_epoch: Callable[[int, list], None] | None = None
+                 on_epoch: Callable[[int, list], None] | None = None, mesh=None
                  ) -> list[tuple[dict, dict, list[float]]]:
   """Train M scorers of one recipe (``configs`` differ only by their seed) on the same
   frames together: each step decodes the union of the members' batches once and steps
@@ -265,14 +290,17 @@ def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Se
     progress: show tqdm bars.
     on_epoch: called with (epochs done, [mean loss of the epoch] per member of the group)
       after each epoch's checkpoints.
+    mesh: the devices the steps run on, data-parallel (default ``parallel.mesh()``: all
+      of every process).
 
   Returns:
-    [(params, state, train loss per epoch)] per member.
+    [(params, state, train loss per epoch)] per member, numpy on every process.
 
   Raises:
     TrainingDiverged: a non-finite loss, reported at its first step (the checkpoints of
       the last good epoch stay).
     CheckpointError: a checkpoint belongs to another config or other data.
+    ParallelError: the batch does not divide over the mesh's devices.
     ValueError: fewer frames than one batch, other image sizes, or recipes that differ by
       more than the seed.
   """
@@ -288,24 +316,30 @@ def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Se
       raise ValueError(f"fit_ensemble: {name}'s recipe differs from {names[0]}'s by more "
                        "than the seed")
   n = _check_frames(frames, configs[0], names[0])
+  mesh = parallel.mesh() if mesh is None else mesh
+  parallel.per_device(configs[0].batch, mesh, f"{names[0]}: scorer.batch")
   labels = targets(frames.psi, configs[0].binary)
   members = [_open_member(c, p, name, n) for c, p, name in zip(configs, ckpt_paths, names)]
   for done in sorted({g.epochs_done for g in members if g.epochs_done < g.config.epochs}):
     at = [k for k, g in enumerate(members) if g.epochs_done == done]
     trained = _train_group([members[k] for k in at], frames, labels, vmap, stream_config,
-                           progress, on_epoch)
+                           progress, on_epoch, mesh)
     for k, g in zip(at, trained):
       members[k] = g
   for g in members:
     if g.config.epochs == 0 and not os.path.exists(g.path):  # keep the initial weights
-      checkpoint.save(g.path, g.ts._asdict(), _checkpoint_meta(g.config, n, 0, []))
+      if parallel.is_main():
+        checkpoint.save(g.path, g.ts._asdict(), _checkpoint_meta(g.config, n, 0, []))
+      parallel.barrier(f"{g.name} initial weights")
+  members = [g._replace(ts=parallel.to_host(g.ts)) for g in members]
   return [(g.ts.params, g.ts.state, g.history) for g in members]
 
 
 def fit(config: ScorerConfig, rgb, seg: np.ndarray | None = None,
         psi: np.ndarray | None = None, ckpt_path: str = "", name: str = "scorer",
         progress: bool = True, on_epoch: Callable[[int, float], None] | None = None,
-        stream_config: StreamConfig = StreamConfig()) -> tuple[dict, dict, list[float]]:
+        stream_config: StreamConfig = StreamConfig(), mesh=None
+        ) -> tuple[dict, dict, list[float]]:
   """Train Ψθ on frames, checkpointing to ``ckpt_path`` after every epoch and resuming
   from it (an interrupted run continues to the same final weights).
 
@@ -324,14 +358,16 @@ def fit(config: ScorerConfig, rgb, seg: np.ndarray | None = None,
     progress: show tqdm bars.
     on_epoch: called with (epochs done, mean loss of the epoch) after each checkpoint.
     stream_config: background decoding threads and prefetch depth.
+    mesh: the devices the steps run on, data-parallel (default ``parallel.mesh()``).
 
   Returns:
-    (params, state, train loss per epoch).
+    (params, state, train loss per epoch), numpy.
 
   Raises:
     TrainingDiverged: a non-finite loss, reported at its first step (the checkpoint of the
       last good epoch stays).
     CheckpointError: ``ckpt_path`` belongs to another config or other data.
+    ParallelError: the batch does not divide over the mesh's devices.
     ValueError: fewer frames than one batch, or inconsistent array shapes.
   """
   frames = _as_frames(rgb, seg, psi, name)
@@ -339,7 +375,8 @@ def fit(config: ScorerConfig, rgb, seg: np.ndarray | None = None,
     raise ValueError(f"{name}: no checkpoint path")
   callback = None if on_epoch is None else (lambda e, losses: on_epoch(e, losses[0]))
   (out,) = fit_ensemble([config], frames, [ckpt_path], [name], vmap=False,
-                        stream_config=stream_config, progress=progress, on_epoch=callback)
+                        stream_config=stream_config, progress=progress, on_epoch=callback,
+                        mesh=mesh)
   return out
 
 

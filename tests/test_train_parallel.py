@@ -140,9 +140,11 @@ NETWORKS = ("scorer", "scorer_binary", "judge")
 
 @pytest.mark.slow
 def test_tiny_preset_on_four_devices_and_two_processes_matches_one_device(tiny_data):
-  """Every network's val MSE within 0.2 % (relative) of the one-device run on the same
-  data; the policy's last losses within 1 %; the metrics name the mesh used; the second
-  process prints nothing and the closing evaluation is left to experiments.evaluate."""
+  """Every scorer's val MSE within 0.2 % (relative) of the one-device run on the same
+  data; the policy's val imitation rates within one transition of it (its weights are not
+  compared: see test_one_policy_step_on_four_devices_matches_one); the metrics name the
+  mesh used; the second process prints nothing and the closing evaluation is left to
+  experiments.evaluate."""
   base, data = tiny_data
   runs = {k: str(base / k) for k in ("one", "four", "two")}
   common = ["--preset", "tiny", "--data", data, "--no-progress"] + SETS
@@ -167,9 +169,10 @@ def test_tiny_preset_on_four_devices_and_two_processes_matches_one_device(tiny_d
     for net in NETWORKS:
       a, b = ref[net]["val_mse"], got[net]["val_mse"]
       assert abs(b - a) <= 2e-3 * a, (name, net, a, b)
-    for k, a in ref["policy"]["final_losses"].items():
-      b = got["policy"]["final_losses"][k]
-      assert abs(b - a) <= 1e-2 * abs(a) + 1e-6, (name, k, a, b)
+    one_transition = 1.0 / ref["policy"]["val_transitions"]
+    for k in ("top1", "top5", "object_top1"):
+      a, b = ref["policy"][k], got["policy"][k]
+      assert abs(b - a) <= one_transition + 1e-9, (name, k, a, b)
     assert got["policy"]["steps"] == 24
     assert sorted(os.listdir(runs[name])) == sorted(os.listdir(runs["one"]))
 
@@ -202,3 +205,48 @@ def test_a_killed_process_leaves_a_run_that_resumes_to_completion(tiny_data):
   assert got["finished"] and got["policy"]["steps"] == 24
   for net in NETWORKS:
     assert 0.0 <= got[net]["val_mse"] <= 1.0
+
+
+# One IQL step from the same state on a 1-device mesh and on the 4-device one: the forward
+# passes agree (the batch-norm statistics of the global batch, V's loss and log pi of the
+# recorded actions, all computed before any update) and every weight moved by Adam's first
+# step, +-lr per weight, the two moves differing at most by their sign where the gradient
+# is rounding noise. Over a few steps the tiny policy amplifies such flips (AWR's
+# exponential weights on a batch of 4), so longer runs are not compared weight by weight.
+POLICY_STEP_ON_FOUR = """
+import os, sys, tempfile, dataclasses
+import numpy as np, jax
+sys.path.insert(0, os.path.join(sys.argv[1], "tests", "policy"))
+from tsjax import parallel
+from tsjax.policy import data as data_lib, iql, train as policy_train
+from policy_cases import CFG, fake_trajectories, write_dataset
+
+four = parallel.mesh()
+one = jax.make_mesh((1,), (parallel.AXIS,), axis_types=(jax.sharding.AxisType.Auto,),
+                    devices=jax.devices()[:1])
+cfg = dataclasses.replace(CFG, steps=1)
+tmp = tempfile.mkdtemp()
+data_dir = write_dataset(os.path.join(tmp, "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
+data = data_lib.prepare_data(data_dir, cfg, "main", os.path.join(tmp, "cache"), progress=False)
+key = jax.random.PRNGKey(0)
+s1, m1 = policy_train.fit(cfg, data, None, key, progress=False, mesh=one)
+s4, m4 = policy_train.fit(cfg, data, None, key, progress=False, mesh=four)
+start = iql.init(key, cfg)
+leaves = jax.tree_util.tree_leaves
+flat = lambda t: np.concatenate([np.ravel(np.asarray(x, np.float64)) for x in leaves(t)])
+for net in ("actor", "critic", "value"):
+  a, b = (getattr(s, net) for s in (s1, s4))
+  np.testing.assert_allclose(flat(a.bn), flat(b.bn), rtol=1e-4, atol=1e-5, err_msg=net)
+  moved = np.abs(flat(b.params) - flat(getattr(start, net).params))
+  assert moved.max() <= cfg.lr * 1.01 and np.median(moved) > 0.5 * cfg.lr, net
+  assert np.abs(flat(a.params) - flat(b.params)).max() <= 2 * cfg.lr * 1.01, net
+for k in ("v_loss", "log_prob", "v"):
+  np.testing.assert_allclose(m1[k], m4[k], rtol=1e-3, err_msg=k)
+print("ok")
+"""
+
+
+@pytest.mark.slow
+def test_one_policy_step_on_four_devices_matches_one():
+  proc = run_python(POLICY_STEP_ON_FOUR, devices=4, args=[ROOT], timeout=900)
+  assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]

@@ -158,7 +158,7 @@ def test_tiny_preset_on_four_devices_and_two_processes_matches_one_device(tiny_d
                                                                   "--set", "evaluation=1"])
   assert rc0 == 0 and rc1 == 0, (err0[-2000:], err1[-2000:])
   assert "2 devices, 2 processes" in out0 and "experiments.evaluate" in out0
-  assert out1 == "", out1
+  assert not [l for l in out1.splitlines() if not l.startswith("[Gloo]")], out1  # gloo's own
   ref = _metrics(runs["one"])
   assert ref["parallel"] == {"devices": 1, "processes": 1}
   for name, want in (("four", {"devices": 4, "processes": 1}),

@@ -13,7 +13,7 @@ through the table plane z = 0, a homography (``camera.plane_homography``): RGB b
 masks nearest-neighbour, and depth re-projected: each pixel gets the training camera's depth
 of the point the photograph's camera sees there, ``HEIGHT - h`` for its height h above the
 table (``camera.backproject_heights``), so what perception reads from depth (heights, the
-footprints of ``perception.to_footprint``) survives the change of camera. The map is exact
+footprints of ``ellipse.to_footprint``) survives the change of camera. The map is exact
 on the table top only. A point at height h is displaced by parallax: it lands where the
 photograph's ray through it meets the table, which differs from the training camera's view of
 it by about h·(tan α - tan α_t) for rays α, α_t off the vertical, so tall objects off the
@@ -36,7 +36,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from tsjax import camera, perception
+from tsjax import camera, ellipse
 
 RGB_FILE = "rgb.png"
 MASKS_FILE = "masks.png"
@@ -371,12 +371,12 @@ def plan_record(photo: Photo, score: float, actions, predicted_scores, num_bins:
   is known (else None). ``yaw_deg`` is the major axis of the object's ellipse (its
   footprint's with depth) from the table's +x towards +y, in [0, 180); ``rotation_deg`` the
   turn about z (counter-clockwise seen from above, in (-90, 90]) that puts it at the move's
-  rotation bin (``perception.axis_rotation``).
+  rotation bin (``ellipse.axis_rotation``).
   """
   size = photo.rgb.shape[:2]
   objects, yaws = [], []
   for k, mask in enumerate(photo.masks):
-    e = perception.fit_ellipse(mask, photo.depth)
+    e = ellipse.fit_ellipse(mask, photo.depth)
     yaws.append(e.major_yaw_deg)
     objects.append({"mask": photo.mask_names[k], "pixel": _uv(photo, *e.center),
                     "table_xy": _xy(photo, *e.center, size),
@@ -387,7 +387,7 @@ def plan_record(photo: Photo, score: float, actions, predicted_scores, num_bins:
     target = float(camera.bin_angle_deg(rot, num_bins))
     moves.append({"object": int(obj), "cell": [int(row), int(col)], "bin": int(rot),
                   "to_pixel": _uv(photo, r, c), "to_table_xy": _xy(photo, r, c, size),
-                  "rotation_deg": round(perception.axis_rotation(yaws[obj], target), 2),
+                  "rotation_deg": round(ellipse.axis_rotation(yaws[obj], target), 2),
                   "predicted_score": round(float(psi), 4)})
     yaws[obj] = target
   return {"score": round(float(score), 4), "objects": objects, "moves": moves}

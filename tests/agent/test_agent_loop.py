@@ -161,7 +161,7 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
   """With ``depth_axis`` the perceived patches and the low-level plan both take a tall
   object's axis from its footprint; without, both from its mask (they must agree, or the
   arm turns the object other than the search predicted)."""
-  from tsjax import perception
+  from tsjax import ellipse, perception
   from tsjax.world import physics
   mug = objects.instances("mug")[0]  # its mask's axis is 22° off its footprint's there
   scene = physics.settle(Scene("office", (PlacedObject(mug, -0.15, 0.25, 0.0),)))
@@ -169,13 +169,13 @@ def test_depth_axis_reaches_the_patches_and_the_arm_alike():
     config = with_plan(agent.AgentConfig(max_objects=2, compact=False), depth_axis=depth_axis)
     obs, ps = agent.observe(scene, config)
     mask = obs.seg == 1
-    e = perception.fit_ellipse(mask, obs.depth if depth_axis else None)
+    e = ellipse.fit_ellipse(mask, obs.depth if depth_axis else None)
     patches, _ = perception.object_patches(obs.rgb, mask, config.num_bins,
                                            ps.patches.shape[2], obs.depth if depth_axis else None)
     np.testing.assert_array_equal(np.asarray(ps.patches[0]), patches)
     plan = agent.action_to_plan(obs, (0, 6, 8, 0), config)
     assert plan.major_yaw_deg == pytest.approx(e.major_yaw_deg)
-  turn = perception.fit_ellipse(mask).major_yaw_deg - e.major_yaw_deg
+  turn = ellipse.fit_ellipse(mask).major_yaw_deg - e.major_yaw_deg
   assert abs(float(geometry.wrap_deg(turn, 180.0))) > 10.0  # the two axes differ here
 
 

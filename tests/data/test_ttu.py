@@ -12,7 +12,7 @@ import pytest
 from experiments import dataset_stats
 from experiments import generate as generate_cli
 from tiny_dataset import N_TRAJ, digest, generate
-from tsjax import camera, names, perception
+from tsjax import camera, ellipse, names
 from tsjax.data import schema, store, ttu
 from tsjax.world import objects
 
@@ -68,10 +68,10 @@ def test_actions_undo_the_scattering(traj):
       np.testing.assert_allclose((x, y), after[o, :2], atol=1e-6)  # its place pose
       mask = traj.seg[i, t + 1] == o + 1
       assert mask.any()
-      e = perception.fit_ellipse(mask)
+      e = ellipse.fit_ellipse(mask)
       want = camera.table_to_cell(*camera.pixel_to_table(*e.center, size), size, grid)
       assert (row, col) == tuple(int(v) for v in want)
-      assert rot == perception.rotation_bin(e.major_yaw_deg, 2)
+      assert rot == ellipse.rotation_bin(e.major_yaw_deg, 2)
       # the mask centroid is near the true place position (within two cells)
       cr, cc = camera.table_to_cell(x, y, size, grid)
       assert abs(int(cr) - row) <= 2 and abs(int(cc) - col) <= 2

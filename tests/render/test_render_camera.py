@@ -8,7 +8,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from tsjax import camera, render  # noqa: E402
-from tsjax.perception import mask_center  # noqa: E402
+from tsjax.ellipse import mask_center  # noqa: E402
 from tsjax.world import objects  # noqa: E402
 from tsjax.world.scene import PlacedObject, Scene  # noqa: E402
 

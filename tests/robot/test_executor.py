@@ -109,7 +109,7 @@ def test_teleport_realises_the_patch_shift_prediction(category, start, yaw, cell
 def test_patches_and_robot_turn_an_object_the_same_way_round():
   """A spoon at 150° goes to bin 0: +30° and -150° both put its axis there, but only one
   puts the bowl where the patch has it. The patch and the robot both take the smaller
-  (``perception.axis_rotation``), so the predicted bowl is where the bowl lands."""
+  (``ellipse.axis_rotation``), so the predicted bowl is where the bowl lands."""
   import jax.numpy as jnp
   from tsjax import agent, dynamics
   from tsjax.world import objects

@@ -47,7 +47,7 @@ def test_grasp_height_clamped_above_the_table_and_raised_for_the_palm():
 def test_centroid_corrected_for_perspective():
   """A tall box far off the optical axis shows one side; its mask centroid moves towards
   the image centre but the top-band centroid does not."""
-  from tsjax import perception
+  from tsjax import ellipse
   seg, depth = synthetic([(0.2, 0.3, 0.0, 0.05, 0.05, 0.2)])
   # Paint the visible side as the object too, at lower heights (the inner side faces +x?
   # no: the camera is at the origin, so the sides facing the origin, -x and -y, show).
@@ -57,7 +57,7 @@ def test_centroid_corrected_for_perspective():
     side = (np.abs(x - 0.2) <= 0.025) & (np.abs(y - 0.3) <= 0.025) & (seg == 0)
     seg[side] = 1
     depth[side] = camera.HEIGHT - z
-  ell = perception.fit_ellipse(seg == 1)
+  ell = ellipse.fit_ellipse(seg == 1)
   naive = camera.pixel_to_table_at_height(*ell.center, 0.2, SIZE)
   g, _ = grasps.plan_grasp(seg, depth, 0)
   mpp = camera.metres_per_pixel(SIZE)[0]

@@ -28,7 +28,7 @@ from typing import Callable
 
 import numpy as np
 
-from tsjax import camera, geometry, names, perception
+from tsjax import camera, ellipse, geometry, names
 from tsjax.data import store
 from tsjax.data.schema import (ARRAYS, FORMAT, MANIFEST, SCHEMA_VERSION, SPLITS, DatasetError,
                                array_shape, parse_part_manifest_name, part_manifest_name,
@@ -126,13 +126,13 @@ def _grid_action(seg: np.ndarray, move, cfg: GenerateConfig) -> tuple[int, int, 
   is empty (fully hidden)."""
   mask = seg == move.obj + 1
   if mask.any():
-    e = perception.fit_ellipse(mask)
+    e = ellipse.fit_ellipse(mask)
     x, y = camera.pixel_to_table(e.center[0], e.center[1], cfg.size)
     yaw = e.major_yaw_deg
   else:
     x, y, yaw = move.x, move.y, move.yaw
   row, col = camera.table_to_cell(x, y, cfg.size, cfg.grid)
-  return int(row), int(col), perception.rotation_bin(yaw, cfg.num_bins)
+  return int(row), int(col), ellipse.rotation_bin(yaw, cfg.num_bins)
 
 
 def _pose7(obj) -> list[float]:

@@ -39,7 +39,7 @@ class PlannerConfig:
   suction_first_below: float = 0.04  # objects this low try suction before sample_grasps
   place_check: bool = True  # pick a grasp whose hand clears the other objects at the place
   depth_axis: bool = False  # the rotation axis φ is the footprint's ellipse (the mask
-  #                           back-projected with depth, ``perception.to_footprint``), as the
+  #                           back-projected with depth, ``ellipse.to_footprint``), as the
   #                           planner's patches (``AgentConfig.depth_axis``); else the mask's
   same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
   same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)

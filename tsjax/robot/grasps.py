@@ -33,7 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
-from tsjax import camera, perception
+from tsjax import camera, ellipse
 from tsjax.geometry import wrap_deg
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, object_mask
@@ -67,7 +67,7 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   within ``top_band`` of the object's top): the centre of a box's lid or a cup's rim; for a
   flat object the whole mask, i.e. the mask centroid. The major axis is the principal axis
   of the surface points (``axis="surface"``, perspective-free) or the mask ellipse's
-  (``axis="mask"``, ``perception.fit_ellipse``). The fingers close across it; ``width`` is
+  (``axis="mask"``, ``ellipse.fit_ellipse``). The fingers close across it; ``width`` is
   the surface's extent along the closing direction. The grasp height is ``grasp_depth``
   below the top near the grasp point, raised if needed so that the palm clears everything
   under the hand's footprint, and never below ``min_grasp_height``.
@@ -112,7 +112,7 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   if config.axis == "surface":
     major = principal_yaw(pts)
   else:
-    major = perception.fit_ellipse(mask).major_yaw_deg
+    major = ellipse.fit_ellipse(mask).major_yaw_deg
   close_yaw = (major + 90.0) % 180.0
   pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
   width = _extent_along(pts, close_yaw, pixel_m * (camera.HEIGHT - top_z) / camera.HEIGHT)

@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from tsjax import camera, perception
+from tsjax import camera, ellipse
 from tsjax.camera import pixel_to_table_at_height
 from tsjax.geometry import wrap_deg
 from tsjax.robot.config import PlannerConfig
@@ -32,9 +32,9 @@ from tsjax.robot.types import Grasp, PlacePlan
 
 def place_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:
   """The rotation about z, in (-90, 90] degrees, that takes a major axis at the current yaw
-  to the target yaw (``perception.axis_rotation``, the rotation the planner's patches
+  to the target yaw (``ellipse.axis_rotation``, the rotation the planner's patches
   were made with)."""
-  return perception.axis_rotation(current_major_yaw_deg, target_major_yaw_deg)
+  return ellipse.axis_rotation(current_major_yaw_deg, target_major_yaw_deg)
 
 
 def image_centre(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int
@@ -51,7 +51,7 @@ def image_centre(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int
   seg, depth = np.asarray(obs_seg), np.asarray(obs_depth, np.float64)
   mask = object_mask(seg, depth, obj_index)
   z = float(np.maximum(heights_from_depth(depth[mask]), 0.0).mean())
-  row, col = perception.mask_center(mask)
+  row, col = ellipse.mask_center(mask)
   x, y = pixel_to_table_at_height(row, col, z, seg.shape)
   return float(x), float(y), z
 
@@ -140,7 +140,7 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   grasp, _, top_all, centre = plan_grasp_on(xy, heights, mask, config)
   size = seg.shape
   cx, cy, cz = image_centre(seg, depth, obj_index)
-  major = perception.fit_ellipse(mask, depth if config.depth_axis else None).major_yaw_deg
+  major = ellipse.fit_ellipse(mask, depth if config.depth_axis else None).major_yaw_deg
   target_x, target_y = seen_at_height(target_x, target_y, cz)
   row, col = camera.table_to_pixel(target_x, target_y, size)
   r = int(np.clip(np.floor(row), 0, size[0] - 1))

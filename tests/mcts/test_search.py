@@ -415,3 +415,40 @@ def test_over_trees_counts_images_per_chunk():
   calls.clear()
   over_trees(fn, xs, 3, 0)
   assert calls == [10]
+
+
+@pytest.mark.parametrize("root_samples", [0, 12])
+def test_per_tree_budgets_and_candidates_play_as_their_own_config(root_samples):
+  """Trees of one batch, each with its own K_b, C_b, c and λ inside a tree preallocated
+  for the largest (``SearchParams`` with [B] fields), equal searches of those settings
+  alone with the same key: the first K_b + 1 nodes and C_b candidates are theirs, the
+  rest unused."""
+  big = dataclasses.replace(RANDOM, num_simulations=16, num_candidates=6,
+                            root_samples=root_samples)
+  budgets, cands = (8, 16, 4), (3, 6, 2)
+  cs, lams = (0.3, 2.0, 0.05), (0.3, 0.0, 1.0)
+  scenes = [make_scene(s, n=3) for s in range(3)]
+  keys = jax.random.split(jax.random.PRNGKey(11), 3)
+  run = lambda cfg: jax.jit(functools.partial(
+      mcts.search_trees, config=cfg, score_fn=counting_score, prior_fn=hashed_prior),
+      compiler_options=FAST_COMPILE)
+  params = mcts.SearchParams(jnp.asarray(cs), jnp.asarray(lams), jnp.asarray(budgets),
+                             jnp.asarray(cands))
+  out = run(big)(stack(scenes), keys, params)
+  for b, scene in enumerate(scenes):
+    k, c = budgets[b], cands[b]
+    alone = run(dataclasses.replace(big, num_simulations=k, num_candidates=c))(
+        stack([scene]), keys[b:b + 1], mcts.SearchParams(cs[b], lams[b]))
+    assert np.asarray(out.action[b]).tolist() == np.asarray(alone.action[0]).tolist()
+    got = jax.tree.map(lambda x: np.asarray(x[b]), out.tree)
+    want = jax.tree.map(lambda x: np.asarray(x[0]), alone.tree)
+    for name in ("child_visits", "child_value_sum", "child_index", "child_action",
+                 "child_valid"):
+      np.testing.assert_array_equal(getattr(got, name)[:k + 1, :c], getattr(want, name),
+                                    err_msg=name)
+      assert not got.child_valid[:, c:].any()
+    for name in ("poses", "value", "parent", "visits", "depth"):
+      np.testing.assert_array_equal(getattr(got, name)[:k + 1], getattr(want, name),
+                                    err_msg=name)
+    assert (got.parent[k + 1:] == mcts.NO_PARENT).all() and (got.visits[k + 1:] == 0).all()
+  assert len({tuple(np.asarray(out.tree.child_visits[b, 0])) for b in range(3)}) > 1

@@ -14,9 +14,13 @@ K simulations are K / W such steps in a ``lax.fori_loop``. The move played is th
 most visited candidate (or, as options, the one of best mean value, or the one whose
 subtree holds the best state the search found).
 
-``c`` and ``λ`` are traced (``SearchParams``), so a sweep over them is one vmapped call;
-every shape is fixed by the static ``SearchConfig``. Nothing here is jitted: jit ``search``
-with the config and the three functions bound (e.g. ``functools.partial``).
+``c`` and ``λ`` are traced (``SearchParams``), so a sweep over them is one vmapped call, or
+one batch whose trees each carry their own; so are a tree's simulation budget K_b and its
+number of live candidates C_b, inside a tree preallocated for the config's K and C (a tree
+stops expanding at its own budget, and its candidates past C_b are masked), so a sweep over
+K is one batch too. Every shape is fixed by the static ``SearchConfig``. Nothing here is
+jitted: jit ``search`` with the config and the three functions bound (e.g.
+``functools.partial``).
 """
 
 from __future__ import annotations
@@ -40,10 +44,20 @@ LEAF_VALUES = ("mixed", "score", "binary")
 
 
 class SearchParams(NamedTuple):
-  """Traced search parameters (vmap over them for a sweep)."""
+  """Traced search parameters: scalars shared by every tree, or [B] arrays, one per tree of
+  ``search_trees`` (or vmap over them for a sweep).
+
+  ``simulations`` and ``candidates`` bound a tree below the config's shapes: tree b runs
+  ``simulations[b]`` simulations (a multiple of ``leaves_per_step``, at most
+  ``num_simulations``) and keeps ``candidates[b]`` candidates per node (at most
+  ``num_candidates``), and plays exactly as a search whose config has those numbers with
+  the same key. None: the config's.
+  """
 
   c: Array | float = 1.0  # UCT exploration constant (Eq. 8)
   lam: Array | float = 0.3  # λ, weight of the rollout outcome z in the leaf value (Eq. 9)
+  simulations: Array | int | None = None  # K_b <= num_simulations
+  candidates: Array | int | None = None  # C_b <= num_candidates
 
 
 class SearchOutput(NamedTuple):
@@ -109,7 +123,7 @@ def action_masks(scene: PatchScene, fp: validity.Footprints, poses: Array,
 
 
 def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
-                    config: SearchConfig) -> _Candidates:
+                    config: SearchConfig, live: Array | None = None) -> _Candidates:
   """C actions without replacement from softmax(logits) over the allowed actions, in
   order of their Gumbel-perturbed logits (Gumbel top-k); one node.
 
@@ -119,6 +133,9 @@ def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
     valid: [N, Hg, Wg, R] collision-free actions inside the workspace.
     workspace: [N, Hg, Wg, R] actions inside the workspace (used as the allowed set with
       ``terminal_on_collision``).
+    live: [] int32 C' <= C: only the first C' candidates exist (``_live``); the first C'
+      of C draws are the C' draws of a config with C' candidates (``top_k`` is sorted, the
+      lower index first among equals). None: all C.
   """
   allowed = workspace if config.terminal_on_collision else valid
   masked = jnp.where(allowed, logits, -jnp.inf).reshape(-1)
@@ -128,18 +145,29 @@ def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
   ok = top > -jnp.inf
   action = jnp.where(ok[:, None], decode_action(index, logits.shape), NO_ACTION)
   collision = ok & ~valid.reshape(-1)[index]
-  return _Candidates(action, ok, collision, ~jnp.any(allowed))
+  return _live(_Candidates(action, ok, collision, ~jnp.any(allowed)), live)
 
 
-def rank_candidates(cands: _Candidates, psi: Array, keep: int) -> _Candidates:
+def _live(cands: _Candidates, live: Array | None) -> _Candidates:
+  """Candidates [C] of one node with those from index ``live`` on removed (None: all)."""
+  if live is None:
+    return cands
+  on = jnp.arange(cands.valid.shape[0]) < live
+  return _Candidates(jnp.where(on[:, None], cands.action, NO_ACTION), cands.valid & on,
+                     cands.collision & on, cands.terminal)
+
+
+def rank_candidates(cands: _Candidates, psi: Array, keep: int,
+                    live: Array | None = None) -> _Candidates:
   """The ``keep`` candidates of highest Ψθ of their successor (``psi`` [S]) among the S of
   one node, best first; colliding and missing ones rank last (a collision scores 0 as a
-  terminal node would)."""
+  terminal node would). ``live`` [] int32 <= keep: only the first ``live`` of them exist
+  (the ``live`` best, as ``keep = live`` ranks them; None: all)."""
   usable = cands.valid & ~cands.collision
   rank = jnp.where(usable, psi, jnp.where(cands.valid, -1.0, -2.0))
   _, index = jax.lax.top_k(rank, keep)
-  return _Candidates(cands.action[index], cands.valid[index], cands.collision[index],
-                     cands.terminal)
+  return _live(_Candidates(cands.action[index], cands.valid[index], cands.collision[index],
+                           cands.terminal), live)
 
 
 def sample_action(key: Array, logits: Array, valid: Array,
@@ -338,7 +366,11 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
                  config: SearchConfig, score_fn: ScoreFn, prior_fn: PolicyFn,
                  rollout_fn: PolicyFn | None = None) -> SearchOutput:
   """``search`` with one PRNG key per tree, ``tree_keys`` [B] (consumed): tree b's search
-  depends on its scene and ``tree_keys[b]`` alone, not on its row or the other trees."""
+  depends on its scene, ``tree_keys[b]`` and its parameters alone, not on its row or the
+  other trees. Each field of ``params`` is a scalar or a [B] array (tree b's); a tree with
+  a budget ``params.simulations[b]`` below ``config.num_simulations`` stops expanding
+  after it (its later steps leave it unchanged) and draws its root from the key a search
+  of that K would."""
   rollout_fn = prior_fn if rollout_fn is None else rollout_fn
   b, n, r = scenes.patches.shape[:3]
   hg, wg = config.grid
@@ -346,38 +378,53 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
   check_config(config, n * hg * wg * r)
   k, w, grid = config.num_simulations, config.leaves_per_step, config.grid
   c, lam = jnp.asarray(params.c, jnp.float32), jnp.asarray(params.lam, jnp.float32)
+  per_tree = lambda x: None if x is None else jnp.broadcast_to(
+      jnp.asarray(x, jnp.int32), (b,))
+  budget, live = per_tree(params.simulations), per_tree(params.candidates)
 
   lay = jax.vmap(dynamics.layers)(scenes)
   fp = validity.footprints_batch(scenes, grid, clearance=config.clearance)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop),
                             (None, None, 0)))
-  draw = jax.vmap(jax.vmap(lambda kk, l, v, ws: draw_candidates(kk, l, v, ws, config)))
+  draw = jax.vmap(jax.vmap(lambda kk, l, v, ws, lv: draw_candidates(kk, l, v, ws, config, lv),
+                           (0, 0, 0, 0, None)))
 
   # The root: its candidates, and no value of its own (only edges carry values).
   root_poses = scenes.poses[:, None]
   valid, ws = masks(scenes, fp, root_poses)
   logits = _policy(prior_fn, scenes, root_poses, shape, config.max_batch)
-  root_keys = jax.vmap(lambda kk: jax.random.fold_in(kk, k + 1))(tree_keys)[:, None]
-  if config.root_samples:
-    cands = _scored_root(root_keys, scenes, lay, logits, valid, ws, score_fn, config)
+  if budget is None:
+    root_keys = jax.vmap(lambda kk: jax.random.fold_in(kk, k + 1))(tree_keys)[:, None]
   else:
-    cands = jax.tree.map(lambda x: x[:, 0], draw(root_keys, logits, valid, ws))
+    root_keys = jax.vmap(lambda kk, kb: jax.random.fold_in(kk, kb + 1))(tree_keys,
+                                                                        budget)[:, None]
+  if config.root_samples:
+    cands = _scored_root(root_keys, scenes, lay, logits, valid, ws, score_fn, config, live)
+  else:
+    cands = jax.tree.map(lambda x: x[:, 0], draw(root_keys, logits, valid, ws, live))
   trees = jax.vmap(lambda q: tree_lib.init(q, k + 1, config.num_candidates))(scenes.poses)
   trees = jax.vmap(lambda t, cd: tree_lib.set_candidates(
       t, ROOT, cd.action, cd.valid, cd.collision, cd.terminal, 0.0, True))(trees, cands)
+  select = jax.vmap(lambda tr, cc, t: _select_leaves(tr, t, cc, config),
+                    (0, 0 if c.ndim else None, None))
 
   def step(t, trees):
-    trees, sel, leaf = jax.vmap(lambda tr: _select_leaves(tr, t, c, config))(trees)
-    poses = jax.vmap(lambda tr, i: tr.poses[i])(trees, leaf)  # [B, W, N, 3]
+    grown, sel, leaf = select(trees, c, t)
+    poses = jax.vmap(lambda tr, i: tr.poses[i])(grown, leaf)  # [B, W, N, 3]
     keys = jax.vmap(lambda kk: jax.random.split(jax.random.fold_in(kk, t), 2 * w))(tree_keys)
     cand_keys, roll_keys = keys[:, :w], keys[:, w:]
 
     valid, ws = masks(scenes, fp, poses)
     cands = draw(cand_keys, _policy(prior_fn, scenes, poses, shape, config.max_batch), valid,
-                 ws)
+                 ws, live)
     psi, z = _evaluate(roll_keys, scenes, lay, fp, poses, valid, score_fn, rollout_fn, config)
-    value = leaf_value(psi, z, lam, config)
-    return jax.vmap(lambda *a: _finish(*a, config))(trees, sel, leaf, cands, value)
+    value = leaf_value(psi, z, lam[:, None] if lam.ndim else lam, config)
+    grown = jax.vmap(lambda *a: _finish(*a, config))(grown, sel, leaf, cands, value)
+    if budget is None:
+      return grown
+    on = t < budget // w  # [B] trees still within their budget
+    return jax.tree.map(lambda g, o: jnp.where(on.reshape((b,) + (1,) * (g.ndim - 1)), g, o),
+                        grown, trees)
 
   trees = jax.lax.fori_loop(0, k // w, step, trees)
 
@@ -385,16 +432,19 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
                       visits=trees.child_visits[:, ROOT], tree=trees)
 
 
-def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config) -> _Candidates:
+def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config, live=None
+                 ) -> _Candidates:
   """The root's C candidates of ``config.root_samples`` (see ``SearchConfig``): [B, C]
-  fields. ``keys`` [B, 1], ``logits``/``valid``/``ws`` [B, 1, N, Hg, Wg, R]."""
+  fields. ``keys`` [B, 1], ``logits``/``valid``/``ws`` [B, 1, N, Hg, Wg, R]; ``live`` [B]
+  live candidates per tree, or None."""
   wide = dataclasses.replace(config, num_candidates=config.root_samples)
   draw = jax.vmap(lambda kk, l, v, w: draw_candidates(kk, l, v, w, wide))
   cands = draw(keys[:, 0], logits[:, 0], valid[:, 0], ws[:, 0])  # [B, S] fields
   moved = jax.vmap(jax.vmap(lambda q, a: dynamics.apply(None, q, jnp.maximum(a, 0)),
                             (None, 0)))(scenes.poses, cands.action)  # [B, S, N, 3]
   psi = _score(score_fn, lay, moved, config.grid, config.max_batch)
-  return jax.vmap(lambda cd, p: rank_candidates(cd, p, config.num_candidates))(cands, psi)
+  return jax.vmap(lambda cd, p, lv: rank_candidates(cd, p, config.num_candidates, lv))(
+      cands, psi, live)
 
 
 def subtree_max(trees: Tree) -> Array:

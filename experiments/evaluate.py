@@ -1,14 +1,18 @@
 """``python -m experiments.evaluate --run RUN [--env all|coffee,...] [--scenarios N]
 [--scenes FILE] [--methods tsmcts,...] [--search tuned|paper] [--K K] ...
-[--observer pybullet|mujoco] --out FILE.json``:
-closed-loop tidying episodes, the paper's Table II (§VI-B).
+[--observer pybullet|mujoco] [--coordinator HOST:PORT --num-processes N --process-id I]
+--out FILE.json``: closed-loop tidying episodes, the paper's Table II (§VI-B).
 
 Every search method plans with ``--search`` (default ``tuned``, the best measured setting;
 ``paper`` the paper's); each single search flag overrides one field of the preset, and the
 results JSON records the resolved setting and the command's provenance. ``--observer mujoco``
 observes every state through MuJoCo renders while the judge grades the states rendered the
 way the run's networks learned (PyBullet for the presets), so it measures the table, not the
-renderer; the results' config records both. Writes FILE.json
+renderer; the results' config records both. Each planning call's trees are sharded over
+every device (``tsjax.parallel``); with ``--coordinator --num-processes --process-id``
+(``jax.distributed``) over every process's devices, each process simulating every episode,
+and process 0 alone shows progress and writes: the same results as one process. The
+results record ``"parallel": {"devices", "processes"}``. Writes FILE.json
 and its Markdown table FILE.md (both atomically, only once every episode is done) and
 prints the table. Bad input (an unknown method or environment, a bad scene file, a folder
 that is not a run, a search setting that cannot run) is one line on stderr and exit
@@ -23,6 +27,7 @@ import sys
 from experiments import flags
 from tsjax import names
 from tsjax.eval import options, report
+from tsjax.parallel import ParallelError
 from tsjax.provenance import provenance
 
 
@@ -55,6 +60,7 @@ def parser() -> argparse.ArgumentParser:
                  help="the renderer every state is observed through (default: the one the "
                       "run learned from); the judge grades through the learned one")
   flags.add_search_flags(p)
+  flags.add_distributed(p)
   p.add_argument("--out", required=True, help="results JSON; the table goes to FILE.md")
   return p
 
@@ -64,8 +70,14 @@ def main(argv=None) -> int:
   plan = flags.checked_plan(args, "evaluate")
   if plan is None:
     return 2
+  try:
+    flags.start_distributed(args)
+  except ParallelError as e:
+    print(f"evaluate: {e}", file=sys.stderr)
+    return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   flags.start_compile_cache(args)
+  from tsjax import parallel  # pylint: disable=import-outside-toplevel
   from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel
   try:
     res = closed_loop.evaluate_run(
@@ -77,6 +89,8 @@ def main(argv=None) -> int:
   except closed_loop.input_errors() as e:  # SpecError, EvaluationError, RunError, ...
     print(f"evaluate: {e}", file=sys.stderr)
     return 2
+  if not parallel.is_main():
+    return 0
   res["provenance"] = provenance(res["config"], argv, module="experiments.evaluate")
   table = report.write_results(args.out, res)
   print(table, end="")

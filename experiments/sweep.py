@@ -1,9 +1,12 @@
 """``python -m experiments.sweep --run RUN --c 0.5,1,2 --lam 0,0.3,1 --K 16,64
-[--scenarios N] [--env E] [--method tsmcts] [--search tuned|paper] [...] --out FILE.json``:
+[--scenarios N] [--env E] [--method tsmcts] [--search tuned|paper] [...]
+[--coordinator HOST:PORT --num-processes N --process-id I] --out FILE.json``:
 batched planning sweeps.
 
-For each K, every (c, λ) setting tidies the same scenarios, all settings × scenarios as
-one batch of episodes: one vmapped search call per planning step, c and λ per tree. The
+Every (K, c, λ) setting tidies the same scenarios, all settings × scenarios as one batch
+of episodes: one search call per planning step, K, c and λ per tree (each K's episodes
+are those of a sweep of that K alone), its trees sharded over every device and, with
+``--coordinator --num-processes --process-id``, every process's (process 0 writes). The
 other search settings are ``--search``'s (default ``tuned``) with the same single flags as
 ``experiments.evaluate``. Writes FILE.json (success and tidiness per setting, the resolved
 setting and the command's provenance) and one heatmap per K, ``FILE_K<K>.png``. Bad input
@@ -21,6 +24,7 @@ from tsjax import config as config_lib
 from tsjax import names
 from tsjax.eval import options, report
 from tsjax.eval.errors import EvaluationError
+from tsjax.parallel import ParallelError
 from tsjax.provenance import provenance
 
 
@@ -37,6 +41,7 @@ def parser() -> argparse.ArgumentParser:
   p.add_argument("--method", default="tsmcts",
                  help="a method that searches: " + ", ".join(names.SEARCH_METHODS))
   flags.add_search_flags(p, skip=("--c", "--lam", "--K"))
+  flags.add_distributed(p)
   p.add_argument("--out", required=True)
   return p
 
@@ -51,8 +56,14 @@ def main(argv=None) -> int:
   except (config_lib.ConfigError, EvaluationError) as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2
+  try:
+    flags.start_distributed(args)
+  except ParallelError as e:
+    print(f"sweep: {e}", file=sys.stderr)
+    return 2
   # JAX loads here, once the flags are checked (--help needs none).
   flags.start_compile_cache(args)
+  from tsjax import parallel  # pylint: disable=import-outside-toplevel
   from tsjax.eval import closed_loop, plots, sweep  # pylint: disable=import-outside-toplevel
   try:
     res = sweep.sweep_run(args.run, cs, lams, ks, envs=args.env, scenarios=args.scenarios,
@@ -61,6 +72,8 @@ def main(argv=None) -> int:
   except closed_loop.input_errors() as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2
+  if not parallel.is_main():
+    return 0
   res["provenance"] = provenance(res["config"], argv, module="experiments.sweep")
   report.write_atomic(args.out, json.dumps(res, indent=1) + "\n")
   pngs = plots.plot_sweep(res, args.out)

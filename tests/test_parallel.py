@@ -144,3 +144,23 @@ def test_pad_rows_repeats_the_last_row():
   assert p["b"].tolist() == [0, 1, 2, 2, 2]
   with pytest.raises(ValueError, match="3 rows are more than 2"):
     parallel.pad_rows(x, 2)
+
+
+SAME_EVERYWHERE = """
+import sys
+from tsjax import parallel
+port, pid = sys.argv[1], int(sys.argv[2])
+parallel.initialize(parallel.Distributed(f"127.0.0.1:{port}", 2, pid, timeout_s=60))
+assert parallel.same_everywhere(b"the same records")
+assert not parallel.same_everywhere(f"process {pid}'s records".encode())
+print("ok", pid)
+"""
+
+
+def test_same_everywhere_compares_every_process_bytes():
+  assert parallel.same_everywhere(b"one process")
+  port = free_port()
+  procs = [run_python(SAME_EVERYWHERE, args=(port, i), wait=False) for i in range(2)]
+  outs = [p.communicate(timeout=300) for p in procs]
+  for i, (p, (out, err)) in enumerate(zip(procs, outs)):
+    assert p.returncode == 0 and out.strip().splitlines()[-1] == f"ok {i}", err[-3000:]

@@ -263,3 +263,16 @@ def describe(m=None) -> str:
   r = record(m)
   d, p = r["devices"], r["processes"]
   return f"{d} device{'s' * (d != 1)}, {p} process{'es' * (p != 1)}"
+
+
+def same_everywhere(data: bytes) -> bool:
+  """True when every process passes the same bytes (compared by their SHA-256; with one
+  process, True). Every process must call it, at the same point."""
+  import hashlib  # pylint: disable=import-outside-toplevel
+  import jax  # pylint: disable=import-outside-toplevel
+  if jax.process_count() == 1:
+    return True
+  from jax.experimental import multihost_utils  # pylint: disable=import-outside-toplevel
+  digest = np.frombuffer(hashlib.sha256(data).digest(), np.uint8)
+  every = np.asarray(multihost_utils.process_allgather(digest))  # [processes, 32]
+  return bool((every == every[:1]).all())

@@ -2,6 +2,7 @@
 
 import dataclasses
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -119,3 +120,47 @@ def test_grouped_search_keeps_each_groups_parameters():
   np.testing.assert_allclose(np.asarray(t.child_value_sum[0]),
                              np.asarray(tree.child_value_sum[s]), rtol=1e-5, atol=1e-6)
   np.testing.assert_array_equal(np.asarray(t.child_visits[0]), np.asarray(tree.child_visits[s]))
+
+
+SHARDED = """
+import sys
+import numpy as np, jax
+sys.path.insert(0, sys.argv[1])
+from agent_toys import CFG, left_half_score, two_object_scene, with_search
+from tsjax import agent, mcts, parallel
+from tsjax.agent.weighted import Weighted
+
+cfg = with_search(CFG, num_simulations=4, num_candidates=2)
+starts = ((-0.2, -0.2), (-0.1, -0.25), (-0.25, -0.15))
+batch = agent.stack([agent.observe(two_object_scene(*y), cfg)[1] for y in starts])
+score = Weighted(lambda w, rgb, mask: left_half_score(rgb, mask) * w, np.float32(1.0))
+alone = agent.make_planner("uniform_prior", score, None, cfg, mcts.SearchParams(1.0, 0.3))
+swept = agent.make_planner("uniform_prior", score, None, cfg, mcts.SearchParams(
+    c=np.array([0.1, 1.0, 5.0]), lam=np.array([0.0, 0.3, 1.0]),
+    simulations=np.array([2, 4, 4]), candidates=np.array([1, 2, 2])))
+keys = jax.random.split(jax.random.PRNGKey(5), 3)
+groups = jax.random.split(jax.random.PRNGKey(6), 3)  # three key groups of one setting each
+got = {}
+for d in (1, 4):
+  m = jax.sharding.Mesh(np.asarray(jax.devices()[:d]), (parallel.AXIS,))
+  rows = agent.make_plan_fn(alone, cfg, keyed_rows=True, mesh=m)(batch, keys)
+  grouped = agent.make_plan_fn(swept, cfg, settings=3, mesh=m)(batch, groups)
+  psi = agent.make_batch_score(score, m)(np.zeros((3, 8, 8, 3)), np.eye(8, dtype=bool)[None]
+                                         .repeat(3, 0))
+  got[d] = jax.tree.map(np.asarray, (rows, grouped, psi))
+assert got[4][0][0].shape == (3, 4) and got[4][0][1].visits.shape[0] == 3  # padding dropped
+for a, b in zip(jax.tree.leaves(got[1]), jax.tree.leaves(got[4])):
+  assert a.shape == b.shape and np.array_equal(a, b)
+visits = got[4][1][1].child_visits[:, 0]  # the root's: budgets 2, 4, 4
+assert visits.sum(-1).tolist() == [2, 4, 4] and (visits[0, 1:] == 0).all(), visits
+print("ok")
+"""
+
+
+def test_plans_sharded_over_four_devices_equal_one_device():
+  """The plan functions on 4 forced CPU devices, a batch of 3 trees padded to 4 (the
+  padding dropped), with a ``Weighted`` scorer: the same moves, trees and scores as on one
+  device; per-tree c, λ, budgets and candidates (settings, one key group each) too."""
+  from tests.test_parallel import run_python
+  proc = run_python(SHARDED, devices=4, args=[os.path.dirname(os.path.abspath(__file__))])
+  assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-3000:]

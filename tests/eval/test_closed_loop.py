@@ -174,3 +174,70 @@ def test_evaluate_observed_through_mujoco_records_both_renderers(tmp_path):
   res = json.loads(out.read_text())
   assert res["config"]["observer"] == "mujoco" and res["config"]["judge_renderer"] == "pybullet"
   assert "--observer mujoco" in res["provenance"]["command"]
+
+
+def test_distributed_flags_that_do_not_fit_are_one_line(tmp_path, capsys):
+  """--num-processes / --process-id that do not fit, or a partial set: one line on stderr,
+  exit 2, nothing written (evaluate and sweep alike)."""
+  from experiments import evaluate, sweep
+  out = tmp_path / "o.json"
+  for cli in (evaluate, sweep):
+    for extra, needle in ((["--coordinator", "127.0.0.1:1", "--num-processes", "2",
+                            "--process-id", "2"], "--process-id 2 is not in 0..1"),
+                          (["--num-processes", "2"], "go together")):
+      assert cli.main(["--run", str(tmp_path), "--out", str(out)] + extra) == 2
+      err = capsys.readouterr().err
+      assert err.count("\n") == 1 and needle in err, err
+  assert not out.exists() and not (tmp_path / "o.md").exists()
+
+
+SMALL_EVALUATION = ["--env", "coffee", "--scenarios", "3", "--methods", "tsmcts",
+                    "--K", "4", "--C", "2", "--root-samples", "0", "--max-steps", "2",
+                    "--batch", "3"]
+
+
+def _evaluate_proc(run, out, devices=1, extra=()):
+  from tests.test_parallel import run_python
+  code = "import sys; from experiments import evaluate; sys.exit(evaluate.main(sys.argv[1:]))"
+  return run_python(code, devices, ["--run", run, "--out", out] + SMALL_EVALUATION
+                    + list(extra), timeout=900, wait=False)
+
+
+def _assert_same_episodes(got: list, want: list):
+  """Scenes, moves, steps and judged success exactly; scores to float32 rounding."""
+  assert [(g["scene"], g["method"]) for g in got] == [(w["scene"], w["method"]) for w in want]
+  for g, w in zip(got, want):
+    assert [t["action"] for t in g["trace"]] == [t["action"] for t in w["trace"]], g["scene"]
+    for k in ("steps", "success", "judge_success", "failure"):
+      assert g[k] == w[k], (g["scene"], k)
+    for k in ("final_score", "judge_score"):
+      assert g[k] == pytest.approx(w[k], abs=2e-4), (g["scene"], k)
+
+
+def test_evaluate_on_four_devices_and_two_processes_equals_one_device(trained_tiny_run,
+                                                                      tmp_path):
+  """The trained tiny run's tsmcts on 3 scenes (batch 3: padded to 4 trees on 4 devices and
+  on 2 processes' 2 devices): the same episodes as on one device; only process 0 writes,
+  and each results file records its mesh."""
+  from experiments import evaluate
+  from tests.test_parallel import free_port
+  one = tmp_path / "one.json"
+  assert evaluate.main(["--run", trained_tiny_run, "--out", str(one)] + SMALL_EVALUATION) == 0
+  port = free_port()
+  procs = {"four": _evaluate_proc(trained_tiny_run, str(tmp_path / "four.json"), devices=4)}
+  procs.update({f"p{i}": _evaluate_proc(trained_tiny_run, str(tmp_path / f"p{i}.json"),
+                                        extra=["--coordinator", f"127.0.0.1:{port}",
+                                               "--num-processes", "2", "--process-id", i])
+                for i in (0, 1)})
+  for name, proc in procs.items():
+    _, err = proc.communicate(timeout=900)
+    assert proc.returncode == 0, (name, err[-3000:])
+  want = json.loads(one.read_text())
+  assert want["parallel"] == {"devices": 1, "processes": 1}
+  assert any(e["steps"] > 0 for e in want["episodes"])
+  for name, mesh in (("four", {"devices": 4, "processes": 1}),
+                     ("p0", {"devices": 2, "processes": 2})):
+    got = json.loads((tmp_path / f"{name}.json").read_text())
+    assert got["parallel"] == mesh and got["config"] == want["config"], name
+    _assert_same_episodes(got["episodes"], want["episodes"])
+  assert not (tmp_path / "p1.json").exists() and not (tmp_path / "p1.md").exists()

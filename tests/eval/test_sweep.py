@@ -161,3 +161,58 @@ def test_sweep_refuses_bad_input(tmp_path, capsys):
   assert cli.main(["--run", str(run), "--clearance", "-1", "--out", str(res)]) == 2
   assert "--clearance" in capsys.readouterr().err
   assert not res.exists()
+
+
+def _sweep_episodes(tiny_run, nets, ks, **kwargs):
+  """(the sweep's result, its episodes: setting i's are [i·E, (i + 1)·E))."""
+  seen, run_episodes = [], agent.run_episodes
+
+  def spy(episodes, *args, **kw):
+    seen.append(episodes)
+    return run_episodes(episodes, *args, **kw)
+
+  agent.run_episodes = spy
+  try:
+    res = sweep.sweep_run(tiny_run, CS, LAMS, ks, envs=ENV, progress=False, networks=nets,
+                          plan=PLAN, seed=SEED, **kwargs)
+  finally:
+    agent.run_episodes = run_episodes
+  (episodes,) = seen  # the whole grid: one lockstep run
+  return res, episodes
+
+
+def _assert_each_k_as_alone(tiny_run, ks, compare, **small):
+  """The sweep over ``ks`` as one call gives, for each K of ``compare``, the episodes and
+  rows of the sweep of that K alone."""
+  nets = networks.Networks(tiny_run)
+  res, episodes = _sweep_episodes(tiny_run, nets, ks, **small)
+  assert [(r["K"], r["c"], r["lam"]) for r in res["settings"]] == [
+      (k, c, lam) for k in ks for c, lam in GRID]
+  assert res["parallel"] == {"devices": 1, "processes": 1}
+  xi = res["config"]["plan"]["search"]["xi"]
+  s = len(GRID)
+  e = len(episodes) // (len(ks) * s)
+  for k in compare:
+    i = ks.index(k)
+    alone, alone_eps = _sweep_episodes(tiny_run, nets, (k,), **small)
+    got = _records(episodes[i * s * e:(i + 1) * s * e], xi)
+    want = _records(alone_eps, xi)
+    assert len(got) == len(want) == s * e
+    for g, w in zip(got, want):
+      _assert_same_episode(g, w)
+    for g, w in zip(res["settings"][i * s:(i + 1) * s], alone["settings"]):
+      assert list(g) == list(w)
+      for key in g:
+        assert g[key] == pytest.approx(w[key], abs=1e-5), (k, key)
+
+
+def test_a_sweep_over_k_in_one_call_plays_each_k_as_alone(tiny_run):
+  """``--K 4,8`` as one call: K 4's trees (budget 4, 2 candidates per node inside trees of
+  K 8, C 4; the library's plan caps C at K // 2) play as the sweep of K 4 alone."""
+  _assert_each_k_as_alone(tiny_run, (4, 8), (4,), scenarios=1, max_steps=1)
+
+
+@pytest.mark.slow
+def test_a_sweep_over_k_16_and_64_plays_each_as_alone(tiny_run):
+  """``--K 16,64`` as one call gives, per K, the episodes of ``--K 16`` and ``--K 64``."""
+  _assert_each_k_as_alone(tiny_run, (16, 64), (16, 64), scenarios=SCENES, max_steps=MAX_STEPS)

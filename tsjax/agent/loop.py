@@ -187,7 +187,9 @@ def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentC
     compiled: ``compile_planner``'s functions.
     config: the agent config.
     executor: ``robot.TeleportExecutor()`` or a physical arm.
-    key: PRNG key; chunk i and step t use ``fold_in(fold_in(key, i), t)``.
+    key: PRNG key; chunk i and step t use ``fold_in(fold_in(key, i), t)``. Or G keys
+      [G, 2], each folded alike, for a plan whose rows fall into G key groups
+      (``agent.make_plan_fn`` with settings: a sweep over K keeps each K's keys).
     hooks: optional callbacks.
 
   Returns:
@@ -195,8 +197,20 @@ def run_episodes(episodes: Sequence[Episode], compiled: Compiled, config: AgentC
   """
   for i in range(0, len(episodes), config.batch):
     _run_chunk(list(episodes[i:i + config.batch]), compiled, config, executor,
-               jax.random.fold_in(key, i // config.batch), hooks)
+               fold_in(key, i // config.batch), hooks)
   return list(episodes)
+
+
+def fold_in(key: Array, data: int) -> Array:
+  """``jax.random.fold_in`` of one key [2], or of each of G keys [G, 2]."""
+  if np.ndim(key) == 1:
+    return jax.random.fold_in(key, data)
+  return _fold_each(key, data)
+
+
+@jax.jit
+def _fold_each(keys: Array, data: Array) -> Array:
+  return jax.vmap(lambda k: jax.random.fold_in(k, data))(keys)
 
 
 def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
@@ -251,7 +265,7 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     last.update({k: ps for k, (_, ps) in acting.items()})
     rows = [last.get(k, next(iter(last.values()))) for k in range(len(chunk))]
     scenes = stack(_pad_rows(rows, config.batch))
-    actions, tree = compiled.plan(scenes, jax.random.fold_in(key, step))
+    actions, tree = compiled.plan(scenes, fold_in(key, step))
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(step, chunk, scenes, predicted[0], tree)

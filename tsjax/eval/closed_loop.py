@@ -8,6 +8,7 @@ The episode records are summarized by ``tsjax.eval.metrics`` and written by
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from tsjax import agent, dynamics, names, perception, robot
+from tsjax import agent, dynamics, names, parallel, perception, robot
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
@@ -94,7 +95,7 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  keep_frames: bool = False, networks: Networks | None = None,
                  fallback: str | None = None, pessimism: float = 0.0,
                  place_check: bool = True, grasp_retry: bool = True,
-                 observer: str | None = None) -> dict:
+                 observer: str | None = None, mesh=None) -> dict:
   """Closed-loop evaluation of a run (paper §VI-B, Table II): every method on the same
   scenarios.
 
@@ -169,15 +170,20 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   kind = EXECUTOR_KIND[executor]
   runner = robot.make_executor(kind, fallback=None if kind == "teleport" else fallback)
   key = jax.random.PRNGKey(seed)
+  m = parallel.mesh() if mesh is None else mesh
   try:
     for method in method_list:
       # Each method's key is fixed by its name, not by the other methods in the command.
       eps = run_method(nets, method, episodes, cfg, runner,
-                       jax.random.fold_in(key, names.METHODS.index(method)), progress)
+                       jax.random.fold_in(key, names.METHODS.index(method)),
+                       progress and parallel.is_main(), m)
       records += [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):
       runner.close()
+  if not parallel.same_everywhere(json.dumps(records, sort_keys=True).encode()):
+    raise EvaluationError("the processes' episodes differ: their simulations diverged "
+                          "(run every process with the same code, data and renderer)")
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "plan": config_lib.to_dict(cfg.plan), "batch": cfg.batch,
@@ -186,19 +192,21 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
             "seed": seed, "stop": cfg.stop, "stop_on_no_gain": cfg.stop_on_no_gain,
             "size": list(cfg.size), "num_bins": cfg.num_bins, "observer": cfg.renderer,
             "judge_renderer": cfg.judge_renderer}
-  return results(records, notes=list(nets.notes), config=config)
+  return results(records, notes=list(nets.notes), config=config,
+                 parallel=parallel.record(m))
 
 
 def run_method(nets: Networks, method: str, episodes, cfg, runner, key,
-               progress: bool = False):
+               progress: bool = False, mesh=None):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
   (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
-  searches planned by ``cfg.plan`` (λ = 0: no rollouts, ``agent.make_plan_fn``); returns
-  them."""
+  searches planned by ``cfg.plan`` (λ = 0: no rollouts, ``agent.make_plan_fn``) and
+  sharded over ``mesh`` (None: ``tsjax.parallel.mesh()``); returns them."""
+  m = parallel.mesh() if mesh is None else mesh
   planner = agent.make_planner(method, nets.score_fn(method), nets.policy, cfg)
-  compiled = agent.compile_planner(planner, cfg, nets.judge)
+  compiled = agent.compile_planner(planner, cfg, nets.judge, mesh=m)
   eps = copy_episodes(episodes)
-  bar = progress_bar(len(eps), progress, method)
+  bar = progress_bar(len(eps), progress, f"{method} ({parallel.describe(m)})")
   hooks = agent.Hooks(on_done=None if bar is None else (lambda _: bar.update(1)))
   agent.run_pool(eps, compiled, cfg, runner, key, hooks)
   if bar is not None:

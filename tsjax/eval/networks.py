@@ -12,6 +12,7 @@ import numpy as np
 
 from tsjax import agent, camera, policy, run, scorer
 from tsjax import config as config_lib
+from tsjax.agent.weighted import Weighted
 from tsjax.config import PlanConfig
 from tsjax.eval.errors import EvaluationError
 
@@ -38,9 +39,24 @@ def ensemble_paths(run_dir: str, family: str = "scorer") -> list[str]:
   return out
 
 
+def weighted_scorer(members, pessimism: float = 0.0, dtype: str = "float32") -> Weighted:
+  """``scorer.make_ensemble_score_fn(members, pessimism, dtype)`` as a ``Weighted`` of the
+  members' [(params, state)]: the same Ψθ, its weights an argument of jitted planning."""
+  scorer.make_ensemble_score_fn(members, pessimism, dtype)  # its checks, now
+  return Weighted(lambda w, rgb, mask: scorer.make_ensemble_score_fn(w, pessimism, dtype)(
+      rgb, mask), [tuple(m) for m in members])
+
+
+def weighted_prior(params: dict, bn: dict, config) -> Weighted:
+  """``policy.make_prior_fn(params, bn, config)`` as a ``Weighted`` of (params, bn)."""
+  return Weighted(lambda w, scenes, poses: policy.make_prior_fn(w[0], w[1], config)(
+      scenes, poses), (params, bn))
+
+
 class Networks:
   """The networks of a run folder, loaded once: scorers as ``score_fn``s, the policy as a
-  ``prior_fn``, and what is missing in ``notes``. The planner's scorer is ``scorer.ckpt``,
+  ``prior_fn`` (``tsjax.agent.weighted.Weighted``: called like closures, their weights
+  passed to jitted planning as arguments), and what is missing in ``notes``. The planner's scorer is ``scorer.ckpt``,
   or the mean of it and its ``ensemble_paths`` members when the run has them (less
   ``pessimism`` standard deviations, ``scorer.pessimistic``), and the judge is the plain
   mean of its own; the binary ablation is a single network."""
@@ -57,7 +73,7 @@ class Networks:
     params, state, cfg = scorer.load(path("scorer"))
     self.size = tuple(cfg.size)
     members = [(params, state)] + [scorer.load(p)[:2] for p in ensemble_paths(run_dir)]
-    self.scorer = scorer.make_ensemble_score_fn(members, pessimism, cfg.dtype)
+    self.scorer = weighted_scorer(members, pessimism, cfg.dtype)
     self.ensemble = len(members)
     if self.ensemble > 1:
       self.notes.append(f"the planner's scorer is the mean of {self.ensemble} scorers"
@@ -68,14 +84,13 @@ class Networks:
     self.judge_members = 0
     if os.path.exists(path("scorer_binary")):
       b_params, b_state, b_cfg = scorer.load(path("scorer_binary"))
-      self.binary = scorer.make_score_fn(b_params, b_state, b_cfg.dtype)
+      self.binary = weighted_scorer([(b_params, b_state)], dtype=b_cfg.dtype)
     else:
       self.notes.append("no scorer_binary.ckpt: tsmcts_binary is skipped")
     if os.path.exists(path("judge")):
       judges = [path("judge")] + ensemble_paths(run_dir, "judge")
       loaded = [scorer.load(p) for p in judges]
-      self.judge = scorer.make_ensemble_score_fn([m[:2] for m in loaded],
-                                                 dtype=loaded[0][2].dtype)
+      self.judge = weighted_scorer([m[:2] for m in loaded], dtype=loaded[0][2].dtype)
       self.judge_members = len(judges)
       if len(judges) > 1:
         self.notes.append(f"the judge is the mean of {len(judges)} scorers")
@@ -88,7 +103,7 @@ class Networks:
                         "uniform prior")
     else:
       net, pcfg = policy.load_policy(path("policy"))
-      self.policy = policy.make_prior_fn(net.params, net.bn, pcfg)
+      self.policy = weighted_prior(net.params, net.bn, pcfg)
       self.grid, self.num_bins = tuple(pcfg.grid), int(pcfg.num_bins)
 
   def score_fn(self, method: str):

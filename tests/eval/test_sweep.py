@@ -216,3 +216,32 @@ def test_a_sweep_over_k_in_one_call_plays_each_k_as_alone(tiny_run):
 def test_a_sweep_over_k_16_and_64_plays_each_as_alone(tiny_run):
   """``--K 16,64`` as one call gives, per K, the episodes of ``--K 16`` and ``--K 64``."""
   _assert_each_k_as_alone(tiny_run, (16, 64), (16, 64), scenarios=SCENES, max_steps=MAX_STEPS)
+
+
+@pytest.mark.slow
+def test_sweep_over_two_processes_writes_what_one_process_does(tiny_run, tmp_path):
+  """``--K 4,8`` on 2 processes (gloo, 127.0.0.1; 4 settings × 1 scene: 4 trees over 2
+  devices): process 0 writes the rows of the one-process sweep, process 1 nothing."""
+  from experiments import sweep as cli
+  from tests.test_parallel import free_port, run_python
+  args = ["--run", tiny_run, "--c", "1", "--lam", "0,1", "--K", "4,8", "--env", ENV,
+          "--scenarios", "1", "--max-steps", "1", "--search", "paper"]
+  assert cli.main(args + ["--out", str(tmp_path / "one.json")]) == 0
+  code = "import sys; from experiments import sweep; sys.exit(sweep.main(sys.argv[1:]))"
+  port = free_port()
+  procs = [run_python(code, 1, args + ["--out", str(tmp_path / f"p{i}.json"),
+                                       "--coordinator", f"127.0.0.1:{port}",
+                                       "--num-processes", "2", "--process-id", i],
+                      timeout=900, wait=False) for i in (0, 1)]
+  for p in procs:
+    _, err = p.communicate(timeout=900)
+    assert p.returncode == 0, err[-3000:]
+  one = json.loads((tmp_path / "one.json").read_text())
+  two = json.loads((tmp_path / "p0.json").read_text())
+  assert two["parallel"] == {"devices": 2, "processes": 2} and one["parallel"]["processes"] == 1
+  assert len(two["settings"]) == len(one["settings"]) == 4
+  for g, w in zip(two["settings"], one["settings"]):
+    assert list(g) == list(w)
+    for k in g:
+      assert g[k] == pytest.approx(w[k], abs=1e-5), k
+  assert not (tmp_path / "p1.json").exists() and not list(tmp_path.glob("p1_*.png"))

@@ -2,7 +2,10 @@
 
   ``config``    ``AgentConfig``, the closed loop's knobs.
   ``rules``     the failure rules of §VI-B: an object off the workspace, objects overlapping.
-  ``planners``  one planner maker per evaluated method, and their jitted pieces.
+  ``planners``  one planner maker per evaluated method, and their jitted pieces, sharded
+                over a mesh (``on_mesh``).
+  ``weighted``  networks as pure functions of their weights (``Weighted``), so jitted
+                planning takes the weights as arguments.
   ``loop``      episodes, observation, ``run_pool`` / ``run_episodes`` and the execute step.
 
 The tree-inspection names re-exported here (``tree_summary``, ``best_branch``,
@@ -15,9 +18,11 @@ from tsjax.agent.loop import (STATE_OK, Episode, Frame, Hooks, action_to_plan, n
                               observe, run_episodes, run_pool, stack)
 from tsjax.agent.planners import (PLANNERS, Compiled, Planner, PriorFn, ScoreFn,
                                   compile_planner, greedy_actions, make_batch_score,
-                                  make_plan_fn, make_planner, make_predict, random_actions,
-                                  random_rows, search_config, uniform_prior_fn)
+                                  make_plan_fn, make_planner, make_predict, on_mesh,
+                                  random_actions, random_rows, search_config,
+                                  uniform_prior_fn)
 from tsjax.agent.rules import STACKED_Z, Failures, failures
+from tsjax.agent.weighted import Weighted
 from tsjax.mcts.inspect import (MASKED, BranchNode, best_branch, branch_images,
                                 prior_top_actions, to_uint8, top_branches, tree_summary)
 from tsjax.world.bounds import body_points, off_workspace
@@ -25,10 +30,10 @@ from tsjax.world.bounds import body_points, off_workspace
 __all__ = [
     "MASKED", "PLANNERS", "STACKED_Z", "STATE_OK",
     "AgentConfig", "AgentError", "BranchNode", "Compiled", "Episode", "Failures", "Frame",
-    "Hooks", "Planner", "PriorFn", "ScoreFn",
+    "Hooks", "Planner", "PriorFn", "ScoreFn", "Weighted",
     "action_to_plan", "best_branch", "body_points", "branch_images", "compile_planner",
     "failures", "greedy_actions", "make_batch_score", "make_plan_fn", "make_planner",
-    "make_predict", "no_gain", "observe", "off_workspace", "prior_top_actions",
+    "make_predict", "no_gain", "observe", "off_workspace", "on_mesh", "prior_top_actions",
     "random_actions", "random_rows", "run_episodes", "run_pool", "search_config", "stack",
     "to_uint8", "top_branches", "tree_summary", "uniform_prior_fn",
 ]

@@ -279,3 +279,16 @@ def shard_along(m, tree: Any, axis: int, global_size: int) -> Any:
     return jax.make_array_from_process_local_data(sh, x, shape)
 
   return jax.tree_util.tree_map(one, tree)
+
+
+def same_everywhere(data: bytes) -> bool:
+  """True when every process passes the same bytes (compared by their SHA-256; with one
+  process, True). Every process must call it, at the same point."""
+  import hashlib  # pylint: disable=import-outside-toplevel
+  import jax  # pylint: disable=import-outside-toplevel
+  if jax.process_count() == 1:
+    return True
+  from jax.experimental import multihost_utils  # pylint: disable=import-outside-toplevel
+  digest = np.frombuffer(hashlib.sha256(data).digest(), np.uint8)
+  every = np.asarray(multihost_utils.process_allgather(digest))  # [processes, 32]
+  return bool((every == every[:1]).all())

@@ -8,13 +8,19 @@ frame costs the host; the paper's dataset (``PAPER_FRAMES``) then needs the inte
 slope × frames.
 
 Keys:
-  host.peak_rss_bytes.<n>       the tree's peak RSS (the processes' sum; pages they share
-                                are counted in each) on n trajectories
-  host.peak_main_rss_bytes.<n>  the job's own process alone (``wait4``'s ``ru_maxrss``)
+  host.peak_rss_bytes.<n>       the tree's peak anonymous resident memory (the processes'
+                                sum) on n trajectories: what the job holds
+  host.peak_total_rss_bytes.<n> the same with file-backed pages (the memory-mapped policy
+                                cache and sidecar as far as they were touched, libraries):
+                                page cache the kernel takes back under pressure
+  host.peak_main_rss_bytes.<n>  the job's own process alone, all of its RSS (``wait4``'s
+                                ``ru_maxrss``)
   host.frames.<n>               frames of that dataset (n × T)
   host.bytes_per_frame          slope of host.peak_rss_bytes over frames
-  host.paper_bytes              intercept + slope × PAPER_FRAMES
+  host.paper_bytes              what that line gives at PAPER_FRAMES
+  host.total_bytes_per_frame, host.total_paper_bytes  the same of the total
   host.seconds.<n>              the job's wall time
+On a CPU the devices' buffers (activations, parameters) are host memory too.
 This part is not in the default set (it renders and trains for minutes): name it.
 """
 
@@ -40,31 +46,48 @@ TRAIN_FLAGS = ("--preset", "paper", "--set", "scorer.width=8", "--set", "scorer.
                "--no-progress")
 
 
-def _tree_rss(pid: int) -> int:
-  """Resident bytes of ``pid`` and all its descendants (Linux ``/proc``)."""
+def _status_kb(pid: int) -> dict[str, int]:
+  """The ``Rss*`` lines of ``/proc/PID/status``, in bytes (empty once the process is gone)."""
+  out = {}
+  try:
+    with open(f"/proc/{pid}/status") as f:
+      for line in f:
+        if line.startswith("Rss"):
+          key, value = line.split(":", 1)
+          out[key] = int(value.split()[0]) * 1024
+  except OSError:
+    pass
+  return out
+
+
+def _tree_rss(pid: int) -> tuple[int, int]:
+  """(anonymous, file-backed) resident bytes of ``pid`` and all its descendants (Linux
+  ``/proc``). File-backed pages (the memory-mapped policy cache, the libraries) are the
+  kernel's page cache, given back under pressure; anonymous ones are what the job holds."""
   children: dict[int, list[int]] = {}
-  rss: dict[int, int] = {}
   for name in os.listdir("/proc"):
     if not name.isdigit():
       continue
     try:
       with open(f"/proc/{name}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    except OSError:
+        ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
       continue
-    p, ppid = int(name), int(fields[1])
-    children.setdefault(ppid, []).append(p)
-    rss[p] = int(fields[21]) * os.sysconf("SC_PAGE_SIZE")
-  total, todo = 0, [pid]
+    children.setdefault(ppid, []).append(int(name))
+  anon = file = 0
+  todo = [pid]
   while todo:
     p = todo.pop()
-    total += rss.get(p, 0)
+    st = _status_kb(p)
+    anon += st.get("RssAnon", 0) + st.get("RssShmem", 0)
+    file += st.get("RssFile", 0)
     todo.extend(children.get(p, []))
-  return total
+  return anon, file
 
 
-def peak_rss(cmd: list[str], cwd: str, env: dict) -> tuple[int, int, float]:
-  """Run ``cmd``; (peak RSS of its process tree, peak RSS of the process itself, seconds).
+def peak_rss(cmd: list[str], cwd: str, env: dict) -> dict:
+  """Run ``cmd``: the peaks of its process tree's anonymous and total resident memory, of
+  the process's own RSS (``wait4``), and its seconds.
 
   Raises:
     RuntimeError: the command failed (its last output lines in the message).
@@ -72,11 +95,13 @@ def peak_rss(cmd: list[str], cwd: str, env: dict) -> tuple[int, int, float]:
   start = time.perf_counter()
   log = tempfile.TemporaryFile(mode="w+")
   proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT)
-  peak, done = [0], threading.Event()
+  peak, done = {"anon": 0, "total": 0}, threading.Event()
 
   def sample():
     while not done.is_set():
-      peak[0] = max(peak[0], _tree_rss(proc.pid))
+      anon, file = _tree_rss(proc.pid)
+      peak["anon"] = max(peak["anon"], anon)
+      peak["total"] = max(peak["total"], anon + file)
       done.wait(PERIOD_S)
 
   watcher = threading.Thread(target=sample, daemon=True)
@@ -89,7 +114,8 @@ def peak_rss(cmd: list[str], cwd: str, env: dict) -> tuple[int, int, float]:
     log.seek(0)
     tail = log.read()[-1500:]
     raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}:\n{tail}")
-  return peak[0], usage.ru_maxrss * 1024, time.perf_counter() - start
+  return {"anon": peak["anon"], "total": peak["total"], "main": usage.ru_maxrss * 1024,
+          "seconds": time.perf_counter() - start}
 
 
 def run(quick: bool = False) -> dict:
@@ -104,18 +130,19 @@ def run(quick: bool = False) -> dict:
       subprocess.run([sys.executable, "-m", "experiments.generate", "--out", data,
                       "--trajectories", str(n), "--size", SIZE, "--no-progress"],
                      cwd=tmp, env=env, check=True, capture_output=True)
-      tree, main, seconds = peak_rss(
+      got = peak_rss(
           [sys.executable, "-m", "experiments.train", "--data", data, "--out", run_dir,
            *TRAIN_FLAGS], tmp, env)
-      out[f"host.peak_rss_bytes.{n}"] = tree
-      out[f"host.peak_main_rss_bytes.{n}"] = main
+      out[f"host.peak_rss_bytes.{n}"] = got["anon"]
+      out[f"host.peak_total_rss_bytes.{n}"] = got["total"]
+      out[f"host.peak_main_rss_bytes.{n}"] = got["main"]
       out[f"host.frames.{n}"] = n * T
-      out[f"host.seconds.{n}"] = round(seconds, 1)
+      out[f"host.seconds.{n}"] = round(got["seconds"], 1)
   a, b = counts
-  slope = (out[f"host.peak_rss_bytes.{b}"] - out[f"host.peak_rss_bytes.{a}"]) / ((b - a) * T)
-  intercept = out[f"host.peak_rss_bytes.{a}"] - slope * a * T
-  out["host.bytes_per_frame"] = slope
-  out["host.paper_bytes"] = intercept + slope * PAPER_FRAMES
+  for name, key in (("", "peak_rss_bytes"), ("total_", "peak_total_rss_bytes")):
+    slope = (out[f"host.{key}.{b}"] - out[f"host.{key}.{a}"]) / ((b - a) * T)
+    out[f"host.{name}bytes_per_frame"] = slope
+    out[f"host.{name}paper_bytes"] = out[f"host.{key}.{a}"] + slope * (PAPER_FRAMES - a * T)
   out["host.train_flags"] = " ".join(TRAIN_FLAGS)
   return out
 

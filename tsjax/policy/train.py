@@ -126,7 +126,8 @@ def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
   ``key`` initialises the networks.
 
   Returns:
-    (state as numpy, last step's metrics as floats).
+    (state as numpy, {step: its metrics as floats} of the steps this call logged: every
+    10th, each checkpointed one and the last).
 
   Raises:
     PolicyError: a loss became NaN / infinite (the last checkpoint is kept).
@@ -141,7 +142,7 @@ def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
   if path and os.path.exists(path):
     state = load_state(path, config)
   state = parallel.replicate(mesh, state)
-  metrics: dict = {}
+  logged: dict[int, dict] = {}
   start = int(state.step)
   bar = tqdm(range(start, config.steps), desc="policy", unit="step", disable=not progress,
              initial=start, total=config.steps)
@@ -151,6 +152,7 @@ def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
       last = step + 1 == config.steps
       if step % 10 == 0 or last or (path and (step + 1) % config.checkpoint_every == 0):
         metrics = {k: float(v) for k, v in parallel.to_host(m).items()}
+        logged[step] = metrics
         if not all(math.isfinite(v) for v in metrics.values()):
           raise PolicyError(f"policy: loss is not finite at step {step} ({metrics}); "
                             "training stopped, the last checkpoint is kept")
@@ -165,7 +167,7 @@ def fit(config: IQLConfig, train: OfflineData, run_dir: str | None, key: Array,
     if parallel.is_main():
       os.makedirs(run_dir, exist_ok=True)
     save_state(path, state, config)
-  return parallel.to_host(state), metrics
+  return parallel.to_host(state), logged
 
 
 def placement_metrics(logp: Array, valid: Array, action: Array) -> dict:
@@ -278,8 +280,9 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
 
   Returns:
     {"top1", "top5", "chance_top5", "object_top1", "demo_valid", "seconds", "steps",
-    "train_transitions", "val_transitions", "final_losses", "data_seconds",
-    "data_bytes_per_transition" (the prepared training part on disk)}.
+    "train_transitions", "val_transitions", "final_losses" (the metrics of the last step),
+    "first_losses" (of step 0, when this call took it: a run resumed past it has none),
+    "data_seconds", "data_bytes_per_transition" (the prepared training part on disk)}.
   """
   t0 = time.perf_counter()
   key = jax.random.PRNGKey(config.seed) if key is None else key
@@ -295,11 +298,14 @@ def train_policy(config: IQLConfig, data_dir: str, run_dir: str, key: Array | No
   if not parallel.is_main():
     train, val = prepared()
   t_data = time.perf_counter() - t0
-  state, last = fit(config, train, run_dir, key, progress, mesh)
+  state, logged = fit(config, train, run_dir, key, progress, mesh)
   metrics = evaluate_policy(state.actor.params, state.actor.bn, val, config)
   metrics["val_transitions"] = metrics.pop("transitions")
   e = int(train.action.shape[0])
-  metrics.update(train_transitions=e, steps=int(state.step), final_losses=last,
+  if 0 in logged:
+    metrics["first_losses"] = logged[0]
+  metrics.update(train_transitions=e, steps=int(state.step),
+                 final_losses=logged[max(logged)] if logged else {},
                  data_seconds=round(t_data, 1),
                  data_bytes_per_transition=round(data_lib.nbytes(train) / e),
                  seconds=round(time.perf_counter() - t0, 1))

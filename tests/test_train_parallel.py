@@ -135,16 +135,18 @@ def tiny_data(tmp_path_factory):
 
 
 SETS = ["--set", "policy.steps=24", "--set", "policy.checkpoint_every=2"]
+FORWARD = ("v_loss", "v", "q", "log_prob")  # the policy's step metrics of its start state
 NETWORKS = ("scorer", "scorer_binary", "judge")
 
 
 @pytest.mark.slow
 def test_tiny_preset_on_four_devices_and_two_processes_matches_one_device(tiny_data):
   """Every scorer's val MSE within 0.2 % (relative) of the one-device run on the same
-  data; the policy's val imitation rates within one transition of it (its weights are not
-  compared: see test_one_policy_step_on_four_devices_matches_one); the metrics name the
-  mesh used; the second process prints nothing and the closing evaluation is left to
-  experiments.evaluate."""
+  data; the policy's first step (the same rows gathered by every process) computes V(s),
+  Q(s, a) and log pi(a|s) within 1e-4 of it (relative), the losses after V's update within
+  1e-3, and its val imitation rates are within one transition of it (later losses are not
+  compared: see POLICY_STEP_ON_FOUR); the metrics name the mesh used; the second process
+  prints nothing and the closing evaluation is left to experiments.evaluate."""
   base, data = tiny_data
   runs = {k: str(base / k) for k in ("one", "four", "two")}
   common = ["--preset", "tiny", "--data", data, "--no-progress"] + SETS
@@ -169,6 +171,10 @@ def test_tiny_preset_on_four_devices_and_two_processes_matches_one_device(tiny_d
     for net in NETWORKS:
       a, b = ref[net]["val_mse"], got[net]["val_mse"]
       assert abs(b - a) <= 2e-3 * a, (name, net, a, b)
+    first, first_ref = got["policy"]["first_losses"], ref["policy"]["first_losses"]
+    assert set(first) == set(first_ref) >= set(FORWARD), (name, sorted(first))
+    for k, a in first_ref.items():  # measured within 1.4e-5
+      assert abs(first[k] - a) <= (1e-4 if k in FORWARD else 1e-3) * abs(a), (name, k, a)
     one_transition = 1.0 / ref["policy"]["val_transitions"]
     for k in ("top1", "top5", "object_top1"):
       a, b = ref["policy"][k], got["policy"][k]
@@ -207,41 +213,61 @@ def test_a_killed_process_leaves_a_run_that_resumes_to_completion(tiny_data):
     assert 0.0 <= got[net]["val_mse"] <= 1.0
 
 
-# One IQL step from the same state on a 1-device mesh and on the 4-device one: the forward
-# passes agree (the batch-norm statistics of the global batch, V's loss and log pi of the
-# recorded actions, all computed before any update) and every weight moved by Adam's first
-# step, +-lr per weight, the two moves differing at most by their sign where the gradient
-# is rounding noise. Over a few steps the tiny policy amplifies such flips (AWR's
-# exponential weights on a batch of 4), so longer runs are not compared weight by weight.
+# One IQL step from the same state and batch on a 1-device mesh and on the 4-device one,
+# with plain SGD in place of AdamW, so that each network moves by -lr times its loss's
+# gradient (V's, pi's, Q's: eqs. 5-7). The step is one function on any mesh: the composited
+# images are bitwise equal and it draws no random numbers; only float32 rounding differs
+# (the global batch's sums are taken over 4 shards). How much: in float32 the critic's
+# gradient on one device is itself 2e-3 (L2, relative) from its float64 value, its patch
+# encoder's last batch norms normalising over 4 values a channel; the two meshes' moves
+# differ by 1.1e-3 (actor, critic) and 6e-5 (V), one device on the batch's rows reversed
+# by 3e-4, 5e-4 and 3e-5; in float64 1 and 4 devices agree within 1e-7. A shard's own
+# mean or statistics in place of the global batch's would be off by tens of percent.
+# AdamW and longer runs are not compared weight by weight: Adam's first step is the sign
+# of each gradient, a rounding-level one's included, and the tiny IQL step amplifies a
+# perturbation about tenfold a step, so after 3-4 steps the losses differ as they do
+# between one device and itself on the rows reversed.
 POLICY_STEP_ON_FOUR = """
 import os, sys, tempfile, dataclasses
 import numpy as np, jax
 sys.path.insert(0, os.path.join(sys.argv[1], "tests", "policy"))
 from tsjax import parallel
+from tsjax.nn import optim
 from tsjax.policy import data as data_lib, iql, train as policy_train
 from policy_cases import CFG, fake_trajectories, write_dataset
 
 four = parallel.mesh()
 one = jax.make_mesh((1,), (parallel.AXIS,), axis_types=(jax.sharding.AxisType.Auto,),
                     devices=jax.devices()[:1])
+iql._optimizer = lambda config: optim.sgd(config.lr)  # each update is -lr * gradient
 cfg = dataclasses.replace(CFG, steps=1)
 tmp = tempfile.mkdtemp()
-data_dir = write_dataset(os.path.join(tmp, "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
+data_dir = write_dataset(os.path.join(tmp, "ds"), fake_trajectories(n=6, t=3, varied=True),
+                         [0, 0, 0, 0, 0, 1])
 data = data_lib.prepare_data(data_dir, cfg, "main", os.path.join(tmp, "cache"), progress=False)
 key = jax.random.PRNGKey(0)
-s1, m1 = policy_train.fit(cfg, data, None, key, progress=False, mesh=one)
-s4, m4 = policy_train.fit(cfg, data, None, key, progress=False, mesh=four)
 start = iql.init(key, cfg)
+(s1, m1), (s4, m4) = (policy_train.fit(cfg, data, None, key, progress=False, mesh=m)
+                      for m in (one, four))
+m1, m4 = m1[0], m4[0]
 leaves = jax.tree_util.tree_leaves
 flat = lambda t: np.concatenate([np.ravel(np.asarray(x, np.float64)) for x in leaves(t)])
+
+def agree(a, b, s, what, within):
+  # ||(b - s) - (a - s)|| <= within * ||a - s||, the move non-zero
+  d1, d4 = flat(a) - flat(s), flat(b) - flat(s)
+  ratio = np.linalg.norm(d4 - d1) / np.linalg.norm(d1)
+  assert np.linalg.norm(d1) > 0 and ratio <= within, (what, ratio)
+  print(f"{what}: {ratio:.2e}")
+
 for net in ("actor", "critic", "value"):
-  a, b = (getattr(s, net) for s in (s1, s4))
-  np.testing.assert_allclose(flat(a.bn), flat(b.bn), rtol=1e-4, atol=1e-5, err_msg=net)
-  moved = np.abs(flat(b.params) - flat(getattr(start, net).params))
-  assert moved.max() <= cfg.lr * 1.01 and np.median(moved) > 0.5 * cfg.lr, net
-  assert np.abs(flat(a.params) - flat(b.params)).max() <= 2 * cfg.lr * 1.01, net
-for k in ("v_loss", "log_prob", "v"):
-  np.testing.assert_allclose(m1[k], m4[k], rtol=1e-3, err_msg=k)
+  a, b, s = (getattr(x, net) for x in (s1, s4, start))
+  agree(a.params, b.params, s.params, f"{net} weights (-lr * gradient)", 3e-3)
+  agree(a.bn, b.bn, s.bn, f"{net} batch-norm statistics", 1e-4)
+agree(s1.target, s4.target, start.target, "target critic (Polyak step)", 3e-3)
+# what the step computes from the start state alone: V(s), Q(s, a), log pi(a|s)
+for k in ("v_loss", "v", "q", "log_prob"):
+  np.testing.assert_allclose(m1[k], m4[k], rtol=2e-4, err_msg=k)
 print("ok")
 """
 

@@ -58,19 +58,29 @@ class FakeTrajectories(NamedTuple):
   num_objects: np.ndarray
 
 
-def fake_trajectories(n: int = 2, t: int = 3, n_max: int = 3, seed: int = 0):
-  """Two coloured bars per frame; each step moves one of them (actions from observe)."""
+def fake_trajectories(n: int = 2, t: int = 3, n_max: int = 3, seed: int = 0,
+                      varied: bool = False):
+  """Two coloured bars per frame; each step moves one of them (actions from observe).
+
+  The bars are a red 4×10 and a blue one in every trajectory, or with ``varied`` each
+  trajectory's own two colours and sizes (2a × 2b, a in 2..4, b in 3..6): batches of the
+  moved objects' patches then hold different objects, not copies of two.
+  """
   rng = np.random.default_rng(seed)
   h, w = SIZE
   rgb = np.full((n, t, h, w, 3), 150, np.uint8)
   seg = np.zeros((n, t, h, w), np.int8)
   actions = np.zeros((n, t - 1, 4), np.int32)
   for i in range(n):
+    colours, halves = ([200, 30, 30], [30, 30, 200]), ((2, 5), (2, 5))
+    if varied:
+      colours = tuple(rng.integers(0, 256, 3) for _ in range(2))
+      halves = tuple((int(rng.integers(2, 5)), int(rng.integers(3, 7))) for _ in range(2))
     for k in range(t):
-      for o, colour in enumerate(([200, 30, 30], [30, 30, 200])):
+      for o, (colour, (a, b)) in enumerate(zip(colours, halves)):
         cy, cx = 12 + 24 * o, int(rng.integers(16, 48))
-        rgb[i, k, cy - 2:cy + 2, cx - 5:cx + 5] = colour
-        seg[i, k, cy - 2:cy + 2, cx - 5:cx + 5] = o + 1
+        rgb[i, k, cy - a:cy + a, cx - b:cx + b] = colour
+        seg[i, k, cy - a:cy + a, cx - b:cx + b] = o + 1
     for k in range(t - 1):
       nxt = perception.observe(rgb[i, k + 1], seg[i, k + 1], n_max, 2, grid=GRID,
                                as_observed=False)

@@ -153,12 +153,23 @@ port, pid = sys.argv[1], int(sys.argv[2])
 parallel.initialize(parallel.Distributed(f"127.0.0.1:{port}", 2, pid, timeout_s=60))
 assert parallel.same_everywhere(b"the same records")
 assert not parallel.same_everywhere(f"process {pid}'s records".encode())
+mine = b"x" * (3 + 5 * pid)  # sizes differ
+assert parallel.gather_bytes(mine) == [b"xxx", b"x" * 8]
+assert parallel.gather_bytes(b"" if pid else b"only 0") == [b"only 0", b""]
+assert parallel.process_share(5) == ([0, 2, 4] if pid == 0 else [1, 3])
+local = parallel.local_mesh()
+assert not parallel.spans_processes(local) and parallel.spans_processes(parallel.mesh())
+assert parallel.record(local) == parallel.record(parallel.mesh()) == {"devices": 2,
+                                                                       "processes": 2}
 print("ok", pid)
 """
 
 
-def test_same_everywhere_compares_every_process_bytes():
+def test_processes_compare_and_gather_bytes():
+  """same_everywhere, gather_bytes, process_share and local_mesh on 2 processes (and one)."""
   assert parallel.same_everywhere(b"one process")
+  assert parallel.gather_bytes(b"one process") == [b"one process"]
+  assert parallel.process_share(3) == [0, 1, 2]
   port = free_port()
   procs = [run_python(SAME_EVERYWHERE, args=(port, i), wait=False) for i in range(2)]
   outs = [p.communicate(timeout=300) for p in procs]

@@ -129,6 +129,44 @@ def mesh():
   return jax.make_mesh((jax.device_count(),), (AXIS,), axis_types=(AxisType.Auto,))
 
 
+def local_mesh():
+  """The 1-D mesh over this process's own devices, axis ``data``: work that each process
+  does apart (``evaluate``'s share of the episodes, ``process_share``)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from jax.sharding import AxisType  # pylint: disable=import-outside-toplevel
+  return jax.make_mesh((jax.local_device_count(),), (AXIS,), axis_types=(AxisType.Auto,),
+                       devices=jax.local_devices())
+
+
+def spans_processes(m) -> bool:
+  """True when the mesh holds devices of more than one process (its global arrays are
+  built from each process's block, ``process_rows``)."""
+  return len({d.process_index for d in m.devices.flat}) > 1
+
+
+def process_share(n: int) -> list[int]:
+  """The indices of ``n`` items this process takes when the processes split them apart:
+  i with i mod processes = this process's index (round robin, so that items sorted by
+  kind spread evenly). With one process, all of them."""
+  import jax  # pylint: disable=import-outside-toplevel
+  return list(range(jax.process_index(), n, jax.process_count()))
+
+
+def gather_bytes(data: bytes) -> list[bytes]:
+  """Every process's ``data``, in process order, on every process (``[data]`` with one
+  process). Every process must call it, at the same point."""
+  import jax  # pylint: disable=import-outside-toplevel
+  if jax.process_count() == 1:
+    return [data]
+  from jax.experimental import multihost_utils  # pylint: disable=import-outside-toplevel
+  sizes = np.asarray(multihost_utils.process_allgather(np.array([len(data)], np.int32)))
+  sizes = sizes.reshape(-1)
+  buf = np.zeros(max(int(sizes.max()), 1), np.uint8)
+  buf[:len(data)] = np.frombuffer(data, np.uint8)
+  every = np.asarray(multihost_utils.process_allgather(buf)).reshape(len(sizes), -1)
+  return [every[p, :int(sizes[p])].tobytes() for p in range(len(sizes))]
+
+
 def batch_sharding(m):
   """Leading axis split over ``data``, the rest whole."""
   from jax.sharding import NamedSharding, PartitionSpec  # pylint: disable=import-outside-toplevel
@@ -252,10 +290,15 @@ def barrier(name: str) -> None:
 
 
 def record(m=None) -> dict:
-  """``{"devices", "processes"}`` of the mesh actually used, for metrics and results."""
+  """``{"devices", "processes"}`` of the mesh actually used, for metrics and results; a
+  process's own mesh (``local_mesh``) counts the devices of every process, since each
+  process has one of the same size."""
   import jax  # pylint: disable=import-outside-toplevel
-  return {"devices": devices(m) if m is not None else jax.device_count(),
-          "processes": jax.process_count()}
+  if m is None:
+    d = jax.device_count()
+  else:
+    d = devices(m) * (1 if spans_processes(m) else jax.process_count())
+  return {"devices": d, "processes": jax.process_count()}
 
 
 def describe(m=None) -> str:

@@ -216,9 +216,10 @@ def _assert_same_episodes(got: list, want: list):
 
 def test_evaluate_on_four_devices_and_two_processes_equals_one_device(trained_tiny_run,
                                                                       tmp_path):
-  """The trained tiny run's tsmcts on 3 scenes (batch 3: padded to 4 trees on 4 devices and
-  on 2 processes' 2 devices): the same episodes as on one device; only process 0 writes,
-  and each results file records its mesh."""
+  """The trained tiny run's tsmcts on 3 scenes: on 4 devices (batch 3 padded to 4 trees)
+  and split over 2 processes (process 0 runs scenes 0 and 2, process 1 scene 1, each on its
+  own device, the records gathered), the same episodes as on one device; only process 0
+  writes, and each results file records its mesh."""
   from experiments import evaluate
   from tests.test_parallel import free_port
   one = tmp_path / "one.json"

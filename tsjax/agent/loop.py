@@ -275,15 +275,17 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
 
 
 def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfig,
-             executor: robot.Executor, key: Array, hooks: Hooks = Hooks()
-             ) -> list[Episode]:
+             executor: robot.Executor, key: Array, hooks: Hooks = Hooks(),
+             ids: Sequence[int] | None = None) -> list[Episode]:
   """Run episodes to their end on ``config.batch`` rows, each row taken by the next
   waiting episode as soon as its own ends, so no row plans for a finished episode while
   others wait (``run_episodes``' lockstep chunks idle until their longest episode ends).
 
-  Episode i's t-th plan uses the key ``fold_in(fold_in(key, i), t)`` in
+  Episode i's t-th plan uses the key ``fold_in(fold_in(key, ids[i]), t)`` in
   ``compiled.plan_rows``: its course depends on its scene and that key, not on its row,
-  the batch or the other episodes (up to the rounding of batched network calls).
+  the batch or the other episodes (up to the rounding of batched network calls), so a
+  share of a list of episodes run with their indices in it as ``ids`` plays as in the
+  whole list.
 
   Args:
     episodes: fresh ``Episode``s (their ``scene`` is the start); updated in place.
@@ -292,6 +294,7 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     executor: ``robot.TeleportExecutor()`` or a physical arm.
     key: PRNG key.
     hooks: optional callbacks; ``on_plan`` gets the plan count and the rows' episodes.
+    ids: each episode's key index (default 0, 1, 2, ...).
 
   Returns:
     The same episodes, finished.
@@ -300,6 +303,9 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     raise AgentError("run_pool needs compile_planner(...) without settings (plan_rows)")
   b = config.batch
   episodes = list(episodes)
+  key_ids = list(range(len(episodes))) if ids is None else [int(i) for i in ids]
+  if len(key_ids) != len(episodes):
+    raise AgentError(f"run_pool: {len(key_ids)} ids for {len(episodes)} episodes")
   waiting = list(range(len(episodes)))[::-1]
   rows: list[int | None] = [None] * b
   for e in episodes:
@@ -328,10 +334,10 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
       return episodes
     pad = next(iter(acting.values()))[1]
     scenes = stack([acting[r][1] if r in acting else pad for r in range(b)])
-    ids = np.array([rows[r] if r in acting else 0 for r in range(b)], np.int32)
+    ids_b = np.array([key_ids[rows[r]] if r in acting else 0 for r in range(b)], np.int32)
     steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
                       for r in range(b)], np.int32)
-    actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids, steps))
+    actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids_b, steps))
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,

@@ -182,10 +182,11 @@ def on_mesh(fn: Callable, m, weights: Any = None) -> Callable:
   """``call(rows, shared=None)``: ``fn(weights, rows, shared)`` jitted with its rows
   sharded over the mesh ``m`` (axis ``data``).
 
-  ``rows`` is a pytree whose leaves share a leading axis B (every process passes the whole
-  batch): it is padded to a multiple of the mesh's devices with copies of its last row
-  (``parallel.padded``, ``parallel.pad_rows``), each process contributes its block
-  (``parallel.process_rows``) and each device runs ``fn`` on its own rows
+  ``rows`` is a pytree whose leaves share a leading axis B (every process of the mesh
+  passes the whole batch): it is padded to a multiple of the mesh's devices with copies of
+  its last row (``parallel.padded``, ``parallel.pad_rows``), each process contributes its
+  block (``parallel.process_rows``; on a mesh of one process's devices, all of it) and each
+  device runs ``fn`` on its own rows
   (``jax.shard_map``), so row b's result depends on row b alone as in one call on one
   device. ``weights`` (replicated here, once) and ``shared`` are whole on every device.
   The result has B rows, the padding dropped, replicated on every device of every process.
@@ -198,11 +199,12 @@ def on_mesh(fn: Callable, m, weights: Any = None) -> Callable:
   run = jax.jit(lambda w, rows, shared, b: jax.tree.map(lambda x: x[:b], body(w, rows, shared)),
                 static_argnums=3, out_shardings=parallel.replicated(m))
   held = parallel.replicate(m, weights)
+  spans = parallel.spans_processes(m)
 
   def call(rows, shared=None):
     b = jax.tree.leaves(rows)[0].shape[0]
     n = parallel.padded(b, m)
-    block = parallel.process_rows(n)
+    block = parallel.process_rows(n) if spans else slice(None)
     local = jax.tree.map(lambda x: x[block],
                          parallel.pad_rows(jax.tree.map(np.asarray, rows), n))
     return run(held, parallel.shard(m, local, n), parallel.replicate(m, shared), b)

@@ -8,6 +8,7 @@ The episode records are summarized by ``tsjax.eval.metrics`` and written by
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Sequence
@@ -125,6 +126,12 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
       the one the run's networks learned from, ``learned_renderer``). The judge grades
       through the learned one whatever the observer, so it measures the table, not the
       renderer.
+    mesh: the devices each planning call's trees are sharded over. None: with one
+      process, every device (``parallel.mesh()``); with several (``jax.distributed``),
+      each process runs its share of the episodes (``parallel.process_share``: every
+      P-th, each with the key of its index) on its own devices (``parallel.local_mesh()``)
+      and the records are gathered on every process (``gather_records``), so that every
+      process returns what one process would.
 
   Returns:
     The results JSON object: {"summary", "episodes", "notes", "config"}, the config with
@@ -166,24 +173,27 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                           max_objects=n_obj, keep_frames=keep_frames,
                           place_check=place_check, grasp_retry=grasp_retry,
                           renderer=observer, judge_renderer=learned)
-  records = []
+  # With several processes each runs its share of the episodes on its own devices.
+  split = jax.process_count() > 1 and mesh is None
+  mine = parallel.process_share(len(episodes)) if split else list(range(len(episodes)))
+  m = (parallel.local_mesh() if split else parallel.mesh()) if mesh is None else mesh
+  run_cfg = dataclasses.replace(cfg, batch=max(1, min(cfg.batch, len(mine))))
   kind = EXECUTOR_KIND[executor]
   runner = robot.make_executor(kind, fallback=None if kind == "teleport" else fallback)
   key = jax.random.PRNGKey(seed)
-  m = parallel.mesh() if mesh is None else mesh
+  share: dict[str, list] = {}
   try:
     for method in method_list:
       # Each method's key is fixed by its name, not by the other methods in the command.
-      eps = run_method(nets, method, episodes, cfg, runner,
+      eps = run_method(nets, method, [episodes[i] for i in mine], run_cfg, runner,
                        jax.random.fold_in(key, names.METHODS.index(method)),
-                       progress and parallel.is_main(), m)
-      records += [e.record(method, cfg.xi) for e in eps]
+                       progress and parallel.is_main(), m, ids=mine) if mine else []
+      share[method] = [e.record(method, cfg.xi) for e in eps]
   finally:
     if hasattr(runner, "close"):
       runner.close()
-  if not parallel.same_everywhere(json.dumps(records, sort_keys=True).encode()):
-    raise EvaluationError("the processes' episodes differ: their simulations diverged "
-                          "(run every process with the same code, data and renderer)")
+  records = gather_records(mine, share, method_list, len(episodes)) if split else \
+      [r for method in method_list for r in share[method]]
   config = {"run": os.fspath(run_dir), "envs": list(env_list), "methods": list(method_list),
             "scenarios": None if scenes_file else scenarios, "scenes_file": scenes_file,
             "plan": config_lib.to_dict(cfg.plan), "batch": cfg.batch,
@@ -196,10 +206,29 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
                  parallel=parallel.record(m))
 
 
+def gather_records(mine: Sequence[int], share: dict, methods: Sequence[str], n: int) -> list:
+  """Every process's episode records (``share``: method -> the records of its episodes
+  ``mine``) merged on every process, method by method in episode order: the records of
+  one process that ran all ``n`` episodes."""
+  sent = json.dumps({"ids": list(mine), "records": share}).encode()
+  by_method: dict[str, list] = {m: [None] * n for m in methods}
+  for part in parallel.gather_bytes(sent):
+    got = json.loads(part)
+    for method in methods:
+      for i, rec in zip(got["ids"], got["records"][method]):
+        by_method[method][i] = rec
+  missing = [i for m in methods for i, r in enumerate(by_method[m]) if r is None]
+  if missing:
+    raise EvaluationError(f"no process ran episodes {missing[:5]} (run every process with "
+                          "the same flags)")
+  return [r for m in methods for r in by_method[m]]
+
+
 def run_method(nets: Networks, method: str, episodes, cfg, runner, key,
-               progress: bool = False, mesh=None):
+               progress: bool = False, mesh=None, ids=None):
   """Fresh copies of ``episodes`` run to their end with one method on ``cfg.batch`` rows
-  (``agent.run_pool``: episode i's course depends on its scene and ``key`` alone), its
+  (``agent.run_pool``: episode i's course depends on its scene and ``key`` folded with
+  ``ids[i]`` (default i) alone), its
   searches planned by ``cfg.plan`` (λ = 0: no rollouts, ``agent.make_plan_fn``) and
   sharded over ``mesh`` (None: ``tsjax.parallel.mesh()``); returns them."""
   m = parallel.mesh() if mesh is None else mesh
@@ -208,7 +237,7 @@ def run_method(nets: Networks, method: str, episodes, cfg, runner, key,
   eps = copy_episodes(episodes)
   bar = progress_bar(len(eps), progress, f"{method} ({parallel.describe(m)})")
   hooks = agent.Hooks(on_done=None if bar is None else (lambda _: bar.update(1)))
-  agent.run_pool(eps, compiled, cfg, runner, key, hooks)
+  agent.run_pool(eps, compiled, cfg, runner, key, hooks, ids=ids)
   if bar is not None:
     bar.close()
   return eps

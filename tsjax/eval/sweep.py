@@ -4,6 +4,7 @@ the same scenarios, all in one batched search per planning step (``experiments.s
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from collections.abc import Sequence
 
@@ -30,7 +31,9 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
 
   Every (K, c, λ) setting runs the same scenarios, all G·E episodes as ONE batch in
   lockstep (``agent.run_episodes``): one ``tsjax.mcts.search_trees`` call per planning
-  step, sharded over ``mesh`` (None: ``tsjax.parallel.mesh()``), setting s searching its E
+  step, sharded over ``mesh`` (None: ``tsjax.parallel.mesh()``, every device of every
+  process; each process simulates every episode and the processes' episodes are compared
+  at the end, ``parallel.same_everywhere``), setting s searching its E
   trees with its own c, λ, simulation budget K and candidates per node
   (``agent.make_plan_fn(settings=G)``, per-tree ``SearchParams``) inside trees
   preallocated for the largest K and C. Everything else is ``plan``'s (None: the
@@ -96,6 +99,10 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
       bar.close()
     if hasattr(runner, "close"):
       runner.close()
+  if not parallel.same_everywhere(json.dumps([e.record(method, cfg.xi) for e in eps],
+                                             sort_keys=True).encode()):
+    raise EvaluationError("the processes' episodes differ: their simulations diverged "
+                          "(run every process with the same code, data and renderer)")
   rows = []
   for i, (k, c, lam) in enumerate(grid):
     group = [e.record(method, cfg.xi) for e in eps[i * len(base):(i + 1) * len(base)]]

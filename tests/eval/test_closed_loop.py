@@ -214,31 +214,48 @@ def _assert_same_episodes(got: list, want: list):
       assert g[k] == pytest.approx(w[k], abs=2e-4), (g["scene"], k)
 
 
-def test_evaluate_on_four_devices_and_two_processes_equals_one_device(trained_tiny_run,
-                                                                      tmp_path):
-  """The trained tiny run's tsmcts on 3 scenes: on 4 devices (batch 3 padded to 4 trees)
-  and split over 2 processes (process 0 runs scenes 0 and 2, process 1 scene 1, each on its
-  own device, the records gathered), the same episodes as on one device; only process 0
-  writes, and each results file records its mesh."""
+def _evaluate_apart(run, tmp_path, procs: dict) -> dict:
+  """One device in this process, then the subprocesses ``procs`` (name -> Popen); returns
+  the one-device results after checking that every subprocess exited 0."""
   from experiments import evaluate
-  from tests.test_parallel import free_port
   one = tmp_path / "one.json"
-  assert evaluate.main(["--run", trained_tiny_run, "--out", str(one)] + SMALL_EVALUATION) == 0
-  port = free_port()
-  procs = {"four": _evaluate_proc(trained_tiny_run, str(tmp_path / "four.json"), devices=4)}
-  procs.update({f"p{i}": _evaluate_proc(trained_tiny_run, str(tmp_path / f"p{i}.json"),
-                                        extra=["--coordinator", f"127.0.0.1:{port}",
-                                               "--num-processes", "2", "--process-id", i])
-                for i in (0, 1)})
+  assert evaluate.main(["--run", run, "--out", str(one)] + SMALL_EVALUATION) == 0
   for name, proc in procs.items():
     _, err = proc.communicate(timeout=900)
     assert proc.returncode == 0, (name, err[-3000:])
   want = json.loads(one.read_text())
   assert want["parallel"] == {"devices": 1, "processes": 1}
   assert any(e["steps"] > 0 for e in want["episodes"])
-  for name, mesh in (("four", {"devices": 4, "processes": 1}),
-                     ("p0", {"devices": 2, "processes": 2})):
-    got = json.loads((tmp_path / f"{name}.json").read_text())
-    assert got["parallel"] == mesh and got["config"] == want["config"], name
-    _assert_same_episodes(got["episodes"], want["episodes"])
+  return want
+
+
+def _assert_same_run(got: dict, want: dict, mesh: dict):
+  assert got["parallel"] == mesh and got["config"] == want["config"]
+  _assert_same_episodes(got["episodes"], want["episodes"])
+
+
+def test_evaluate_split_over_two_processes_equals_one_process(trained_tiny_run, tmp_path):
+  """The trained tiny run's tsmcts on 3 scenes split over 2 processes (gloo, 127.0.0.1;
+  process 0 runs scenes 0 and 2, process 1 scene 1, each on its own device, the records
+  gathered): the episodes of one process on one device; only process 0 writes, and its
+  results record both processes."""
+  from tests.test_parallel import free_port
+  port = free_port()
+  procs = {f"p{i}": _evaluate_proc(trained_tiny_run, str(tmp_path / f"p{i}.json"),
+                                   extra=["--coordinator", f"127.0.0.1:{port}",
+                                          "--num-processes", "2", "--process-id", i])
+           for i in (0, 1)}
+  want = _evaluate_apart(trained_tiny_run, tmp_path, procs)
+  _assert_same_run(json.loads((tmp_path / "p0.json").read_text()), want,
+                   {"devices": 2, "processes": 2})
   assert not (tmp_path / "p1.json").exists() and not (tmp_path / "p1.md").exists()
+
+
+@pytest.mark.slow  # the default suite checks sharded plans in tests/agent/test_planners.py
+def test_evaluate_on_four_devices_equals_one_device(trained_tiny_run, tmp_path):
+  """The same 3 scenes with every planning call's trees sharded over 4 forced devices
+  (batch 3 padded to 4 trees): the episodes of one device."""
+  procs = {"four": _evaluate_proc(trained_tiny_run, str(tmp_path / "four.json"), devices=4)}
+  want = _evaluate_apart(trained_tiny_run, tmp_path, procs)
+  _assert_same_run(json.loads((tmp_path / "four.json").read_text()), want,
+                   {"devices": 4, "processes": 1})

@@ -32,6 +32,21 @@ def test_markdown_table_and_files(tmp_path):
   assert sorted(os.listdir(tmp_path)) == ["res.json", "res.md"]
 
 
+def test_an_arm_s_results_table_shows_how_its_moves_went(tmp_path):
+  move = {"score": 0.5, "judge": 0.5, "action": [0, 1, 1, 0], "predicted": 0.6,
+          "execution": {"reason": "ok", "grasp": "rim", "teleported": False,
+                        "position_error": 0.005, "yaw_error": 1.5}}
+  missed = {**move, "execution": {**move["execution"], "reason": "grasp_missed",
+                                  "position_error": None, "yaw_error": None}}
+  res = metrics.results([{**RECORD, "trace": [move, move, missed]}],
+                        config={"executor": "panda"})
+  table = report.write_results(tmp_path / "arm.json", res)
+  assert "| tsmcts | 2 | 1 (50.0 %) | 1 | 0 | 0 | 0 | 0 | 0.00 | 0 | 5.0 / 5.0 | 1.5 / 1.5 |" \
+      in table
+  teleport = metrics.results([RECORD], config={"executor": "teleport"})
+  assert "as planned" not in report.write_results(tmp_path / "t.json", teleport)
+
+
 def test_paths_beside_a_results_file():
   assert report.markdown_path("out/r.json") == "out/r.md"
   assert report.markdown_path("out/r") == "out/r.md"

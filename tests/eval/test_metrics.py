@@ -46,7 +46,7 @@ def test_summary_numbers_and_keys():
          _episode(success=True, judge=True, score=1.0, steps=4),
          _episode(env="dining", success=False, judge=False, score=0.2, steps=10)]
   res = metrics.results(eps)
-  assert list(res) == ["summary", "episodes"]
+  assert list(res) == ["summary", "execution", "episodes"]
   s = res["summary"]["tsmcts"]["coffee"]
   assert list(s) == list(metrics.SUMMARY_KEYS) == [
       "success_rate", "success_ci", "judge_success_rate", "tidiness", "length", "collisions"]
@@ -63,3 +63,32 @@ def test_summary_numbers_and_keys():
   assert list(res["episodes"][0]["final_objects"][0]) == ["category", "x", "y", "yaw"]
   with pytest.raises(EvaluationError, match="final_objects"):
     metrics.results([{k: v for k, v in _episode().items() if k != "final_objects"}])
+
+
+def _move(reason="ok", error=0.004, yaw=2.0, teleported=False):
+  return {"score": 0.5, "judge": 0.5, "action": [0, 1, 1, 0], "predicted": 0.6,
+          "execution": {"reason": reason, "grasp": "centroid", "teleported": teleported,
+                        "position_error": error, "yaw_error": yaw}}
+
+
+def test_execution_summary_counts_moves_by_kind_and_the_place_error():
+  """Five moves over two episodes: 3 as planned, a missed grasp (no place error), one the
+  planner could not plan; the distributions over the 3 placed moves (4, 6, 20 mm)."""
+  first = {"score": 0.1, "judge": 0.1, "action": [0, 0, 0, 0], "predicted": 0.2}
+  a = {**_episode(), "trace": [first, _move(error=0.004, yaw=1.0),
+                               _move("grasp_missed", None, None), _move(error=0.020, yaw=9.0)]}
+  b = {**_episode(), "out_of_workspace": 1,
+       "trace": [first, {**_move(), "execution": None}, _move(error=0.006, yaw=3.0)]}
+  ex = metrics.results([a, b])["execution"]["tsmcts"]
+  assert ex["moves"] == 5 and ex["as_planned"] == 3 and ex["as_planned_rate"] == 0.6
+  assert ex["reasons"] == {"grasp_missed": 1, "ok": 3, "unplanned": 1}
+  assert ex["episodes"] == 2 and ex["off_table"] == 1 and ex["collisions_per_episode"] == 0
+  assert ex["place_error_mm"] == pytest.approx({"mean": 10.0, "p50": 6.0, "p90": 17.2,
+                                                "max": 20.0})
+  assert ex["rotation_error_deg"]["p50"] == pytest.approx(3.0)
+  assert metrics.quantiles([]) is None
+
+
+def test_execution_summary_without_moves():
+  ex = metrics.results([_episode()])["execution"]["tsmcts"]
+  assert ex["moves"] == 0 and ex["as_planned_rate"] is None and ex["place_error_mm"] is None

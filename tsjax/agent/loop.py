@@ -88,8 +88,8 @@ class Episode:
     state: the planner's and the judge's scores, the move chosen there, the planner's
     score of its predicted outcome and, for a state left by a move, how the executor
     carried that move out (``execution``: its ``ExecutionReport``'s reason, grasp
-    strategy, whether it teleported and the place error in metres; None if the move could
-    not be planned)."""
+    strategy, whether it teleported, the place error in metres and the rotation error in
+    degrees; None if the move could not be planned)."""
     return {
         "method": method, "env": self.env, "scene": self.name,
         "success": bool(self.success), "judge_success": bool(self.judge_success(xi)),
@@ -115,7 +115,8 @@ def _execution(report) -> dict | None:
     return None
   return {"reason": report.reason, "grasp": report.grasp_strategy,
           "teleported": bool(report.teleported),
-          "position_error": _round(report.position_error)}
+          "position_error": _round(report.position_error),
+          "yaw_error": _round(report.yaw_error)}
 
 
 def _round(v: float) -> float | None:

@@ -21,6 +21,22 @@ The summary aggregates per method and environment (DESIGN.md, "Results JSON")::
 * ``tidiness``: mean final score of the planner's scorer over all episodes.
 * ``length``: mean number of steps over the successful episodes (``None`` if none).
 * ``collisions``: mean number of collision / overlap events per episode.
+
+How the executor carried the moves out, per method (``execution_summary``, the results
+JSON's ``"execution"``)::
+
+  {method: {"moves", "as_planned", "as_planned_rate", "reasons": {reason: count},
+            "episodes", "collisions_per_episode", "off_table", "teleported",
+            "place_error_mm": {"mean", "p50", "p90", "max"},
+            "rotation_error_deg": {"mean", "p50", "p90", "max"}}}
+
+* ``moves``: executed moves (the traces' ``execution`` entries; a move the low-level
+  planner could not turn into a grasp counts as ``reasons["unplanned"]``); ``as_planned``:
+  those whose report says "ok" (``tsjax.robot.REASONS``).
+* ``collisions_per_episode``: execution reports with reason "collision", per episode;
+  ``off_table``: objects off the workspace at the episodes' ends, summed.
+* ``place_error_mm``, ``rotation_error_deg``: the distribution over placed moves of the
+  distance from the perceived centre to its target and of the rotation's error.
 """
 
 from __future__ import annotations
@@ -103,6 +119,58 @@ def summarize_group(episodes: Sequence[dict]) -> dict:
   }
 
 
+def quantiles(values: Sequence[float]) -> dict | None:
+  """{"mean", "p50", "p90", "max"} of ``values`` (None when there are none); percentiles
+  by linear interpolation between the sorted values."""
+  if not values:
+    return None
+  v = sorted(float(x) for x in values)
+
+  def at(q: float) -> float:
+    i = q * (len(v) - 1)
+    lo = int(math.floor(i))
+    hi = min(lo + 1, len(v) - 1)
+    return v[lo] + (v[hi] - v[lo]) * (i - lo)
+
+  return {"mean": sum(v) / len(v), "p50": at(0.5), "p90": at(0.9), "max": v[-1]}
+
+
+def execution_summary(episodes: Iterable[dict]) -> dict:
+  """``{method: how its moves were carried out}`` (the module docstring's ``"execution"``)
+  from the episode records' traces."""
+  groups: dict[str, list[dict]] = {}
+  for e in episodes:
+    groups.setdefault(e["method"], []).append(e)
+  out = {}
+  for method, eps in groups.items():
+    reasons: dict[str, int] = {}
+    place, turn = [], []
+    teleported = 0
+    for e in eps:
+      for step in e.get("trace", [])[1:]:
+        if "execution" not in step:
+          continue
+        ex = step["execution"]
+        if ex is None:
+          reasons["unplanned"] = reasons.get("unplanned", 0) + 1
+          continue
+        reasons[ex["reason"]] = reasons.get(ex["reason"], 0) + 1
+        teleported += bool(ex.get("teleported"))
+        if ex.get("position_error") is not None:
+          place.append(1000.0 * ex["position_error"])
+        if ex.get("yaw_error") is not None:
+          turn.append(ex["yaw_error"])
+    moves = sum(reasons.values())
+    ok = reasons.get("ok", 0)
+    out[method] = {
+        "moves": moves, "as_planned": ok, "as_planned_rate": ok / moves if moves else None,
+        "reasons": dict(sorted(reasons.items())), "episodes": len(eps),
+        "collisions_per_episode": reasons.get("collision", 0) / len(eps),
+        "off_table": sum(int(e["out_of_workspace"]) for e in eps), "teleported": teleported,
+        "place_error_mm": quantiles(place), "rotation_error_deg": quantiles(turn)}
+  return out
+
+
 def summarize(episodes: Iterable[dict]) -> dict:
   """``{method: {env: summary}}`` over episode records, in first-seen order."""
   groups: dict[str, dict[str, list[dict]]] = {}
@@ -113,10 +181,11 @@ def summarize(episodes: Iterable[dict]) -> dict:
 
 
 def results(episodes: Sequence[dict], **extra: Any) -> dict:
-  """The results JSON object: ``{"summary", "episodes"}`` (+ ``extra`` top-level keys,
-  e.g. ``"config"`` or ``"notes"``)."""
+  """The results JSON object: ``{"summary", "execution", "episodes"}`` (+ ``extra``
+  top-level keys, e.g. ``"config"`` or ``"notes"``)."""
   episodes = [check_episode(e) for e in episodes]
-  return {"summary": summarize(episodes), "episodes": episodes, **extra}
+  return {"summary": summarize(episodes), "execution": execution_summary(episodes),
+          "episodes": episodes, **extra}
 
 
 def check_episode(e: dict) -> dict:

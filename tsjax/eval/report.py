@@ -37,6 +37,30 @@ def markdown_table(summary: dict) -> str:
   return "\n".join(lines) + "\n"
 
 
+def _spread(q: dict | None) -> str:
+  return "–" if q is None else f"{q['p50']:.1f} / {q['p90']:.1f}"
+
+
+def execution_table(execution: dict) -> str:
+  """A Markdown table of how each method's moves were carried out (``"execution"`` of the
+  results JSON, ``tsjax.eval.metrics.execution_summary``): moves as planned, the failures by
+  kind, collisions per episode, objects off the table and the place error's distribution."""
+  lines = ["| method | moves | as planned | missed grasps | no grasp found | collisions "
+           "| dropped | other | collisions / episode | off table | place error mm (p50 / p90) "
+           "| rotation error ° (p50 / p90) |", "|" + "---|" * 12]
+  named = ("ok", "grasp_missed", "no_grasp", "collision", "dropped")
+  for method, x in execution.items():
+    r = x["reasons"]
+    other = sum(v for k, v in r.items() if k not in named)
+    place, turn = x["place_error_mm"], x["rotation_error_deg"]
+    lines.append(
+        f"| {method} | {x['moves']} | {x['as_planned']} ({_pct(x['as_planned_rate'])}) "
+        f"| {r.get('grasp_missed', 0)} | {r.get('no_grasp', 0)} | {r.get('collision', 0)} "
+        f"| {r.get('dropped', 0)} | {other} | {x['collisions_per_episode']:.2f} "
+        f"| {x['off_table']} | {_spread(place)} | {_spread(turn)} |")
+  return "\n".join(lines) + "\n"
+
+
 def _average(summaries: list[dict]) -> dict:
   def avg(key):
     vals = [s[key] for s in summaries if s[key] is not None]
@@ -75,8 +99,11 @@ def sweep_heatmap_paths(json_path: str | os.PathLike, ks: Sequence[int]) -> dict
 
 
 def write_results(path: str | os.PathLike, res: dict) -> str:
-  """Writes the results JSON and its Markdown table beside it; returns the table."""
+  """Writes the results JSON and its Markdown table beside it (with an arm, the table of
+  how the moves were carried out under it); returns the table."""
   table = markdown_table(res["summary"])
+  if res.get("execution") and res.get("config", {}).get("executor", "teleport") != "teleport":
+    table += "\n" + execution_table(res["execution"])
   write_atomic(path, json.dumps(res, indent=1, default=_json_default) + "\n")
   write_atomic(markdown_path(path), table)
   return table

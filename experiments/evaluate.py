@@ -27,7 +27,6 @@ import sys
 from experiments import flags
 from tsjax import names
 from tsjax.eval import options, report
-from tsjax.parallel import ParallelError
 from tsjax.provenance import provenance
 
 
@@ -70,10 +69,7 @@ def main(argv=None) -> int:
   plan = flags.checked_plan(args, "evaluate")
   if plan is None:
     return 2
-  try:
-    flags.start_distributed(args)
-  except ParallelError as e:
-    print(f"evaluate: {e}", file=sys.stderr)
+  if not flags.joined(args, "evaluate"):
     return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   flags.start_compile_cache(args)

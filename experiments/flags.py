@@ -177,3 +177,15 @@ def start_distributed(args: argparse.Namespace) -> None:
   dist = parallel.Distributed(args.coordinator, args.num_processes, args.process_id,
                               args.join_timeout or parallel.DEFAULT_TIMEOUT_S)
   parallel.initialize(dist)
+
+
+def joined(args: argparse.Namespace, prog: str) -> bool:
+  """``start_distributed``, its error printed as ``prog: message`` (one line on stderr):
+  False when the command must exit with status 2."""
+  from tsjax.parallel import ParallelError  # pylint: disable=import-outside-toplevel
+  try:
+    start_distributed(args)
+  except ParallelError as e:
+    print(f"{prog}: {e}", file=sys.stderr)
+    return False
+  return True

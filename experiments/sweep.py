@@ -24,7 +24,6 @@ from tsjax import config as config_lib
 from tsjax import names
 from tsjax.eval import options, report
 from tsjax.eval.errors import EvaluationError
-from tsjax.parallel import ParallelError
 from tsjax.provenance import provenance
 
 
@@ -56,10 +55,7 @@ def main(argv=None) -> int:
   except (config_lib.ConfigError, EvaluationError) as e:
     print(f"sweep: {e}", file=sys.stderr)
     return 2
-  try:
-    flags.start_distributed(args)
-  except ParallelError as e:
-    print(f"sweep: {e}", file=sys.stderr)
+  if not flags.joined(args, "sweep"):
     return 2
   # JAX loads here, once the flags are checked (--help needs none).
   flags.start_compile_cache(args)

@@ -27,7 +27,8 @@ from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import results
 from tsjax.eval.networks import Networks, check_run_dir
 from tsjax.config import PlanConfig
-from tsjax.eval.options import DEFAULT_BATCH, DEFAULT_SCENARIOS, check_plan, parse_names
+from tsjax.eval.options import (DEFAULT_BATCH, DEFAULT_SCENARIOS, check_known, check_plan,
+                                parse_names)
 from tsjax.nn import checkpoint
 from tsjax.render import BACKENDS
 from tsjax.world import physics, spec
@@ -147,15 +148,14 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
     raise EvaluationError(f"--scenarios must be >= 1, got {scenarios}")
   if batch < 1 or max_steps < 1:
     raise EvaluationError("need batch >= 1 and max steps >= 1")
-  if executor not in names.EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
+  check_known(executor, names.EXECUTORS, "executor")
   if not pessimism >= 0:
     raise EvaluationError(f"--pessimism must be >= 0, got {pessimism}")
   check_plan(plan)
   if fallback not in (None, "teleport"):
     raise EvaluationError(f"unknown fallback {fallback!r} (known: teleport)")
-  if observer not in (None,) + BACKENDS:
-    raise EvaluationError(f"unknown observer {observer!r} (known: {', '.join(BACKENDS)})")
+  if observer is not None:
+    check_known(observer, BACKENDS, "observer")
   check_run_dir(run_dir)
   learned = learned_renderer(run_dir)
   observer = observer or learned
@@ -255,10 +255,8 @@ def tidy_scene(run_dir: str, scene_file: str, method: str = "tsmcts",
     The types of ``input_errors()`` on bad input.
   """
   plan = plan or config_lib.search_tuned()
-  if method not in names.METHODS:
-    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
-  if executor not in names.EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
+  check_known(method, names.METHODS, "method")
+  check_known(executor, names.EXECUTORS, "executor")
   check_plan(plan)
   check_run_dir(run_dir)
   episodes = file_episodes(scene_file)
@@ -370,8 +368,7 @@ def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
     EvaluationError: bad arguments; perception.ObservationError: a bad image.
   """
   plan = plan or config_lib.search_tuned()
-  if method not in names.METHODS:
-    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
+  check_known(method, names.METHODS, "method")
   if steps < 1:
     raise EvaluationError(f"--steps must be >= 1, got {steps}")
   check_plan(plan)

@@ -28,9 +28,14 @@ def parse_list(text: str | None, known: Sequence[str], what: str,
   if not chosen:
     raise EvaluationError(f"empty {what} list")
   for n in chosen:
-    if n not in known:
-      raise EvaluationError(f"unknown {what} {n!r} (known: {', '.join(known)})")
+    check_known(n, known, what)
   return chosen
+
+
+def check_known(value: str, known: Sequence[str], what: str) -> None:
+  """Raises EvaluationError("unknown {what} 'value' (known: ...)") unless ``value`` is known."""
+  if value not in known:
+    raise EvaluationError(f"unknown {what} {value!r} (known: {', '.join(known)})")
 
 
 def parse_names(value: str | Sequence[str] | None, known: Sequence[str],

@@ -19,7 +19,7 @@ from tsjax.eval.closed_loop import plan_moves, sampled_episodes
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import wilson_ci
 from tsjax.eval.networks import Networks, check_run_dir
-from tsjax.eval.options import check_plan, parse_names
+from tsjax.eval.options import check_known, check_plan, parse_names
 from tsjax.world import spec
 
 
@@ -75,10 +75,8 @@ def moved_camera_check(run_dir: str, envs: str | Sequence[str] = "all", scenario
   env_list = parse_names(envs, names.ENVIRONMENTS, "environment")
   if scenarios < 1:
     raise EvaluationError(f"--scenarios must be >= 1, got {scenarios}")
-  if renderer not in render.BACKENDS:
-    raise EvaluationError(f"unknown renderer {renderer!r} (known: {', '.join(render.BACKENDS)})")
-  if method not in names.METHODS:
-    raise EvaluationError(f"unknown method {method!r} (known: {', '.join(names.METHODS)})")
+  check_known(renderer, render.BACKENDS, "renderer")
+  check_known(method, names.METHODS, "method")
   check_plan(plan)
   check_run_dir(run_dir)
   nets = networks or Networks(run_dir)

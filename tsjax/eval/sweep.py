@@ -19,7 +19,7 @@ from tsjax.eval.closed_loop import EXECUTOR_KIND, copy_episodes, progress_bar, s
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import summarize_group
 from tsjax.eval.networks import Networks, check_run_dir
-from tsjax.eval.options import check_plan, parse_names
+from tsjax.eval.options import check_known, check_plan, parse_names
 
 
 def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
@@ -61,8 +61,7 @@ def sweep_run(run_dir: str, cs: Sequence[float], lams: Sequence[float],
                           "or uniform_prior)")
   if scenarios < 1 or any(k < 2 for k in ks):
     raise EvaluationError("sweep: need --scenarios >= 1 and every K >= 2")
-  if executor not in names.EXECUTORS:
-    raise EvaluationError(f"unknown executor {executor!r} (known: {', '.join(names.EXECUTORS)})")
+  check_known(executor, names.EXECUTORS, "executor")
   for p in plans.values():
     check_plan(p)
   check_run_dir(run_dir)

@@ -233,7 +233,7 @@ import numpy as np, jax
 sys.path.insert(0, os.path.join(sys.argv[1], "tests", "policy"))
 from tsjax import parallel
 from tsjax.nn import optim
-from tsjax.policy import data as data_lib, iql, train as policy_train
+from tsjax.policy import cache as cache_lib, iql, train as policy_train
 from policy_cases import CFG, fake_trajectories, write_dataset
 
 four = parallel.mesh()
@@ -244,7 +244,7 @@ cfg = dataclasses.replace(CFG, steps=1)
 tmp = tempfile.mkdtemp()
 data_dir = write_dataset(os.path.join(tmp, "ds"), fake_trajectories(n=6, t=3, varied=True),
                          [0, 0, 0, 0, 0, 1])
-data = data_lib.prepare_data(data_dir, cfg, "main", os.path.join(tmp, "cache"), progress=False)
+data = cache_lib.prepare_data(data_dir, cfg, "main", os.path.join(tmp, "cache"), progress=False)
 key = jax.random.PRNGKey(0)
 start = iql.init(key, cfg)
 (s1, m1), (s4, m4) = (policy_train.fit(cfg, data, None, key, progress=False, mesh=m)

@@ -23,6 +23,10 @@ from tsjax.types import PatchScene
 SIZE = (48, 64)
 GRID = (6, 8)
 CFG = dataclasses.replace(config_lib.policy_tiny(), grid=GRID, patch_size=16)
+# Four trajectories of T = 3 in two shards; trajectories 0-2 train (one environment), 3 val.
+# With judge_every = 2 the judge takes training rank 1: main = trajectories 0 and 2.
+SPLIT = [0, 0, 0, 1]
+MAIN = [0, 2]
 
 train_step = jax.jit(iql.train_step, static_argnames="config")  # as ``train.fit`` runs it
 

@@ -1,30 +1,19 @@
 import dataclasses
-import json
-import os
 
 import jax
 import numpy as np
 import pytest
 
-from policy_cases import CFG, GRID, fake_trajectories, write_dataset
+from policy_cases import CFG, GRID, MAIN, SPLIT
 from tsjax import dynamics, perception
 from tsjax import validity
 from tsjax.config import PolicyError
 from tsjax.data import parts
+from tsjax.policy import cache as cache_lib
 from tsjax.policy import data as data_lib
 from tsjax.policy import prior
 
-# Four trajectories of T = 3 in two shards; trajectories 0-2 train (one environment), 3 val.
-# With judge_every = 2 the judge takes training rank 1: main = trajectories 0 and 2.
-SPLIT = [0, 0, 0, 1]
-MAIN = [0, 2]
 _composite = jax.jit(data_lib.composite, static_argnames="config")
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-  traj = fake_trajectories(n=4, t=3)
-  return write_dataset(str(tmp_path_factory.mktemp("ds") / "ds"), traj, SPLIT), traj
 
 
 def _reference(scene, config):
@@ -62,8 +51,8 @@ def test_batches_composited_on_the_device_equal_the_cached_images(dataset, tmp_p
   uint8; alphas are exact), so within 1 / 255 of the cache's uint8 images."""
   data_dir, traj = dataset
   cfg = dataclasses.replace(CFG, downsample=downsample, locate=locate)
-  data = data_lib.prepare_data(data_dir, cfg, "main", str(tmp_path), judge_every=2,
-                               progress=False, chunk=3)
+  data = cache_lib.prepare_data(data_dir, cfg, "main", str(tmp_path), judge_every=2,
+                                progress=False, chunk=3)
   f = 2 * len(MAIN)  # (T - 1) transitions per trajectory
   assert data.action.shape == (f, 4)
   np.testing.assert_array_equal(data.action, traj.actions[MAIN].reshape(-1, 4))
@@ -99,87 +88,15 @@ def test_batches_composited_on_the_device_equal_the_cached_images(dataset, tmp_p
 def test_the_val_part_keeps_valid_actions_and_the_policy_trains_on_main_only(dataset,
                                                                              tmp_path):
   data_dir, traj = dataset
-  val = data_lib.prepare_data(data_dir, CFG, "val", str(tmp_path), validity=True,
-                              progress=False)
+  val = cache_lib.prepare_data(data_dir, CFG, "val", str(tmp_path), validity=True,
+                               progress=False)
   np.testing.assert_array_equal(val.action, traj.actions[3])
   scene = perception.observe(traj.rgb[3, 1], traj.seg[3, 1], 3, 2, grid=GRID)
   np.testing.assert_array_equal(data_lib.valid_of(val, [1])[0],
                                 validity.valid_actions(scene, scene.poses, grid=GRID))
-  main = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path), progress=False)
+  main = cache_lib.prepare_data(data_dir, CFG, "main", str(tmp_path), progress=False)
   with pytest.raises(PolicyError, match="validity"):
     data_lib.valid_of(main, [0])
   # The trajectories of "main" are the part the planner's scorers train on.
   mask = parts.part_mask(np.array(SPLIT), np.arange(4), "main", 2, np.zeros(4))
   np.testing.assert_array_equal(np.flatnonzero(mask), MAIN)
-
-
-def test_preparation_resumes_and_refuses_a_foreign_cache(dataset, tmp_path, monkeypatch):
-  data_dir, _ = dataset
-  cache = str(tmp_path / "cache")
-  data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
-  (folder,) = [os.path.join(cache, d) for d in os.listdir(cache)]
-  assert sorted(os.listdir(folder)) == ["key.json", "shard_00000", "shard_00001"]
-  kept = os.path.getmtime(os.path.join(folder, "shard_00000", "rows.npy"))
-  # An interrupted preparation: one shard missing, a temporary folder left behind.
-  import shutil  # pylint: disable=import-outside-toplevel
-  shutil.rmtree(os.path.join(folder, "shard_00001"))
-  os.makedirs(os.path.join(folder, ".tmp-shard_00001-999999999"))  # no such process
-  os.makedirs(os.path.join(folder, f".tmp-shard_00007-{os.getpid()}"))  # a preparation writing
-  done = []
-  real = data_lib._prepare_shard  # pylint: disable=protected-access
-  monkeypatch.setattr(data_lib, "_prepare_shard", lambda t: done.append(t.source) or real(t))
-  again = data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
-  assert [os.path.basename(s) for s in done] == ["shard_00001.npz"]
-  assert os.path.getmtime(os.path.join(folder, "shard_00000", "rows.npy")) == kept
-  assert sorted(os.listdir(folder)) == [f".tmp-shard_00007-{os.getpid()}", "key.json",
-                                        "shard_00000", "shard_00001"]
-  assert again.action.shape[0] == 4
-  # Another encoder patch size is another cache folder; a folder whose key differs is
-  # refused.
-  data_lib.prepare_data(data_dir, dataclasses.replace(CFG, patch_size=8), "main", cache,
-                        progress=False)
-  assert len(os.listdir(cache)) == 2
-  with open(os.path.join(folder, "shard_00000", "rows.npy"), "wb") as f:
-    f.write(b"not an array")
-  with pytest.raises(PolicyError, match="shard_00000 is damaged"):
-    data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
-  with open(os.path.join(folder, "key.json"), "w", encoding="utf-8") as f:
-    json.dump({"version": -1}, f)
-  with pytest.raises(PolicyError, match="another dataset or config"):
-    data_lib.prepare_data(data_dir, CFG, "main", cache, progress=False)
-
-
-def test_the_cache_key_follows_the_dataset(dataset, tmp_path):
-  """A changed dataset (its manifest or a shard's size) gives another key, hence another
-  folder: stale data is never read."""
-  data_dir, traj = dataset
-  key = data_lib.cache_key(data_dir, CFG, "main", 2, False)
-  other = write_dataset(str(tmp_path / "other"), traj._replace(rgb=traj.rgb // 2), SPLIT)
-  assert data_lib.cache_key(other, CFG, "main", 2, False)["shards"] != key["shards"]
-  assert data_lib.cache_key(data_dir, CFG, "main", 3, False) != key
-  with pytest.raises(PolicyError, match="downsample 5"):
-    data_lib.cache_key(data_dir, dataclasses.replace(CFG, downsample=5), "main", 2, False)
-
-
-def test_a_bad_action_is_refused_with_the_trajectory_named(tmp_path):
-  traj = fake_trajectories(n=4, t=3)
-  traj.actions[2, 1, 1] = GRID[0]
-  data_dir = write_dataset(str(tmp_path / "ds"), traj, SPLIT)
-  with pytest.raises(PolicyError, match="shard_00001.npz: trajectory 2 step 1"):
-    data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "c"), progress=False)
-  only_val = write_dataset(str(tmp_path / "v"), fake_trajectories(n=2, t=3), [1, 1])
-  with pytest.raises(PolicyError, match="part 'main' .* holds no transitions"):
-    data_lib.prepare_data(only_val, CFG, "main", str(tmp_path / "c"), progress=False)
-
-
-@pytest.mark.slow  # spawns two processes that import JAX and compile: ~30 s here
-def test_a_pool_of_workers_prepares_what_one_process_does(dataset, tmp_path):
-  """Two spawned worker processes write the same cache shards as one process (every other
-  test here prepares in one process)."""
-  data_dir, _ = dataset
-  one = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "one"), progress=False)
-  two = data_lib.prepare_data(data_dir, dataclasses.replace(CFG, workers=2), "main",
-                              str(tmp_path / "two"), progress=False)
-  assert len(one.shards) == len(two.shards) == 2
-  for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(two)):
-    np.testing.assert_array_equal(a, b)

@@ -9,6 +9,7 @@ import pytest
 from policy_cases import CFG, fake_trajectories, train_step, write_dataset
 from tsjax.config import PolicyError, policy_quick
 from tsjax.nn import checkpoint
+from tsjax.policy import cache as cache_lib
 from tsjax.policy import data as data_lib
 from tsjax.policy import iql, train
 from tsjax.policy.network import Network
@@ -37,7 +38,7 @@ def test_fit_takes_the_batches_of_batch_indices_in_order_from_the_prepared_data(
   ``batch_indices(seed, step)`` from the step it starts at: a resumed run sees the batches
   an uninterrupted one would."""
   data_dir = write_dataset(str(tmp_path / "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
-  data = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
+  data = cache_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
   got = list(train._batches(data, CFG, 1))  # pylint: disable=protected-access
   assert len(got) == CFG.steps - 1
   for step, batch in zip(range(1, CFG.steps), got):
@@ -128,9 +129,9 @@ def test_config_from_dict_refuses_unknown_keys_by_name():
 @pytest.mark.slow  # compiles the whole IQL step (three ResNet-18 gradients): ~1-5 min here
 def test_fit_resumes_from_a_checkpoint_to_the_uninterrupted_result(tmp_path):
   data_dir = write_dataset(str(tmp_path / "ds"), fake_trajectories(n=4, t=3), [0, 0, 0, 1])
-  data = data_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
-  val = data_lib.prepare_data(data_dir, CFG, "val", str(tmp_path / "cache"), validity=True,
-                              progress=False)
+  data = cache_lib.prepare_data(data_dir, CFG, "main", str(tmp_path / "cache"), progress=False)
+  val = cache_lib.prepare_data(data_dir, CFG, "val", str(tmp_path / "cache"), validity=True,
+                               progress=False)
   # An interrupted run (2 of its 4 steps checkpointed) resumes to the uninterrupted result.
   key = jax.random.PRNGKey(3)
   straight, _ = train.fit(CFG, data, None, key, progress=False)

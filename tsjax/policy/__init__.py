@@ -4,16 +4,21 @@ Modules, one concept each:
   * ``network``: object features, the action map, the Q and V networks (init / apply);
   * ``prior``: I_{-o} images, masked logits and the search's ``prior_fn``;
   * ``iql``: ``update_v``, ``update_actor``, ``update_q`` and the ``train_step`` (eqs. 5-7);
-  * ``data``: offline transitions as compact scenes prepared once per dataset, their
-    images composited per batch, and the sparse reward r_t (eq. 4);
+  * ``data``: offline transitions as compact scenes, gathered per batch and their images
+    composited on the device, and the sparse reward r_t (eq. 4);
+  * ``cache``: the compact scenes of a part of a dataset prepared once, on disk, and
+    memory-mapped (``prepare_data``, ``load_data``);
+  * ``preparation``: one dataset shard's states observed and written as a cache shard, in
+    a pool of worker processes;
   * ``train``: ``fit``, checkpoints, imitation metrics and ``train_policy``.
 The config, ``tsjax.config.IQLConfig``, and its presets (``policy_quick``, ...) live with
 the other configs.
 """
 
 from tsjax.config import IQLConfig, PolicyError
-from tsjax.policy import data, iql, network, prior, train
-from tsjax.policy.data import OfflineData, composite, prepare_data, sparse_reward
+from tsjax.policy import cache, data, iql, network, preparation, prior, train
+from tsjax.policy.cache import prepare_data
+from tsjax.policy.data import OfflineData, composite, sparse_reward
 from tsjax.policy.iql import IQLState, init, train_step, update_actor, update_q, update_v
 from tsjax.policy.network import Network
 from tsjax.policy.prior import (MASKED, PolicyCache, batch_logits, make_prior_fn,
@@ -24,9 +29,9 @@ from tsjax.policy.train import (evaluate_policy, fit, load_policy, load_state,
 
 __all__ = [
     "IQLConfig", "IQLState", "MASKED", "Network", "OfflineData", "PolicyCache", "PolicyError",
-    "batch_logits", "composite", "data", "evaluate_policy", "fit", "init", "iql", "load_policy",
-    "load_state", "make_prior_fn", "masked_log_softmax", "network", "placement_metrics",
-    "policy_logits", "pool_scene", "prepare", "prepare_data", "prior", "removed_images",
-    "save_state", "sparse_reward", "train", "train_policy", "train_step", "update_actor",
-    "update_q", "update_v",
+    "batch_logits", "cache", "composite", "data", "evaluate_policy", "fit", "init", "iql",
+    "load_policy", "load_state", "make_prior_fn", "masked_log_softmax", "network",
+    "placement_metrics", "policy_logits", "pool_scene", "prepare", "prepare_data", "preparation",
+    "prior", "removed_images", "save_state", "sparse_reward", "train", "train_policy",
+    "train_step", "update_actor", "update_q", "update_v",
 ]

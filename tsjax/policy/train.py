@@ -1,7 +1,7 @@
 """Training the tidying policy: fit, checkpoints, imitation metrics, ``train_policy``.
 
 ``train_policy`` prepares the compact scenes of the planner's part of a dataset's training
-split and of its val split (``tsjax.policy.data``, once per dataset), runs ``fit`` (the
+split and of its val split (``tsjax.policy.cache``, once per dataset), runs ``fit`` (the
 jitted ``tsjax.policy.iql.train_step``, resumable from ``RUN/policy.ckpt``) and reports the
 imitation accuracy of the masked policy on the val split (``evaluate_policy``).
 Checkpoints hold the whole ``IQLState`` and its ``IQLConfig``; ``load_state`` and
@@ -32,7 +32,8 @@ from tsjax.config import IQLConfig, PolicyError
 from tsjax.config.policy import RUN_FIELDS
 from tsjax.nn import checkpoint
 from tsjax.policy import data as data_lib
-from tsjax.policy.data import OfflineData, batch_indices, prepare_data
+from tsjax.policy.cache import prepare_data
+from tsjax.policy.data import OfflineData, batch_indices
 from tsjax.policy.iql import IQLState, init, train_step
 from tsjax.policy.network import Network, all_object_maps, patch_input
 from tsjax.policy import prior

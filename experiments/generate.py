@@ -20,7 +20,7 @@ import sys
 import time
 
 from tsjax import names
-from tsjax.data import preview, ttu
+from tsjax.data import generation, preview, ttu
 
 
 class _Parser(argparse.ArgumentParser):
@@ -96,12 +96,12 @@ def main(argv=None) -> int:
   out = args.out or args.merge
   try:
     if args.merge is not None:
-      m = ttu.merge(args.merge)
+      m = generation.merge(args.merge)
     else:
-      m = ttu.generate(args.out, env=args.env, trajectories=args.trajectories,
-                       renderer=args.renderer, seed=args.seed, size=args.size,
-                       workers=args.workers, shard_size=args.shard_size, part=args.part,
-                       progress=not args.no_progress)
+      m = generation.generate(args.out, env=args.env, trajectories=args.trajectories,
+                              renderer=args.renderer, seed=args.seed, size=args.size,
+                              workers=args.workers, shard_size=args.shard_size,
+                              part=args.part, progress=not args.no_progress)
     if args.preview and "part" not in m:
       preview.preview(out, os.path.join(out, "preview.png"))
   except ValueError as e:  # DatasetError and the kit's / renderer's bad-input errors

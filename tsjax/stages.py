@@ -44,7 +44,7 @@ import numpy as np
 from tsjax import config as config_lib
 from tsjax import names, parallel, policy, scorer
 from tsjax import run as run_lib
-from tsjax.data import schema, store, stream, ttu
+from tsjax.data import generation, schema, store, stream, ttu
 from tsjax.data.parts import part_mask
 
 SCORERS = ("scorer", "scorer_ensemble", "scorer_binary", "judge", "judge_ensemble")
@@ -159,7 +159,7 @@ def data_stage(ctx: Context) -> dict:
     existing = store.read_manifest(ctx.data_dir) if os.path.exists(manifest) else {}
     if parallel.is_main() and not (existing.get("complete")
                                    and existing.get("settings") == wanted):
-      ttu.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
+      generation.generate(ctx.data_dir, workers=d.workers, progress=ctx.progress, **kwargs)
     parallel.barrier("dataset")  # made by process 0 alone
   m = check_dataset(ctx.data_dir, ctx.config)
   labels = ctx.labels()

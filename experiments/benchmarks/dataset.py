@@ -11,17 +11,18 @@ import time
 
 import numpy as np
 
-from tsjax.data import stream, ttu
+from tsjax.data import generation, stream
 
 
 def frames_per_s(trajectories: int, workers: int, shard_size: int,
                  on_data=None) -> float:
-  """Frames (trajectories x T) per second of ``ttu.generate``, start-up included;
+  """Frames (trajectories x T) per second of ``generation.generate``, start-up included;
   ``on_data(folder)``, if given, is called on the dataset before it is deleted."""
   with tempfile.TemporaryDirectory(prefix="tsjax-bench-") as d:
     t0 = time.perf_counter()
-    m = ttu.generate(d, trajectories=trajectories, workers=workers, shard_size=shard_size,
-                     size=(96, 128), renderer="pybullet", seed=0, progress=False)
+    m = generation.generate(d, trajectories=trajectories, workers=workers,
+                            shard_size=shard_size, size=(96, 128), renderer="pybullet",
+                            seed=0, progress=False)
     seconds = time.perf_counter() - t0
     if on_data is not None:
       on_data(d)

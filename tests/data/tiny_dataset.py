@@ -4,7 +4,7 @@ process unless a test asks for more workers, and a digest of a folder's files.""
 import hashlib
 import os
 
-from tsjax.data import ttu
+from tsjax.data import generation
 
 N_TRAJ, SHARD = 6, 2
 
@@ -17,4 +17,4 @@ def digest(d):
 def generate(d, **kw):
   args = dict(trajectories=N_TRAJ, shard_size=SHARD, seed=3, workers=1, progress=False)
   args.update(kw)
-  return ttu.generate(str(d), **args)
+  return generation.generate(str(d), **args)

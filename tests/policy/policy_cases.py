@@ -14,7 +14,7 @@ import numpy as np
 
 from tsjax import config as config_lib
 from tsjax import perception
-from tsjax.data import schema, ttu
+from tsjax.data import schema, shards
 from tsjax.policy import data as data_lib
 from tsjax.policy import iql
 from tsjax.policy.data import SceneBatch
@@ -116,7 +116,7 @@ def write_dataset(d, traj: FakeTrajectories, split, shard_size: int = 2, environ
     names.append(schema.shard_name(k))
     arrays = {name: np.asarray(full[name][lo:lo + shard_size], dtype)
               for name, (dtype, _) in schema.ARRAYS.items()}
-    ttu.write_npz(os.path.join(d, names[-1]), arrays)
+    shards.write_npz(os.path.join(d, names[-1]), arrays)
   manifest = {"format": schema.FORMAT, "schema_version": schema.SCHEMA_VERSION,
               "image_size": list(traj.rgb.shape[2:4]), "T": t, "max_objects": n_max,
               "shards": names, "categories": ["bar"], "complete": True}

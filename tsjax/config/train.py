@@ -83,10 +83,10 @@ class StreamConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-  """How ``tsjax.data.ttu.generate`` makes the dataset when the run has none.
+  """How ``tsjax.data.generation.generate`` makes the dataset when the run has none.
 
   ``workers`` are the rendering processes (None: every core this process may run on,
-  ``ttu.local_cores``); the dataset's bytes do not depend on them.
+  ``tsjax.cores.local_cores``); the dataset's bytes do not depend on them.
   """
 
   trajectories_per_env: int = 11250  # 4 environments -> 45k trajectories (the paper's scale)

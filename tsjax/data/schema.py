@@ -1,9 +1,9 @@
 """The TTU-style dataset's format on disk (DESIGN.md, "Dataset"): what the writer
-(``tsjax.data.ttu``) and the reader (``tsjax.data.store``) agree on.
+(``tsjax.data.shards``) and the reader (``tsjax.data.store``) agree on.
 
 A dataset is a folder with ``MANIFEST`` (``FORMAT``, ``SCHEMA_VERSION``, the settings, the
 object catalog, the templates and splits) and ``shard_XXXXX.npz`` files (``shard_name``)
-of whole trajectories each. A dataset made in N parts (``tsjax.data.ttu.generate``'s
+of whole trajectories each. A dataset made in N parts (``tsjax.data.generation.generate``'s
 ``part``) holds, until its last shard is written, one ``manifest.part-I-of-N.json``
 (``part_manifest_name``) per part instead: the settings and the part's shards.
 

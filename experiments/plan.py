@@ -63,6 +63,7 @@ def main(argv=None) -> int:
     return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   from tsjax import camera, config, perception, photo  # pylint: disable=import-outside-toplevel
+  from tsjax import photo_plan, photo_write  # pylint: disable=import-outside-toplevel
   from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel
   from tsjax.eval.networks import Networks  # pylint: disable=import-outside-toplevel
   from tsjax.provenance import provenance  # pylint: disable=import-outside-toplevel
@@ -84,8 +85,8 @@ def main(argv=None) -> int:
     notes.append("no depth: the rotation axes are the masks' ellipses")
   if len(out.actions) < args.steps:
     notes.append(f"no valid move after {len(out.actions)} moves")
-  record = photo.plan_record(shot, out.score, out.actions, out.predicted_scores,
-                             cfg.num_bins, cfg.grid)
+  record = photo_plan.plan_record(shot, out.score, out.actions, out.predicted_scores,
+                                  cfg.num_bins, cfg.grid)
   record["config"] = {
       "run": os.fspath(args.run), "method": args.method, "steps": args.steps,
       "seed": args.seed, "inputs": shot.files,
@@ -99,11 +100,12 @@ def main(argv=None) -> int:
   def write(folder):
     with open(os.path.join(folder, "plan.json"), "w", encoding="utf-8") as f:
       f.write(_dumps(record))
-    photo.write_png(os.path.join(folder, "plan.png"), photo.draw_plan(source, record))
+    photo_write.write_png(os.path.join(folder, "plan.png"),
+                          photo_plan.draw_plan(source, record))
     for k, image in enumerate(out.predicted):
-      photo.write_png(os.path.join(folder, f"predicted_{k + 1}.png"), image)
+      photo_write.write_png(os.path.join(folder, f"predicted_{k + 1}.png"), image)
 
-  written = photo.publish(write, args.out)
+  written = photo_write.publish(write, args.out)
   print(f"score {record['score']:.3f} ({len(shot.masks)} objects"
         + (", warped from its camera" if record["config"]["warped"] else "") + ")")
   for k, m in enumerate(record["moves"]):

@@ -43,7 +43,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
   args = parser().parse_args(argv)
-  from tsjax import photo, render  # pylint: disable=import-outside-toplevel
+  from tsjax import photo_write, render  # pylint: disable=import-outside-toplevel
   from tsjax.world import physics, spec  # pylint: disable=import-outside-toplevel
   try:
     cam = (camera.load_camera(args.camera) if args.camera
@@ -62,8 +62,8 @@ def main(argv=None) -> int:
     print(f"render: {e}", file=sys.stderr)
     return 2
   labels = obs.seg.clip(0, None).astype("uint16")  # seg: -1 nothing, 0 table, k object k
-  written = photo.publish(lambda d: photo.write_photo(d, obs.rgb, obs.depth, labels, cam),
-                          args.out)
+  written = photo_write.publish(
+      lambda d: photo_write.write_photo(d, obs.rgb, obs.depth, labels, cam), args.out)
   seen = len(set(labels.ravel().tolist()) - {0})
   print(f"{args.scene}#{args.index}: {len(scene.objects)} objects ({seen} in view), "
         f"{cam.height}×{cam.width} by {args.renderer}")

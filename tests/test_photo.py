@@ -1,5 +1,6 @@
 """Photographs on disk: experiments.render writes one, tsjax.photo reads, checks and warps it,
-experiments.plan plans on it; every bad file is one line naming it, exit 2, nothing written."""
+tsjax.photo_plan records and draws moves on it, experiments.plan plans on it; every bad file
+is one line naming it, exit 2, nothing written."""
 
 import json
 import os
@@ -11,7 +12,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from tsjax import camera, perception, photo, render  # noqa: E402
+from tsjax import camera, perception, photo, photo_plan, render  # noqa: E402
 from tsjax.eval import networks  # noqa: E402
 from tsjax.world import spec  # noqa: E402
 
@@ -117,7 +118,7 @@ def test_a_record_of_moves_on_a_photo_from_another_camera(tmp_path):
   got = photo.load_photo(shot / "rgb.png", size=SIZE)
   assert got.warped and got.camera.size == (96, 128) and got.rgb.shape == SIZE + (3,)
   grid = (12, 16)
-  rec = photo.plan_record(got, 0.5, [(0, 6, 8, 1), (0, 2, 3, 0)], [0.6, 0.7], 2, grid)
+  rec = photo_plan.plan_record(got, 0.5, [(0, 6, 8, 1), (0, 2, 3, 0)], [0.6, 0.7], 2, grid)
   _check_objects(rec["objects"], cam)
   first, second = rec["moves"]
   assert first["to_table_xy"] == pytest.approx(camera.cell_to_table(6, 8, SIZE, grid),
@@ -126,7 +127,7 @@ def test_a_record_of_moves_on_a_photo_from_another_camera(tmp_path):
   assert first["to_pixel"] == pytest.approx([u, v], abs=0.02)
   # The second move turns the plate from bin 1 (90°) to bin 0: by 90°, either way round.
   assert abs(second["rotation_deg"]) == pytest.approx(90.0)
-  image = photo.draw_plan(photo.read_rgb(shot / "rgb.png"), rec)
+  image = photo_plan.draw_plan(photo.read_rgb(shot / "rgb.png"), rec)
   assert image.shape[1] >= 640 and image.dtype == np.uint8
 
 
@@ -282,22 +283,6 @@ def test_render_refuses_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
     assert not out.exists()
-
-
-def test_publish_leaves_out_untouched_when_making_fails(tmp_path):
-  out = tmp_path / "out"
-
-  def fail(folder):
-    (open(os.path.join(folder, "half.json"), "w")).close()
-    raise RuntimeError("disk full")
-
-  with pytest.raises(RuntimeError):
-    photo.publish(fail, out)
-  assert not out.exists() and os.listdir(tmp_path) == []
-  out.mkdir()
-  (out / "keep.txt").write_text("x")
-  photo.publish(lambda d: open(os.path.join(d, "plan.json"), "w").close(), out)
-  assert sorted(os.listdir(out)) == ["keep.txt", "plan.json"]
 
 
 def test_depth_png_in_millimetres_and_holes(tmp_path):

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from tsjax import camera, names, photo, render
+from tsjax import camera, names, photo, photo_plan, photo_write, render
 from tsjax import config as config_lib
 from tsjax.config import PlanConfig
 from tsjax.eval.closed_loop import plan_moves, sampled_episodes
@@ -34,15 +34,15 @@ def plan_photo_folder(nets: Networks, folder: str, method: str, plan: PlanConfig
                       max_objects: int) -> dict:
   """One move planned on the photograph folder ``folder`` (``photo.read_photo`` of its
   files, ``photo.to_view``): ``{"score", "predicted_score", "raised", "on_table",
-  "warped", "move"}`` (``move`` the ``photo.plan_record`` entry, None when no move is
+  "warped", "move"}`` (``move`` the ``photo_plan.plan_record`` entry, None when no move is
   valid)."""
   shot = photo.read_photo(os.path.join(folder, photo.RGB_FILE), max_objects=max_objects)
   shot = photo.to_view(shot, nets.size)
   out = plan_moves(nets, shot.rgb, shot.masks, shot.depth, method, plan, 1, seed,
                    max_objects=max_objects)
   cfg = out.config
-  record = photo.plan_record(shot, out.score, out.actions, out.predicted_scores,
-                             cfg.num_bins, cfg.grid)
+  record = photo_plan.plan_record(shot, out.score, out.actions, out.predicted_scores,
+                                  cfg.num_bins, cfg.grid)
   move = record["moves"][0] if record["moves"] else None
   predicted = None if move is None else move["predicted_score"]
   return {"score": record["score"], "predicted_score": predicted,
@@ -90,7 +90,7 @@ def moved_camera_check(run_dir: str, envs: str | Sequence[str] = "all", scenario
     obs = render.render_camera(e.scene, cam, renderer)
     labels = obs.seg.clip(0, None).astype(np.uint16)  # -1 nothing, 0 table, k object k
     with tempfile.TemporaryDirectory(prefix="photo_") as folder:
-      photo.write_photo(folder, obs.rgb, obs.depth, labels, cam)
+      photo_write.write_photo(folder, obs.rgb, obs.depth, labels, cam)
       got = plan_photo_folder(nets, folder, method, plan, seed, max_objects)
     rows.append({"scene": e.name, "env": e.env, "objects": len(e.scene.objects), **got})
   k, n = sum(r["raised"] for r in rows), len(rows)

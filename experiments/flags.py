@@ -58,6 +58,10 @@ SWITCHES = {
     "depth-axis": ("depth_axis", "each object's rotation axis is its footprint's ellipse (its "
                                  "mask back-projected with depth), for the patches and the "
                                  "arm alike; else the mask's ellipse"),
+    "hand-check": ("search.hand_check", "a move is valid only if its object has a feasible "
+                                        "grasp where it stands and that grasp's fingers (or "
+                                        "suction cup) at the target stay off the other "
+                                        "objects' masks"),
 }
 
 

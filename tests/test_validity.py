@@ -24,15 +24,19 @@ def grow_np(mask, k):
   return out
 
 
-def footprint_pixels(scene, n, i, j, r, grid=GRID, clearance=0):
+def footprint_pixels(scene, n, i, j, r, grid=GRID, clearance=0, hand=False):
   patch, top, left = placed_np(scene, n, i, j, r, grid)
-  a, b = np.nonzero(grow_np(patch[..., 3] > 0.5, clearance))
+  feet = grow_np(patch[..., 3] > 0.5, clearance)
+  if hand:
+    feet = feet | np.asarray(scene.hands)[n, r]
+  a, b = np.nonzero(feet)
   return a + top, b + left
 
 
-def valid_np(scene, poses, grid=GRID, clearance=0):
+def valid_np(scene, poses, grid=GRID, clearance=0, hands=False):
   """Reference validity: the moving footprint's pixels, grown by ``clearance``, on the
-  table and disjoint from the others' footprints as they are."""
+  table and disjoint from the others' footprints as they are; with ``hands``, an object
+  with a hand of some pixel whose hand too is disjoint from the others."""
   n_obj, r_bins = scene.patches.shape[:2]
   poses = np.asarray(poses)
   valid = np.asarray(scene.valid)
@@ -53,6 +57,9 @@ def valid_np(scene, poses, grid=GRID, clearance=0):
           ys, xs = footprint_pixels(scene, n, i, j, r, grid=grid, clearance=clearance)
           on_table = np.all((ys + 0.5 >= r0) & (ys + 0.5 <= r1) & (xs + 0.5 >= c0)
                             & (xs + 0.5 <= c1))
+          if hands:
+            on_table = on_table and np.asarray(scene.hands)[n].any()
+            ys, xs = footprint_pixels(scene, n, i, j, r, grid, clearance, hand=True)
           free = not (set(zip(ys.tolist(), xs.tolist())) & occ)
           out[n, i, j, r] = on_table and free
   return out
@@ -89,6 +96,42 @@ def test_clearance_keeps_free_pixels_around_a_placement(grid, observed, k):
   got = jax.jit(lambda s: validity.valid_actions(s, s.poses, None, grid, clearance=k))(scene)
   np.testing.assert_array_equal(np.asarray(got), valid_np(scene, scene.poses, grid, k))
   assert np.asarray(got).sum() < plain.sum() and not (np.asarray(got) & ~plain).any()
+
+
+def with_random_hands(scene, seed):
+  """``scene`` with random hands: two small blocks per (object, bin) off the patch's
+  centre, at different places in each bin; object 1 has none (no feasible grasp)."""
+  rng = np.random.default_rng(seed)
+  n, r, p = scene.patches.shape[:3]
+  hands = np.zeros((n, r, p, p), bool)
+  for i in range(n):
+    for b in range(r):
+      for _ in range(2):
+        a, c = rng.integers(0, p - 2, 2)
+        hands[i, b, a:a + 2, c:c + 3] = True
+  hands[1] = False
+  return scene._replace(hands=jnp.asarray(hands))
+
+
+@pytest.mark.parametrize("seed,grid,observed,k", [
+    (8, GRID, True, 0), (9, (4, 6), True, 1), (0, GRID, False, 1), (7, (4, 6), False, 0)])
+def test_hands_keep_off_the_others_and_need_a_grasp(seed, grid, observed, k):
+  """With ``hands`` the moving footprint (grown by the clearance) and its hand of the bin
+  keep off the others' plain footprints, at cells (listed and strided offsets, every
+  offset: the hand makes the pairs asymmetric) and as observed; an object without a hand
+  pixel has no valid move. Off, the tables are those of the scene without hands."""
+  scene = with_random_hands(random_scene(seed, n=4, observed=observed), seed)
+  q = np.array(scene.poses)
+  q[:, :2] %= np.array(grid)
+  scene = scene._replace(poses=jnp.asarray(q))
+  got = jax.jit(lambda s: validity.valid_actions(s, s.poses, None, grid, k, hands=True))(scene)
+  expect = valid_np(scene, scene.poses, grid, k, hands=True)
+  plain = valid_np(scene, scene.poses, grid, k)
+  assert expect.any() and not expect[1].any() and (plain & ~expect)[[0, 2, 3]].any()
+  np.testing.assert_array_equal(np.asarray(got), expect)
+  off = validity.footprints(scene, grid, clearance=k)
+  for x, y in zip(off, validity.footprints(scene._replace(hands=None), grid, clearance=k)):
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 @pytest.mark.parametrize("observed", [False, True])

@@ -64,13 +64,37 @@ def fill_background(rgb: np.ndarray, objects: np.ndarray, table: np.ndarray | No
   raise ObservationError(f"fill_background: unknown fill {fill!r} (use 'inpaint' or 'median')")
 
 
+def bin_warp(e, rot_bin: int, num_bins: int, patch: int) -> np.ndarray:
+  """[2, 3] the affine map (OpenCV's (col, row) frame, pixel centres at integers) from the
+  observed image to the P×P patch of rotation bin ``rot_bin``: the turn about the ellipse
+  ``e``'s centre that puts its major axis at ``camera.bin_angle_deg(rot_bin, R)``, then
+  the whole-pixel shift to the crop at ``crop_origin(e.center, patch)``. Table angles run
+  from +x towards +y; the image maps (x, y) to (-row, -col), a reflection, so a table
+  rotation by d is an image rotation by -d in OpenCV's frame, which
+  ``cv2.getRotationMatrix2D`` writes as angle +d."""
+  # cv2 coordinates put pixel centres at integers; Ellipse centres at k + 0.5.
+  cy, cx = e.center[0] - 0.5, e.center[1] - 0.5
+  top, left = crop_origin(e.center, patch)
+  delta = axis_rotation(e.major_yaw_deg, float(camera.bin_angle_deg(rot_bin, num_bins)))
+  m = cv2.getRotationMatrix2D((cx, cy), delta, 1.0)
+  m[:, 2] -= (left, top)  # integer: no resampling at 0°
+  return m
+
+
+def source_points(m: np.ndarray, patch: int) -> tuple[np.ndarray, np.ndarray]:
+  """(x [P, P], y [P, P]) float64: where the centre of each pixel of the P×P output of the
+  affine map ``m`` comes from in the source, in OpenCV's frame (column x, row y, pixel
+  centres at integers; unbounded: may lie off the source)."""
+  inv = cv2.invertAffineTransform(m)
+  rows, cols = np.indices((patch, patch), dtype=np.float64)
+  return (inv[0, 0] * cols + inv[0, 1] * rows + inv[0, 2],
+          inv[1, 0] * cols + inv[1, 1] * rows + inv[1, 2])
+
+
 def _warp_nearest(src: np.ndarray, m: np.ndarray, patch: int) -> np.ndarray:
   """``cv2.warpAffine(src, m, (patch, patch))`` with nearest-neighbour sampling that rounds
   to the nearest source pixel (OpenCV's INTER_NEAREST truncates, a half-pixel shift)."""
-  inv = cv2.invertAffineTransform(m)
-  rows, cols = np.indices((patch, patch), dtype=np.float64)
-  x = np.rint(inv[0, 0] * cols + inv[0, 1] * rows + inv[0, 2]).astype(np.int64)
-  y = np.rint(inv[1, 0] * cols + inv[1, 1] * rows + inv[1, 2]).astype(np.int64)
+  x, y = (np.rint(v).astype(np.int64) for v in source_points(m, patch))
   h, w = src.shape[:2]
   inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
   out = np.zeros((patch, patch) + src.shape[2:], src.dtype)
@@ -84,14 +108,12 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int,
 
   The crop is centred at the mask centroid; in bin r the object is rotated about that
   centroid so that its ellipse major axis lies at ``camera.bin_angle_deg(r, R)`` from the
-  table's x axis. Table angles run from +x towards +y; the image maps (x, y) to
-  (-row, -col), a reflection, so a table rotation by d is an image rotation by -d in
-  OpenCV's (col, row) frame, which ``cv2.getRotationMatrix2D`` writes as angle +d.
-  RGB is warped premultiplied by alpha and divided back, so no table colour bleeds into
-  the object's edge. Alpha is the mask warped nearest-neighbour: the rotated mask samples
-  the object at pixel centres as the renderer does, where a bilinear mask thresholded at
-  one half loses thin parts (a bar 2 px wide turned 90° about a centroid between pixels
-  kept half its pixels; a pen could leave no footprint at all). The crop is shifted by whole pixels (the centroid lands within half a
+  table's x axis (``bin_warp``). RGB is warped premultiplied by alpha and divided back, so
+  no table colour bleeds into the object's edge. Alpha is the mask warped
+  nearest-neighbour: the rotated mask samples the object at pixel centres as the renderer
+  does, where a bilinear mask thresholded at one half loses thin parts (a bar 2 px wide
+  turned 90° about a centroid between pixels kept half its pixels; a pen could leave no
+  footprint at all). The crop is shifted by whole pixels (the centroid lands within half a
   pixel of the patch centre), so a bin that needs no rotation copies the object exactly.
 
   ``depth``: the axis is the footprint's (``fit_ellipse``).
@@ -104,14 +126,9 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int,
   alpha = mask.astype(np.float32)
   src = np.concatenate([rgb.astype(np.float32) / 255.0 * alpha[..., None], alpha[..., None]],
                        axis=-1)
-  # cv2 coordinates put pixel centres at integers; Ellipse centres at k + 0.5.
-  cy, cx = e.center[0] - 0.5, e.center[1] - 0.5
-  top, left = crop_origin(e.center, patch)
   out = np.zeros((num_bins, patch, patch, 4), np.float32)
   for r in range(num_bins):
-    delta = axis_rotation(e.major_yaw_deg, float(camera.bin_angle_deg(r, num_bins)))
-    m = cv2.getRotationMatrix2D((cx, cy), delta, 1.0)
-    m[:, 2] -= (left, top)  # integer: no resampling at 0°
+    m = bin_warp(e, r, num_bins, patch)
     warped = cv2.warpAffine(src, m, (patch, patch), flags=cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     nearest = _warp_nearest(src, m, patch)
@@ -274,16 +291,20 @@ def _to_u8(x) -> np.ndarray:
   return np.round(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def tight_patch_size(patches: np.ndarray, observed: np.ndarray | None, quantum: int) -> int:
+def tight_patch_size(patches: np.ndarray, observed: np.ndarray | None, quantum: int,
+                     hands: np.ndarray | None = None) -> int:
   """The smallest side P' = P - k·``quantum`` (k >= 0, P' >= ``quantum``; ``quantum`` even)
-  whose centred P'×P' window holds every non-zero pixel of ``patches`` [..., P, P, 4] and
-  ``observed`` [..., P, P, 4]."""
+  whose centred P'×P' window holds every non-zero pixel of ``patches`` [..., P, P, 4],
+  ``observed`` [..., P, P, 4] and ``hands`` [..., P, P]."""
   p = patches.shape[-2]
   if quantum < 2 or quantum % 2:
     raise ObservationError(f"tight_patch_size: quantum must be even and >= 2, got {quantum}")
   any_on = np.any(patches != 0, axis=tuple(range(patches.ndim - 3)) + (-1,))
   if observed is not None:
     any_on = any_on | np.any(observed != 0, axis=tuple(range(observed.ndim - 3)) + (-1,))
+  if hands is not None:
+    hands = np.asarray(hands)
+    any_on = any_on | np.any(hands, axis=tuple(range(hands.ndim - 2)))
   most = max(0, (p - quantum) // quantum)  # steps that keep P' >= quantum
   rows, cols = np.nonzero(any_on)
   if rows.size == 0:
@@ -312,16 +333,18 @@ def fit_side(patches, side: int):
 
 
 def resize_patches(scene, patch: int):
-  """The PatchScene with patches (and observed patches) cropped or zero-padded about their
-  centres to side ``patch`` (``fit_side``), observed origins moved to match: the
-  composites, footprints and validity of every state stay the same as long as the crop cuts
-  only zero pixels and ``patch`` differs from P by an even number."""
+  """The PatchScene with patches (and observed patches and hands) cropped or zero-padded
+  about their centres to side ``patch`` (``fit_side``), observed origins moved to match:
+  the composites, footprints and validity of every state stay the same as long as the crop
+  cuts only zero pixels and ``patch`` differs from P by an even number."""
   import jax.numpy as jnp
 
   p = scene.patches.shape[-2]
   if patch == p:
     return scene
   out = scene._replace(patches=fit_side(scene.patches, patch))
+  if scene.hands is not None:
+    out = out._replace(hands=fit_side(scene.hands[..., None], patch)[..., 0])
   if scene.observed is not None:
     out = out._replace(observed=fit_side(scene.observed, patch),
                        origin=jnp.asarray(np.asarray(scene.origin) + (p - patch) // 2,
@@ -342,7 +365,8 @@ def compact(scene, quantum: int | None = None):
 
   Nothing planning computes changes, except that rotated patches' colours are rounded to
   the nearest of 256 levels (as the observation's own pixels are): the observed patches
-  and the background hold uint8 pixels exactly, and the crop removes only empty pixels.
+  and the background hold uint8 pixels exactly, and the crop removes only empty pixels
+  (of the patches, the observed patches and the hands).
   """
   import jax.numpy as jnp
 
@@ -351,7 +375,7 @@ def compact(scene, quantum: int | None = None):
   u8 = scene._replace(background=jnp.asarray(_to_u8(scene.background)),
                       patches=_to_u8(scene.patches),
                       observed=None if scene.observed is None else _to_u8(scene.observed))
-  p = tight_patch_size(u8.patches, u8.observed, q)
+  p = tight_patch_size(u8.patches, u8.observed, q, scene.hands)
   u8 = resize_patches(u8, p)
   return u8._replace(patches=jnp.asarray(u8.patches),
                      observed=None if u8.observed is None else jnp.asarray(u8.observed))

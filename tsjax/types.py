@@ -37,7 +37,9 @@ class PatchScene(NamedTuple):
   An object whose bin is ``AS_OBSERVED`` has not been moved: it is drawn from ``observed``
   at ``origin``, exactly where and how the camera saw it (its row and column still name
   the cell of its centroid). Scenes made without an observation (``observed`` None) have
-  only cell poses.
+  only cell poses. ``hands`` (``tsjax.hands``, when the search checks the hand) are the
+  pixels the fingers (or the suction cup) of each object's grasp occupy, in the frame of
+  its patch of bin r; an object with no feasible grasp has a hand of no pixel.
   """
 
   background: Array  # [H, W_, 3] float32 in [0, 1], the table with every object removed
@@ -46,6 +48,7 @@ class PatchScene(NamedTuple):
   poses: Array  # [N, 3] int32 (grid row, grid col, rotation bin or AS_OBSERVED)
   observed: Array | None = None  # [N, P, P, 4] float32 RGBA, object n as observed (unrotated)
   origin: Array | None = None  # [N, 2] int32 top-left pixel (row, col) of ``observed``
+  hands: Array | None = None  # [N, R, P, P] bool, object n's grasp footprint in bin r
 
 
 class Action(NamedTuple):

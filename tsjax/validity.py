@@ -3,11 +3,13 @@
 An action ``[4] int32`` = (object, grid row, grid col, rotation bin) of the patch-shift
 dynamics (``tsjax.dynamics``) is valid when the object's footprint (patch alpha >
 ``dynamics.ALPHA_ON``) at the target lies inside the workspace (``camera.TABLE_X/TABLE_Y``
-in pixels) and overlaps no other object's footprint. Because patches never change during a
-search, the pairwise footprint overlaps at every relative cell offset, and the overlaps of
-every placement with each object as observed, are computed once per scene
-(``footprints``); ``valid_actions`` for a state is then a table lookup of O(N² R Hg Wg),
-not an O(N R Hg Wg P²) correlation.
+in pixels) and overlaps no other object's footprint; with the hand check
+(``footprints(..., hands=True)``) the object must also have a feasible grasp and its hand
+at the target (``PatchScene.hands``, ``tsjax.hands``) must overlap no other object.
+Because patches never change during a search, the pairwise footprint overlaps at every
+relative cell offset, and the overlaps of every placement with each object as observed,
+are computed once per scene (``footprints``); ``valid_actions`` for a state is then a
+table lookup of O(N² R Hg Wg), not an O(N R Hg Wg P²) correlation.
 
 Every function here takes ONE example; vmap at the edge. The exception,
 ``footprints_batch``, IS that edge for batches on CPU, where a vmapped strided convolution
@@ -93,8 +95,8 @@ def grow(feet: Array, pixels: int) -> Array:
 
 
 def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
-               table_x=camera.TABLE_X, table_y=camera.TABLE_Y, clearance: int = 0
-               ) -> Footprints:
+               table_x=camera.TABLE_X, table_y=camera.TABLE_Y, clearance: int = 0,
+               hands: bool = False) -> Footprints:
   """Per-scene tables for ``valid_actions``: workspace containment and pairwise overlaps.
 
   ``overlap[n, r, m, s, u, v]`` is whether footprint (n, r) placed at the (row, col) offset
@@ -113,15 +115,30 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
       from the workspace's edge and from any other object: room for a gripper's fingers,
       and for what a mask-level test cannot see (bodies whose masks only touch can
       interpenetrate by up to a pixel, 6 mm at 96×128).
+    hands: check the hand too (static; the scene must carry ``hands``, ``tsjax.hands``):
+      what moving object n at bin r must keep off the other objects' footprints (as they
+      are, and as observed) is its grown footprint together with its hand of bin r (the
+      fingers may not come down on another object; the others' hands are not there); an
+      object whose hand has no pixel (no feasible grasp) is never inside, so it has no
+      valid move. The workspace test stays the object's own grown footprint.
 
   Returns:
     Footprints.
+
+  Raises:
+    ValueError: ``hands`` on a scene without hands.
   """
   (h, w), n, r, p = scene_sizes(scene)
   tops, lefts = cell_corners((h, w), grid, p)
   row_lo, row_hi, col_lo, col_hi = workspace_pixels((h, w), table_x, table_y)
   feet = covers(scene.patches)  # [N, R, P, P]
   moving = grow(feet, clearance)
+  reach = moving  # [N, R, P, P], what a placement keeps off the others
+  if hands:
+    if scene.hands is None:
+      raise ValueError("footprints: hands=True needs a scene with hands (tsjax.hands."
+                       "with_hands)")
+    reach = moving | scene.hands
 
   # Containment: the footprint's bounding box at each cell lies within the table's pixels.
   rows_on = moving.any(-1)  # [N, R, P]
@@ -137,27 +154,30 @@ def footprints(scene: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
   l = jnp.asarray(lefts)[:, None, None]
   col_ok = (l + cmin[None] >= col_lo) & (l + cmax[None] <= col_hi)  # [Wg, N, R]
   inside = row_ok.transpose(1, 0, 2)[:, :, None, :] & col_ok.transpose(1, 0, 2)[:, None, :, :]
+  if hands:
+    graspable = scene.hands.any((1, 2, 3))  # [N]
+    inside = inside & graspable[:, None, None, None]
 
   # Pairwise overlaps at every relative offset two cells can have. A grown footprint meets
   # a plain one exactly when the two are within ``clearance`` pixels (Chebyshev), which is
-  # symmetric in the pair, as the tables below assume.
+  # symmetric in the pair; with hands it is not.
   ro, _, co, _ = offset_index((h, w), grid, p)
   f = feet.reshape(n * r, p, p).astype(jnp.float32)
-  g = moving.reshape(n * r, p, p).astype(jnp.float32)
+  g = reach.reshape(n * r, p, p).astype(jnp.float32)
   if _is_progression(ro) and _is_progression(co):
-    pairs = _overlaps_strided(f, g, ro, co)
+    pairs = _overlaps_strided(f, g, ro, co, symmetric=not hands)
   else:
     pairs = _overlaps_listed(f, g, ro, co)
   pairs = pairs.reshape(n, r, n, r, ro.size, co.size)
   overlap = jnp.pad(pairs, ((0, 0),) * 4 + ((0, 1), (0, 1)))
   observed = (None if scene.observed is None
-              else _observed_overlaps(scene, moving, grid))
+              else _observed_overlaps(scene, reach, grid))
   return Footprints(inside=inside, overlap=overlap, observed=observed)
 
 
 def _observed_overlaps(scene: PatchScene, feet: Array, grid: tuple[int, int]) -> Array:
   """[N, R, N(m), Hg, Wg] bool: footprint (n, r) of ``feet`` [N, R, P, P] (grown by the
-  clearance) at cell (i, j) shares a pixel with object m's observed footprint at its
+  clearance, with the hand) at cell (i, j) shares a pixel with object m's observed footprint at its
   origin. One correlation of the N observed footprint canvases with the N·R footprints,
   read at the cell corners (strided when they are an arithmetic progression, else one
   window per cell)."""
@@ -195,20 +215,24 @@ def _is_progression(offsets: np.ndarray) -> bool:
   return offsets.size < 3 or bool(np.all(np.diff(offsets) == offsets[1] - offsets[0]))
 
 
-def _overlaps_strided(f: Array, g: Array, ro: np.ndarray, co: np.ndarray) -> Array:
+def _overlaps_strided(f: Array, g: Array, ro: np.ndarray, co: np.ndarray,
+                      symmetric: bool = True) -> Array:
   """[NR, NR, Ur, Uc] overlaps of moving footprints ``g`` with footprints ``f`` (both
   [NR, P, P]) when the offsets are arithmetic progressions (integer cell sizes): a strided
   correlation, out[x, y, u, v] = sum_ab g_x[a, b] f_y[a + du, b + dv], which XLA runs as
-  one well-shaped matrix product (im2col). Offsets are symmetric, and overlap(x, y, d) =
-  overlap(y, x, -d) (``g`` is ``f`` grown, and nearness is symmetric), so only the rows
-  du >= 0 are computed."""
+  one well-shaped matrix product (im2col). Offsets are symmetric; when overlap(x, y, d) =
+  overlap(y, x, -d) (``symmetric``: ``g`` is ``f`` grown, and nearness is symmetric) only
+  the rows du >= 0 are computed, else (a hand in ``g``) every row."""
   step_r = int(ro[1] - ro[0]) if ro.size > 1 else 1
   step_c = int(co[1] - co[0]) if co.size > 1 else 1
   # ro[ro.size // 2] == 0: the rows from the middle on are du >= 0
-  lhs = jnp.pad(f, ((0, 0), (0, int(ro[-1])), (-int(co[0]), int(co[-1]))))[..., None]
+  top = 0 if symmetric else -int(ro[0])
+  lhs = jnp.pad(f, ((0, 0), (top, int(ro[-1])), (-int(co[0]), int(co[-1]))))[..., None]
   rhs = g.transpose(1, 2, 0)[:, :, None, :]  # [P, P, 1, NR (x)]
   out = jax.lax.conv_general_dilated(lhs, rhs, (step_r, step_c), "VALID",
                                      dimension_numbers=("NHWC", "HWIO", "NHWC"))
+  if not symmetric:
+    return out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur, Uc]
   upper = out.transpose(3, 0, 1, 2) > 0.5  # [NR (x), NR (y), Ur // 2 + 1, Uc]: du >= 0
   lower = jnp.flip(upper[:, :, 1:], (2, 3)).transpose(1, 0, 2, 3)  # du < 0, from (y, x, -d)
   return jnp.concatenate([lower, upper], 2)
@@ -232,13 +256,14 @@ def _overlaps_listed(f: Array, g: Array, ro: np.ndarray, co: np.ndarray) -> Arra
 
 
 def footprints_batch(scenes: PatchScene, grid: tuple[int, int] = camera.DEFAULT_GRID,
-                     use_map: bool | None = None, clearance: int = 0) -> Footprints:
+                     use_map: bool | None = None, clearance: int = 0, hands: bool = False
+                     ) -> Footprints:
   """``footprints`` of a batch of scenes [B, ...]. On CPU one scene after another
   (``lax.map``): a vmapped strided correlation becomes a grouped convolution, much slower
   there."""
   if use_map is None:
     use_map = jax.default_backend() == "cpu"
-  one = lambda s: footprints(s, grid, clearance=clearance)
+  one = lambda s: footprints(s, grid, clearance=clearance, hands=hands)
   return jax.lax.map(one, scenes) if use_map else jax.vmap(one)(scenes)
 
 
@@ -267,7 +292,8 @@ def in_workspace(scene: PatchScene, fp: Footprints) -> Array:
 
 
 def valid_actions(scene: PatchScene, poses: Array, fp: Footprints | None = None,
-                  grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
+                  grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0,
+                  hands: bool = False) -> Array:
   """[N, Hg, Wg, R] bool: actions whose footprint is inside the workspace and overlaps no
   other object (DESIGN "State, actions and the tree"). A state with none is terminal.
 
@@ -275,9 +301,9 @@ def valid_actions(scene: PatchScene, poses: Array, fp: Footprints | None = None,
     scene: one PatchScene.
     poses: [N, 3] int32 state.
     fp: ``footprints(scene, grid)`` if already computed (the search computes it once).
-    clearance: see ``footprints`` (used only when ``fp`` is None).
+    clearance, hands: see ``footprints`` (used only when ``fp`` is None).
     grid: (Hg, Wg), static.
   """
   if fp is None:
-    fp = footprints(scene, grid, clearance=clearance)
+    fp = footprints(scene, grid, clearance=clearance, hands=hands)
   return in_workspace(scene, fp) & ~collisions(scene, poses, fp, grid)

@@ -261,3 +261,19 @@ def test_the_judge_grades_through_its_own_renderer():
   loop._observe_all([agent.Episode("y", "coffee", two_object_scene())],
                     dataclasses.replace(cfg, judge_renderer=None), compiled)
   np.testing.assert_array_equal(seen["judge"], mj)  # by default the judge sees the same
+
+
+def test_hands_are_perceived_only_with_the_hand_check():
+  """With the search's ``hand_check`` every observed PatchScene carries the grasps'
+  footprints (``tsjax.hands``), for the compact scene the search plans on too; without it
+  none is computed."""
+  scene = two_object_scene()
+  off = agent.AgentConfig(max_objects=3)
+  on = with_search(off, hand_check=True)
+  _, plain = agent.observe(scene, off)
+  obs, checked = agent.observe(scene, on)
+  assert plain.hands is None
+  assert checked.hands.shape == checked.patches.shape[:-1]
+  hands = np.asarray(checked.hands)
+  assert hands[:2].any((1, 2, 3)).all() and not hands[2].any()  # the mug, the book; a slot
+  np.testing.assert_array_equal(np.asarray(checked.valid), np.asarray(plain.valid))

@@ -15,7 +15,7 @@ from test_search import (DET, FAVOUR_TARGET, GRID, PARAMS, TARGET,  # noqa: E402
                          counting_score, crowding_prior, hashed_prior, jitted, make_scene,
                          stack, target_score)
 
-from tsjax import mcts  # noqa: E402
+from tsjax import dynamics, mcts  # noqa: E402
 from tsjax.mcts.reference import IMPLEMENTED, reference_search  # noqa: E402
 from tsjax.types import ROOT  # noqa: E402
 
@@ -63,11 +63,21 @@ def staying_prior(scenes, poses):
   return hashed_prior(scenes, poses) + own
 
 
+def with_hands(scene):
+  """``scene`` with hands: each footprint shifted 3 pixels along the columns (fingers
+  beside the object), and none for object 0 (no feasible grasp, so no move)."""
+  feet = np.asarray(dynamics.covers(scene.patches))
+  hands = np.roll(feet, 3, axis=-1)
+  hands[0] = False
+  return scene._replace(hands=jnp.asarray(hands))
+
+
 # Each option with a prior under which it changes the deterministic tree of ``make_scene(1)``
 # (asserted), so a reference that ignored it could not match the batched search.
 OPTIONS = {
     "allow_noop": ({"allow_noop": False}, staying_prior),
     "clearance": ({"clearance": 1}, crowding_prior),
+    "hand_check": ({"hand_check": True}, crowding_prior),
     "root_samples": ({"root_samples": 24}, hashed_prior),
     "final_move_value": ({"final_move": "value"}, hashed_prior),
     "leaf_value_score": ({"leaf_value": "score"}, hashed_prior),
@@ -81,6 +91,8 @@ TREE_FIELDS = ("child_action", "child_valid", "child_collision", "child_index",
 def test_reference_matches_the_batched_search_with_each_option(name):
   options, prior = OPTIONS[name]
   scene = make_scene(1)
+  if name == "hand_check":
+    scene = with_hands(scene)
   config = dataclasses.replace(DET, **options)
   plain = dataclasses.replace(DET, xi=config.xi)
   out = jitted(config, counting_score, prior)(stack([scene]), jax.random.PRNGKey(0), PARAMS)

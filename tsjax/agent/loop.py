@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from tsjax import geometry, perception, render, robot
+from tsjax import geometry, hands, perception, render, robot
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.planners import Compiled
 from tsjax.agent.rules import failures
@@ -130,12 +130,23 @@ def _finite(v: float) -> float | None:
 # --------------------------------------------------------------------------- observation
 
 
+def planner_config(config: AgentConfig) -> robot.PlannerConfig:
+  """The low-level planner's constants the loop plans every pick-and-place with."""
+  return robot.PlannerConfig(place_check=config.place_check,
+                             depth_axis=config.plan.depth_axis)
+
+
 def observe(scene: Scene, config: AgentConfig):
-  """Render ``scene`` and perceive it: (Observation, PatchScene)."""
+  """Render ``scene`` and perceive it: (Observation, PatchScene). With the search's
+  ``hand_check``, the PatchScene carries every object's grasp footprint
+  (``tsjax.hands.with_hands``, with the grasps the low-level planner would pick)."""
   obs = render.render(scene, config.size, config.renderer)
   ps = perception.observe(obs.rgb, obs.seg, config.max_objects, config.num_bins,
                           config.patch, config.grid,
                           depth=obs.depth if config.plan.depth_axis else None)
+  if config.search.hand_check:
+    ps = hands.with_hands(ps, obs.seg, obs.depth, planner_config(config),
+                          config.plan.depth_axis)
   return obs, perception.compact(ps) if config.compact else ps
 
 
@@ -150,8 +161,7 @@ def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> robot.PlacePla
   the grasps ``avoid`` (``robot.same_grasp``)."""
   a = Action(*(int(v) for v in action))
   return robot.plan_action(obs.seg, obs.depth, a, config.num_bins, config.grid,
-                              robot.PlannerConfig(place_check=config.place_check,
-                                                     depth_axis=config.plan.depth_axis), avoid)
+                           planner_config(config), avoid)
 
 
 # ----------------------------------------------------------------------------- the loop

@@ -51,12 +51,13 @@ class Planner(NamedTuple):
 # ------------------------------------------------------------------ the methods' actions
 
 
-def uniform_prior_fn(grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0
-                     ) -> PriorFn:
-  """Logits 0 on every valid action, MASKED elsewhere (the ``uniform_prior`` method)."""
+def uniform_prior_fn(grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0,
+                     hands: bool = False) -> PriorFn:
+  """Logits 0 on every valid action, MASKED elsewhere (the ``uniform_prior`` method);
+  ``clearance`` and ``hands`` as ``validity.footprints``'."""
 
   def one(scene: PatchScene, poses: Array) -> Array:
-    valid = validity.valid_actions(scene, poses, None, grid, clearance)
+    valid = validity.valid_actions(scene, poses, None, grid, clearance, hands)
     return jnp.where(valid, 0.0, MASKED)
 
   return jax.vmap(one)
@@ -72,26 +73,30 @@ def _flat_choice(logits: Array, pick: Callable[[Array], Array]) -> Array:
 
 
 def greedy_actions(prior_fn: PriorFn, scenes: PatchScene, poses: Array,
-                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
+                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0,
+                   hands: bool = False) -> Array:
   """[B, 4]: the argmax of the policy's logits over the valid actions (the
   ``greedy_policy`` method)."""
-  valid = jax.vmap(lambda s, p: validity.valid_actions(s, p, None, grid, clearance))(
+  valid = jax.vmap(lambda s, p: validity.valid_actions(s, p, None, grid, clearance, hands))(
       scenes, poses)
   logits = jnp.where(valid, prior_fn(scenes, poses), MASKED)
   return jax.vmap(lambda l: _flat_choice(l, jnp.argmax))(logits)
 
 
 def random_actions(key: Array, scenes: PatchScene, poses: Array,
-                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
+                   grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0,
+                   hands: bool = False) -> Array:
   """[B, 4]: a uniformly random valid action per row (the ``random`` method); row b
   draws with ``jax.random.split(key, B)[b]``."""
-  return random_rows(jax.random.split(key, poses.shape[0]), scenes, poses, grid, clearance)
+  return random_rows(jax.random.split(key, poses.shape[0]), scenes, poses, grid, clearance,
+                     hands)
 
 
 def random_rows(keys: Array, scenes: PatchScene, poses: Array,
-                grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0) -> Array:
+                grid: tuple[int, int] = camera.DEFAULT_GRID, clearance: int = 0,
+                hands: bool = False) -> Array:
   """``random_actions`` with one key per row, ``keys`` [B]."""
-  logits = uniform_prior_fn(grid, clearance)(scenes, poses)
+  logits = uniform_prior_fn(grid, clearance, hands)(scenes, poses)
   return jax.vmap(lambda k, l: _flat_choice(l, lambda f: jax.random.categorical(k, f)))(
       keys, logits)
 
@@ -269,7 +274,7 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   b's move depends on its scene and ``keys[b]`` alone (``run_pool``; not with settings).
   A planner whose λ is 0 (one setting) searches without rollouts.
   """
-  grid, gap = config.grid, config.search.clearance
+  grid, gap, hands = config.grid, config.search.clearance, config.search.hand_check
   if keyed_rows and settings is not None:
     raise AgentError("make_plan_fn: keyed_rows does not combine with settings")
   m = parallel.mesh() if mesh is None else mesh
@@ -278,11 +283,12 @@ def make_plan_fn(planner: Planner, config: AgentConfig, settings: int | None = N
   if planner.method == "random":
     def core(w, rows, shared):
       scenes, keys, _ = rows
-      return random_rows(keys, scenes, scenes.poses, grid, gap), None
+      return random_rows(keys, scenes, scenes.poses, grid, gap, hands), None
   elif planner.method == "greedy_policy":
     def core(w, rows, shared):
       scenes = rows[0]
-      return greedy_actions(weighted.bind(fns[1], w[1]), scenes, scenes.poses, grid, gap), None
+      return greedy_actions(weighted.bind(fns[1], w[1]), scenes, scenes.poses, grid, gap,
+                            hands), None
   else:
     overrides = dict(search_overrides or {})
     if settings is None and np.ndim(planner.params.lam) == 0 and float(planner.params.lam) == 0:

@@ -47,6 +47,10 @@ class SearchConfig:
     grid: (Hg, Wg) placement grid of the poses and of the policies' logits.
     clearance: pixels a placement keeps free from other objects and from the workspace's
       edge (``validity.footprints``); 0 is the paper's mask-level rule.
+    hand_check: a move is valid only if its object has a feasible grasp where it stands
+      and the hand of that grasp (the fingers, or the suction cup) at the target overlaps
+      no other object (``validity.footprints`` with ``hands``, on scenes that carry the
+      grasps' footprints, ``tsjax.hands``; the closed loop computes them only then).
     root_samples: S > C widens the root (0: off, the paper): S candidates are drawn from
       the prior, their successor states scored by Ψθ in one network call, and the C best
       become the root's candidates (best first). A weak prior's C draws often miss every
@@ -71,6 +75,7 @@ class SearchConfig:
   deterministic: bool = False
   grid: tuple[int, int] = camera.DEFAULT_GRID
   clearance: int = 0
+  hand_check: bool = False
   root_samples: int = 0
   allow_noop: bool = True
   max_batch: int = 0

@@ -30,8 +30,8 @@ from tsjax.types import ROOT, UNEXPANDED, PatchScene
 
 IMPLEMENTED = ("num_simulations", "num_candidates", "leaves_per_step", "rollout_steps",
                "max_depth", "xi", "final_move", "leaf_value", "terminal_on_collision",
-               "deterministic", "grid", "clearance", "root_samples", "allow_noop",
-               "max_batch")  # one leaf a network call is within every max_batch
+               "deterministic", "grid", "clearance", "hand_check", "root_samples",
+               "allow_noop", "max_batch")  # one leaf a network call is within every max_batch
 
 
 class ReferenceOutput(NamedTuple):
@@ -44,7 +44,7 @@ class ReferenceOutput(NamedTuple):
 def _compiled(config: SearchConfig, score_fn, prior_fn, rollout_fn):
   """Jitted batch-1 pieces; cached on the config fields they depend on."""
   keep = ("grid", "deterministic", "terminal_on_collision", "rollout_steps", "xi",
-          "leaf_value", "clearance", "allow_noop")
+          "leaf_value", "clearance", "hand_check", "allow_noop")
   fields = {f: getattr(config, f) for f in keep}
   base = dataclasses.replace(SearchConfig(), **fields)
   return _compiled_for(base, score_fn, prior_fn, rollout_fn)
@@ -56,7 +56,8 @@ def _compiled_for(config: SearchConfig, score_fn, prior_fn, rollout_fn):
 
   @jax.jit
   def prepare(scene):
-    return dynamics.layers(scene), validity.footprints(scene, grid, clearance=config.clearance)
+    return dynamics.layers(scene), validity.footprints(scene, grid, clearance=config.clearance,
+                                                       hands=config.hand_check)
 
   @jax.jit
   def score_states(lay, poses):

@@ -392,7 +392,8 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
   # trees' float32 layers (~4× the compact scene), instead of all B trees' living through
   # the search. The values are the same either way.
   lay = scenes if config.max_batch else jax.vmap(dynamics.layers)(scenes)
-  fp = validity.footprints_batch(scenes, grid, clearance=config.clearance)
+  fp = validity.footprints_batch(scenes, grid, clearance=config.clearance,
+                                 hands=config.hand_check)
   masks = jax.vmap(jax.vmap(lambda s, f, q: action_masks(s, f, q, grid, config.allow_noop),
                             (None, None, 0)))
   draw = jax.vmap(jax.vmap(lambda kk, l, v, ws, lv: draw_candidates(kk, l, v, ws, config, lv),

@@ -44,3 +44,14 @@ def under_hand(d: np.ndarray, yaw_deg: float) -> np.ndarray:
   the hand's footprint when its fingers close along ``yaw_deg``."""
   along, across = hand_frame(d, yaw_deg)
   return (along <= HAND_HALF_LENGTH) & (across <= HAND_HALF_WIDTH)
+
+
+def finger_sweep(along, across, width, config: PlannerConfig):
+  """[...] bool: which points, at distances ``along`` and ``across`` (``hand_frame``) from
+  a jaw grasp's point, the fingers pass through as they open at a place: from the object's
+  slice (``width / 2``) out to the pre-shaped opening (``finger_opening``) plus a
+  finger's thickness, a finger's width across. ``places.place_clearance`` checks the
+  heights there; ``tsjax.hands`` rasterises it for the search."""
+  half = finger_opening(width, config) / 2.0
+  return (across <= FINGER_HALF_WIDTH) & (along >= width / 2.0) & (
+      along <= half + FINGER_THICKNESS)

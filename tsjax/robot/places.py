@@ -24,9 +24,8 @@ from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, heights_from_depth, object_mask
 from tsjax.robot.grasps import (grasp_order, jaw_grasps, plan_grasp_on, same_grasp,
                                 suction_grasps)
-from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
-                              HAND_HALF_LENGTH, HAND_HALF_WIDTH, PALM_ABOVE_GRASP,
-                              finger_opening, hand_frame)
+from tsjax.robot.hand import (FINGERTIP_BELOW_GRASP, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
+                              PALM_ABOVE_GRASP, finger_sweep, hand_frame)
 from tsjax.robot.types import Grasp, PlacePlan
 
 
@@ -95,9 +94,7 @@ def place_clearance(xy: np.ndarray, heights: np.ndarray, others: np.ndarray,
   slack = palm - float(h[(u <= HAND_HALF_LENGTH) & (v <= HAND_HALF_WIDTH)].max(initial=0.0))
   if plan.grasp.strategy == "suction":
     return slack  # the fingers are closed, on the object
-  half = float(finger_opening(plan.grasp.width, config)) / 2.0
-  finger = (v <= FINGER_HALF_WIDTH) & (u >= plan.grasp.width / 2.0) & (
-      u <= half + FINGER_THICKNESS)
+  finger = finger_sweep(u, v, plan.grasp.width, config)
   tips = plan.place_z - FINGERTIP_BELOW_GRASP - config.finger_clearance
   return min(slack, tips - float(h[finger].max(initial=0.0)))
 

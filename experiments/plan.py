@@ -61,10 +61,6 @@ def main(argv=None) -> int:
   if args.steps < 1:
     print(f"plan: --steps must be >= 1, got {args.steps}", file=sys.stderr)
     return 2
-  if plan.search.hand_check:
-    print("plan: --hand-check is not supported on images: their scenes carry no grasp "
-          "footprints", file=sys.stderr)
-    return 2
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   from tsjax import camera, config, perception, photo  # pylint: disable=import-outside-toplevel
   from tsjax import photo_plan, photo_write  # pylint: disable=import-outside-toplevel

@@ -21,10 +21,3 @@ def test_hand_check_switch(argv, on):
   plan = _plan(*argv)
   assert plan.search.hand_check is on
   assert config_lib.to_dict(plan)["search"]["hand_check"] is on  # as results record it
-
-
-def test_plan_on_images_refuses_the_hand_check(capsys):
-  from experiments import plan
-  assert plan.main(["--run", "nowhere", "--rgb", "nowhere.png", "--out", "out",
-                    "--hand-check"]) == 2
-  assert "--hand-check is not supported on images" in capsys.readouterr().err

@@ -15,7 +15,7 @@ The tree-inspection names re-exported here (``tree_summary``, ``best_branch``,
 
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.loop import (STATE_OK, Episode, Frame, Hooks, action_to_plan, no_gain,
-                              observe, run_episodes, run_pool, stack)
+                              observe, planner_config, run_episodes, run_pool, stack)
 from tsjax.agent.planners import (PLANNERS, Compiled, Planner, PriorFn, ScoreFn,
                                   compile_planner, greedy_actions, make_batch_score,
                                   make_plan_fn, make_planner, make_predict, on_mesh,
@@ -33,7 +33,7 @@ __all__ = [
     "Hooks", "Planner", "PriorFn", "ScoreFn", "Weighted",
     "action_to_plan", "best_branch", "body_points", "branch_images", "compile_planner",
     "failures", "greedy_actions", "make_batch_score", "make_plan_fn", "make_planner",
-    "make_predict", "no_gain", "observe", "off_workspace", "on_mesh", "prior_top_actions",
+    "make_predict", "no_gain", "observe", "off_workspace", "planner_config", "on_mesh", "prior_top_actions",
     "random_actions", "random_rows", "run_episodes", "run_pool", "search_config", "stack",
     "to_uint8", "top_branches", "tree_summary", "uniform_prior_fn",
 ]

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from tsjax import agent, dynamics, names, parallel, perception, robot
+from tsjax import agent, dynamics, hands, names, parallel, perception, robot
 from tsjax import config as config_lib
 from tsjax import run as run_lib
 from tsjax import scenarios as scenarios_lib
@@ -380,6 +380,13 @@ def plan_moves(nets: Networks, rgb, masks, depth=None, method: str = "tsmcts",
   cfg = nets.agent_config(plan, batch=1, max_objects=max_objects or len(masks))
   ps = perception.observe_masks(rgb, masks, cfg.max_objects, cfg.num_bins, cfg.patch,
                                 cfg.grid, depth=depth if cfg.plan.depth_axis else None)
+  if cfg.search.hand_check:  # the grasps the low-level planner would pick, as the loop does
+    if depth is None:
+      raise EvaluationError("--hand-check needs the image's depth (its grasps come from it)")
+    seg = np.zeros(masks.shape[1:], np.int32)
+    for k, m in enumerate(masks):
+      seg[m] = k + 1
+    ps = hands.with_hands(ps, seg, depth, agent.planner_config(cfg), cfg.plan.depth_axis)
   compiled = _photo_planner(nets, method, cfg)
   score = float(compiled.score(np.asarray(rgb)[None], masks.any(0)[None])[0])
   key = jax.random.fold_in(jax.random.PRNGKey(seed), 0)

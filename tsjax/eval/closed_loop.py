@@ -176,7 +176,10 @@ def evaluate_run(run_dir: str, envs: str | Sequence[str] = "all",
   # With several processes each runs its share of the episodes on its own devices.
   split = jax.process_count() > 1 and mesh is None
   mine = parallel.process_share(len(episodes)) if split else list(range(len(episodes)))
-  m = (parallel.local_mesh() if split else parallel.mesh()) if mesh is None else mesh
+  if mesh is not None:
+    m = mesh
+  else:
+    m = parallel.local_mesh() if split else parallel.mesh()
   run_cfg = dataclasses.replace(cfg, batch=max(1, min(cfg.batch, len(mine))))
   kind = EXECUTOR_KIND[executor]
   runner = robot.make_executor(kind, fallback=None if kind == "teleport" else fallback)

@@ -135,40 +135,44 @@ def quantiles(values: Sequence[float]) -> dict | None:
   return {"mean": sum(v) / len(v), "p50": at(0.5), "p90": at(0.9), "max": v[-1]}
 
 
+def execution_of(episodes: Sequence[dict]) -> dict:
+  """How the moves of ``episodes`` (records of one group, at least one) were carried out:
+  one method's entry of ``execution_summary`` (the module docstring's ``"execution"``),
+  from the records' traces."""
+  reasons: dict[str, int] = {}
+  place, turn = [], []
+  teleported = 0
+  for e in episodes:
+    for step in e.get("trace", [])[1:]:
+      if "execution" not in step:
+        continue
+      ex = step["execution"]
+      if ex is None:
+        reasons["unplanned"] = reasons.get("unplanned", 0) + 1
+        continue
+      reasons[ex["reason"]] = reasons.get(ex["reason"], 0) + 1
+      teleported += bool(ex.get("teleported"))
+      if ex.get("position_error") is not None:
+        place.append(1000.0 * ex["position_error"])
+      if ex.get("yaw_error") is not None:
+        turn.append(ex["yaw_error"])
+  moves = sum(reasons.values())
+  ok = reasons.get("ok", 0)
+  return {
+      "moves": moves, "as_planned": ok, "as_planned_rate": ok / moves if moves else None,
+      "reasons": dict(sorted(reasons.items())), "episodes": len(episodes),
+      "collisions_per_episode": reasons.get("collision", 0) / len(episodes),
+      "off_table": sum(int(e["out_of_workspace"]) for e in episodes),
+      "teleported": teleported,
+      "place_error_mm": quantiles(place), "rotation_error_deg": quantiles(turn)}
+
+
 def execution_summary(episodes: Iterable[dict]) -> dict:
-  """``{method: how its moves were carried out}`` (the module docstring's ``"execution"``)
-  from the episode records' traces."""
+  """``{method: execution_of(its episodes)}``, methods in first-seen order."""
   groups: dict[str, list[dict]] = {}
   for e in episodes:
     groups.setdefault(e["method"], []).append(e)
-  out = {}
-  for method, eps in groups.items():
-    reasons: dict[str, int] = {}
-    place, turn = [], []
-    teleported = 0
-    for e in eps:
-      for step in e.get("trace", [])[1:]:
-        if "execution" not in step:
-          continue
-        ex = step["execution"]
-        if ex is None:
-          reasons["unplanned"] = reasons.get("unplanned", 0) + 1
-          continue
-        reasons[ex["reason"]] = reasons.get(ex["reason"], 0) + 1
-        teleported += bool(ex.get("teleported"))
-        if ex.get("position_error") is not None:
-          place.append(1000.0 * ex["position_error"])
-        if ex.get("yaw_error") is not None:
-          turn.append(ex["yaw_error"])
-    moves = sum(reasons.values())
-    ok = reasons.get("ok", 0)
-    out[method] = {
-        "moves": moves, "as_planned": ok, "as_planned_rate": ok / moves if moves else None,
-        "reasons": dict(sorted(reasons.items())), "episodes": len(eps),
-        "collisions_per_episode": reasons.get("collision", 0) / len(eps),
-        "off_table": sum(int(e["out_of_workspace"]) for e in eps), "teleported": teleported,
-        "place_error_mm": quantiles(place), "rotation_error_deg": quantiles(turn)}
-  return out
+  return {method: execution_of(eps) for method, eps in groups.items()}
 
 
 def summarize(episodes: Iterable[dict]) -> dict:

@@ -45,7 +45,7 @@ from typing import Any, Callable
 
 from tsjax import names
 from tsjax.eval.errors import EvaluationError
-from tsjax.eval.metrics import sign_test, wilson_ci
+from tsjax.eval.metrics import execution_of, sign_test, wilson_ci
 
 HEADER = """# Results
 
@@ -259,23 +259,15 @@ def per_env(chosen: dict[str, dict], envs: list[str], ref: str | None) -> list[s
 
 
 def execution(chosen: dict[str, dict]) -> list[str]:
-  """How the executor carried out each move (the traces' ``execution.reason``)."""
-  tallies = {}
-  for name, eps in chosen.items():
-    tally: dict[str, int] = {}
-    for e in eps.values():
-      for step in e.get("trace", []):
-        reason = step.get("execution", {}).get("reason")
-        if reason:
-          tally[reason] = tally.get(reason, 0) + 1
-    tallies[name] = tally
-  seen = {r for t in tallies.values() for r in t if r != "ok"}
+  """How the executor carried out each move (the traces' ``execution.reason``, counted by
+  ``metrics.execution_of``)."""
+  done = {name: execution_of(list(eps.values())) for name, eps in chosen.items()}
+  seen = {r for x in done.values() for r in x["reasons"] if r != "ok"}
   cols = [r for r in REASONS if r in seen] + sorted(seen - set(REASONS))
   rows = []
-  for name, t in tallies.items():
-    moves = sum(t.values())
-    rows.append([name, str(moves), f"{t.get('ok', 0)} ({pct(t.get('ok', 0), moves)})",
-                 *(str(t.get(r, 0)) for r in cols)])
+  for name, x in done.items():
+    rows.append([name, str(x["moves"]), f"{x['as_planned']} ({pct(x['as_planned'], x['moves'])})",
+                 *(str(x["reasons"].get(r, 0)) for r in cols)])
   return md_table(["moves by the arm", "moves", "as planned",
                    *(REASONS.get(r, r) for r in cols)], rows)
 

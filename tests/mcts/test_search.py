@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from tsjax import dynamics, mcts, validity
-from tsjax.mcts import tree as tree_lib
 from tsjax.mcts.reference import reference_search
-from tsjax.mcts.search import _Candidates, action_masks, over_trees, rank_candidates
+from tsjax.mcts.candidates import action_masks
+from tsjax.mcts.search import over_trees
 from tsjax.types import ROOT, PatchScene
 
 SIZE, GRID, P = (32, 48), (6, 8), 12
@@ -158,16 +158,6 @@ def test_scored_root_finds_the_move_the_prior_ranks_low():
   assert psi[0] >= psi[1] >= psi[2] and psi[0] > psi[2]
 
 
-def test_rank_candidates_puts_collisions_and_gaps_last():
-  cands = _Candidates(
-      action=jnp.arange(16, dtype=jnp.int32).reshape(4, 4),
-      valid=jnp.array([True, True, True, False]),
-      collision=jnp.array([False, True, False, False]), terminal=jnp.array(False))
-  out = rank_candidates(cands, jnp.array([0.2, 0.9, 0.5, 0.99]), 3)
-  np.testing.assert_array_equal(np.asarray(out.action)[:, 0], [8, 0, 4])
-  np.testing.assert_array_equal(np.asarray(out.collision), [False, False, True])
-
-
 def test_matches_sequential_reference():
   scenes = [make_scene(1), make_scene(2, valid=[True, False, True])]
   out = jitted(DET, counting_score, hashed_prior)(stack(scenes), jax.random.PRNGKey(0), PARAMS)
@@ -270,21 +260,6 @@ def test_sweep_over_c_and_lambda_is_one_vmapped_call():
   assert not np.array_equal(np.asarray(swept.child_visits[0]), np.asarray(swept.child_visits[1]))
 
 
-def test_root_move_by_visits_or_mean_value():
-  t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 3, 4))(
-      np.zeros((2, 2, 3), np.int32)))
-  actions = np.arange(16, dtype=np.int32).reshape(4, 4)
-  t.child_action[:, ROOT] = actions
-  t.child_valid[0, ROOT] = [True, True, True, False]
-  t.child_visits[:, ROOT] = [3, 5, 0, 9]
-  t.child_value_sum[:, ROOT] = [2.7, 2.5, 0.0, 9.0]
-  move = jax.jit(mcts.root_move, static_argnums=1)
-  # Tree 0: candidate 3 is invalid; most visited valid is 1, best mean (0.9 vs 0.5) is 0.
-  # Tree 1 has no valid candidate: no move.
-  np.testing.assert_array_equal(np.asarray(move(t, "visits")), [actions[1], [mcts.NO_ACTION] * 4])
-  np.testing.assert_array_equal(np.asarray(move(t, "value")), [actions[0], [mcts.NO_ACTION] * 4])
-
-
 def test_with_lambda_zero_the_rollout_changes_nothing():
   """λ = 0 gives z no weight, so a search without rollouts (``rollout_steps=0``, half the
   images per step) builds the same tree (exact scores: the same to the last bit). ξ sits
@@ -303,28 +278,6 @@ def test_with_lambda_zero_the_rollout_changes_nothing():
     np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
   a, b = both(0.3)
   assert not np.array_equal(np.asarray(a.tree.value), np.asarray(b.tree.value))
-
-
-def test_root_move_max_follows_the_best_state_in_a_subtree():
-  """Root candidates 0 and 1 lead to nodes 1 and 2; node 2's child (node 3) holds the best
-  leaf value in the tree, so "max" plays candidate 1 although candidate 0 is more visited
-  and has the better mean."""
-  t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 5, 2))(
-      np.zeros((1, 2, 3), np.int32)))
-  t.child_action[0, ROOT] = [[0, 1, 1, 0], [1, 2, 2, 1]]
-  t.child_valid[0, ROOT] = True
-  t.child_index[0, ROOT] = [1, 2]
-  t.child_visits[0, ROOT] = [3, 2]
-  t.child_value_sum[0, ROOT] = [2.4, 1.0]
-  t.parent[0, 1:4] = [ROOT, ROOT, 2]
-  t.child_index[0, 2, 0] = 3
-  t.expanded[0, :4] = True
-  t.value[0, :5] = [0.0, 0.8, 0.3, 0.9, 5.0]  # slot 4 was never made: it counts for nothing
-  np.testing.assert_allclose(np.asarray(jax.jit(mcts.subtree_max)(t))[0, :4], [0.9, 0.8, 0.9, 0.9])
-  move = jax.jit(mcts.root_move, static_argnums=1)
-  np.testing.assert_array_equal(np.asarray(move(t, "visits"))[0], [0, 1, 1, 0])
-  np.testing.assert_array_equal(np.asarray(move(t, "value"))[0], [0, 1, 1, 0])
-  np.testing.assert_array_equal(np.asarray(move(t, "max"))[0], [1, 2, 2, 1])
 
 
 def test_max_final_move_matches_sequential_reference():
@@ -378,13 +331,6 @@ def test_no_noop_masks_exactly_each_objects_own_pose_and_the_tree_never_plays_on
     for node in np.nonzero(t.child_valid[b].any(-1))[0]:
       for a, ok in zip(t.child_action[b, node], t.child_valid[b, node]):
         assert not ok or tuple(t.poses[b, node, a[0]]) != tuple(a[1:]), (node, a)
-
-
-def test_best_arrangement_is_the_argmax_of_eq_1_over_the_valid_candidates():
-  values = jnp.asarray([[0.2, 0.9, 0.9, 0.95], [0.5, 0.1, 0.7, 0.7]])
-  valid = jnp.asarray([[True, True, True, False], [False, True, True, True]])
-  # Row 0: 0.95 is not valid, the first 0.9 wins; row 1: 0.5 is not valid, the first 0.7.
-  assert mcts.best_arrangement(values, valid).tolist() == [1, 2]
 
 
 @pytest.mark.parametrize("max_batch", [1, 5, 8])

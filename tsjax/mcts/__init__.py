@@ -2,9 +2,9 @@
 
 from tsjax.mcts.policies import uniform_prior, uniform_rollout
 from tsjax.mcts.reference import ReferenceOutput, reference_search
-from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchOutput,
-                               SearchParams, best_arrangement, root_move, search,
-                               search_trees, subtree_max)
+from tsjax.mcts.final_move import best_arrangement, root_move, subtree_max
+from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchOutput, SearchParams,
+                               search, search_trees)
 from tsjax.mcts.selection import Selection, select, select_candidate, uct
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT, Tree
 

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from tsjax import dynamics, validity
-from tsjax.mcts.search import (SearchConfig, SearchConfigError, SearchParams, action_masks,
-                               check_config, sample_action)
+from tsjax.mcts.candidates import action_masks, sample_action
+from tsjax.mcts.search import SearchConfig, SearchConfigError, SearchParams, check_config
 from tsjax.mcts.tree import NO_ACTION, NO_PARENT
 from tsjax.types import ROOT, UNEXPANDED, PatchScene
 

@@ -8,11 +8,11 @@ One simulation step, for all B trees together:
   2. Evaluation of the B·W leaves in single network calls: Ψθ of the leaf image, and z = 1
      iff a ``rollout_steps`` rollout of ``rollout_fn`` ends with Ψθ >= ξ; the leaf value is
      (1 - λ)·Ψθ + λ·z (Eq. 9). New nodes draw C candidate actions without replacement from
-     the prior's softmax over their valid actions (Gumbel top-k).
+     the prior's softmax over their valid actions (Gumbel top-k, ``candidates``).
   3. Backup: the value is added to Q(s, a) of every edge on each path.
 K simulations are K / W such steps in a ``lax.fori_loop``. The move played is the root's
 most visited candidate (or, as options, the one of best mean value, or the one whose
-subtree holds the best state the search found).
+subtree holds the best state the search found: ``final_move``).
 
 ``c`` and ``λ`` are traced (``SearchParams``), so a sweep over them is one vmapped call, or
 one batch whose trees each carry their own; so are a tree's simulation budget K_b and its
@@ -34,7 +34,10 @@ import jax.numpy as jnp
 from tsjax import dynamics, names, validity
 from tsjax.config.search import SearchConfig, SearchConfigError
 from tsjax.mcts import selection, tree as tree_lib
-from tsjax.mcts.tree import NO_ACTION, Tree
+from tsjax.mcts.candidates import (Candidates, action_masks, draw_candidates, rank_candidates,
+                                   sample_action)
+from tsjax.mcts.final_move import root_move
+from tsjax.mcts.tree import Tree
 from tsjax.types import ROOT, Array, PatchScene
 
 ScoreFn = Callable[[Array, Array], Array]  # (rgb [B,H,W_,3] in [0,1], mask [B,H,W_]) -> [B]
@@ -66,13 +69,6 @@ class SearchOutput(NamedTuple):
   tree: Tree  # the searched trees
 
 
-class _Candidates(NamedTuple):
-  action: Array  # [C, 4] int32
-  valid: Array  # [C] bool
-  collision: Array  # [C] bool
-  terminal: Array  # [] bool
-
-
 def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
   """Raise SearchConfigError naming the first unusable field."""
   c = config
@@ -101,83 +97,6 @@ def check_config(config: SearchConfig, num_actions: int | None = None) -> None:
 
 
 # --- single-example pieces -----------------------------------------------------------------
-
-
-def decode_action(index: Array, shape: tuple[int, int, int, int]) -> Array:
-  """Flat index into logits [N, Hg, Wg, R] -> action [..., 4] (object, row, col, bin)."""
-  return jnp.stack(jnp.unravel_index(index, shape), -1).astype(jnp.int32)
-
-
-def action_masks(scene: PatchScene, fp: validity.Footprints, poses: Array,
-                 grid: tuple[int, int], allow_noop: bool = True) -> tuple[Array, Array]:
-  """(valid, in_workspace), both [N, Hg, Wg, R] bool, of one state; without
-  ``allow_noop`` an object's move to its own pose (cell and bin) is not valid."""
-  ws = validity.in_workspace(scene, fp)
-  valid = ws & ~validity.collisions(scene, poses, fp, grid)
-  if not allow_noop:
-    n = valid.shape[0]
-    at = jnp.zeros_like(valid).at[jnp.arange(n), poses[:, 0], poses[:, 1], poses[:, 2]].set(
-        True)
-    valid = valid & ~at
-  return valid, ws
-
-
-def draw_candidates(key: Array, logits: Array, valid: Array, workspace: Array,
-                    config: SearchConfig, live: Array | None = None) -> _Candidates:
-  """C actions without replacement from softmax(logits) over the allowed actions, in
-  order of their Gumbel-perturbed logits (Gumbel top-k); one node.
-
-  Args:
-    key: consumed.
-    logits: [N, Hg, Wg, R] prior logits.
-    valid: [N, Hg, Wg, R] collision-free actions inside the workspace.
-    workspace: [N, Hg, Wg, R] actions inside the workspace (used as the allowed set with
-      ``terminal_on_collision``).
-    live: [] int32 C' <= C: only the first C' candidates exist (``_live``); the first C'
-      of C draws are the C' draws of a config with C' candidates (``top_k`` is sorted, the
-      lower index first among equals). None: all C.
-  """
-  allowed = workspace if config.terminal_on_collision else valid
-  masked = jnp.where(allowed, logits, -jnp.inf).reshape(-1)
-  if not config.deterministic:
-    masked = masked + jax.random.gumbel(key, masked.shape)
-  top, index = jax.lax.top_k(masked, config.num_candidates)
-  ok = top > -jnp.inf
-  action = jnp.where(ok[:, None], decode_action(index, logits.shape), NO_ACTION)
-  collision = ok & ~valid.reshape(-1)[index]
-  return _live(_Candidates(action, ok, collision, ~jnp.any(allowed)), live)
-
-
-def _live(cands: _Candidates, live: Array | None) -> _Candidates:
-  """Candidates [C] of one node with those from index ``live`` on removed (None: all)."""
-  if live is None:
-    return cands
-  on = jnp.arange(cands.valid.shape[0]) < live
-  return _Candidates(jnp.where(on[:, None], cands.action, NO_ACTION), cands.valid & on,
-                     cands.collision & on, cands.terminal)
-
-
-def rank_candidates(cands: _Candidates, psi: Array, keep: int,
-                    live: Array | None = None) -> _Candidates:
-  """The ``keep`` candidates of highest Ψθ of their successor (``psi`` [S]) among the S of
-  one node, best first; colliding and missing ones rank last (a collision scores 0 as a
-  terminal node would). ``live`` [] int32 <= keep: only the first ``live`` of them exist
-  (the ``live`` best, as ``keep = live`` ranks them; None: all)."""
-  usable = cands.valid & ~cands.collision
-  rank = jnp.where(usable, psi, jnp.where(cands.valid, -1.0, -2.0))
-  _, index = jax.lax.top_k(rank, keep)
-  return _live(_Candidates(cands.action[index], cands.valid[index], cands.collision[index],
-                           cands.terminal), live)
-
-
-def sample_action(key: Array, logits: Array, valid: Array,
-                  deterministic: bool) -> tuple[Array, Array]:
-  """One action from softmax(logits) over ``valid`` [N, Hg, Wg, R] (its argmax if
-  deterministic); returns (action [4], any valid [])."""
-  masked = jnp.where(valid, logits, -jnp.inf).reshape(-1)
-  if not deterministic:
-    masked = masked + jax.random.gumbel(key, masked.shape)
-  return decode_action(jnp.argmax(masked), logits.shape), jnp.any(valid)
 
 
 def leaf_value(psi: Array, z: Array, lam: Array, config: SearchConfig) -> Array:
@@ -211,7 +130,7 @@ def _select_leaves(tree: Tree, step: Array, c: Array, config: SearchConfig):
   return tree, sel, leaf
 
 
-def _finish(tree: Tree, sel: selection.Selection, leaf: Array, cands: _Candidates,
+def _finish(tree: Tree, sel: selection.Selection, leaf: Array, cands: Candidates,
             fresh_value: Array, config: SearchConfig) -> Tree:
   """Store the W new nodes of one tree and back their values up.
 
@@ -443,7 +362,7 @@ def search_trees(scenes: PatchScene, tree_keys: Array, params: SearchParams,
 
 
 def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config, live=None
-                 ) -> _Candidates:
+                 ) -> Candidates:
   """The root's C candidates of ``config.root_samples`` (see ``SearchConfig``): [B, C]
   fields. ``keys`` [B, 1], ``logits``/``valid``/``ws`` [B, 1, N, Hg, Wg, R]; ``live`` [B]
   live candidates per tree, or None."""
@@ -455,63 +374,3 @@ def _scored_root(keys, scenes, lay, logits, valid, ws, score_fn, config, live=No
   psi = _score(score_fn, lay, moved, config.grid, config.max_batch)
   return jax.vmap(lambda cd, p, lv: rank_candidates(cd, p, config.num_candidates, lv))(
       cands, psi, live)
-
-
-def subtree_max(trees: Tree) -> Array:
-  """[B, M] the highest leaf value in each node's subtree (the node included); -inf for
-  unused slots. A node is made after its parent (a higher index), so one pass from the
-  last slot to the first carries every node's best up to its parent."""
-  m = trees.num_nodes
-  made = trees.parent != tree_lib.NO_PARENT
-  made = made.at[:, ROOT].set(True)
-  best = jnp.where(made & trees.expanded, trees.value, -jnp.inf)
-
-  def one(best, parent):
-    def body(k, best):
-      i = m - 1 - k
-      p = parent[i]
-      return best.at[jnp.where(p >= 0, p, m)].max(best[i], mode="drop")
-    return jax.lax.fori_loop(0, m - 1, body, best)
-
-  return jax.vmap(one)(best, trees.parent)
-
-
-def best_arrangement(values: Array, valid: Array) -> Array:
-  """The paper's objective, Eq. 1, P* = argmax_P Ψ(O, P), over the arrangements at hand.
-
-  Args:
-    values: [..., C] Ψ of C candidate arrangements (e.g. the best leaf value below each of
-      the root's candidates, ``subtree_max``).
-    valid: [..., C] bool, the candidates that may be played.
-
-  Returns:
-    [...] int32 index of the tidiest valid candidate (the earliest among equals).
-  """
-  return jnp.argmax(jnp.where(valid, values, -jnp.inf), -1)
-
-
-def root_move(trees: Tree, final_move: str = "visits") -> Array:
-  """The move to play from searched trees [B, ...]: the root's most visited valid
-  candidate ("visits", the paper), the one of best mean value among those visited
-  ("value", the published code), or the one whose subtree holds the highest leaf value
-  ("max", ``subtree_max``); the earliest candidate among equals; NO_ACTION where the
-  root has no valid candidate.
-
-  Returns:
-    [B, 4] int32.
-  """
-  visits = trees.child_visits[:, ROOT]
-  ok = trees.child_valid[:, ROOT]
-  if final_move == "visits":
-    pick = jnp.argmax(jnp.where(ok, visits, -1), -1)
-  elif final_move == "value":
-    mean = trees.child_value_sum[:, ROOT] / jnp.maximum(visits, 1)
-    pick = jnp.argmax(jnp.where(ok & (visits > 0), mean, -jnp.inf), -1)
-  elif final_move == "max":
-    child = trees.child_index[:, ROOT]  # [B, C]
-    best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
-    pick = best_arrangement(best, ok & (child >= 0))
-  else:
-    raise SearchConfigError(f"final_move={final_move!r} is not one of {names.FINAL_MOVES}")
-  action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]
-  return jnp.where(jnp.any(ok, -1)[:, None], action, NO_ACTION)

@@ -15,9 +15,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 @pytest.fixture(scope="session", autouse=True)
 def compile_cache_of_this_test_run(tmp_path_factory):
   """The commands' persistent compilation cache (``tsjax.compile_cache``) in a folder of
-  this test run, never the user's, for commands run in-process and in subprocesses alike."""
+  this test run, never the user's, for commands run in-process and in subprocesses alike;
+  this process uses it too, so a program that several tests compile alike (the same
+  network or search at the same shapes) is compiled once per run."""
+  path = str(tmp_path_factory.mktemp("jax_compile_cache"))
   with pytest.MonkeyPatch.context() as mp:
-    mp.setenv(compile_cache.ENV, str(tmp_path_factory.mktemp("jax_compile_cache")))
+    mp.setenv(compile_cache.ENV, path)
+    compile_cache.enable(path)
     yield
 
 

@@ -12,8 +12,9 @@ success threshold), and Spearman's ρ between the score and the frame index t.
 
 Modules: ``network`` (the input, the network, the loss of Eq. 3, the score functions the
 planner calls), ``train`` (the ensemble's vmapped step, ``fit`` and ``fit_ensemble`` with their
-checkpoints, ``predict`` from arrays or a streamed ``FrameStore``, ``load``) and
-``metrics`` (precision and recall against ξ, Spearman's ρ, the plots).
+checkpoints, ``load``), ``predict`` (``predict`` and ``predict_members`` from arrays or a
+streamed ``FrameStore``) and ``metrics`` (precision and recall against ξ, Spearman's ρ, the
+plots).
 """
 
 from tsjax.scorer.metrics import (SUMMARY_HEADER, THRESHOLDS, evaluate, mean_by_t,
@@ -24,8 +25,8 @@ from tsjax.scorer.network import (Augment, TrainingDiverged, TrainState, augment
                                   init, loss, make_ensemble_score_fn, make_score_fn,
                                   network_config, object_mask, optimizer, pessimistic,
                                   prepare, score, targets, train_step)
-from tsjax.scorer.train import (Frames, ensemble_step, fit, fit_ensemble, is_finished, load,
-                                predict, predict_members)
+from tsjax.scorer.predict import predict, predict_members
+from tsjax.scorer.train import Frames, ensemble_step, fit, fit_ensemble, is_finished, load
 
 __all__ = [
     "Augment", "Frames", "SUMMARY_HEADER", "THRESHOLDS", "TrainState", "TrainingDiverged",

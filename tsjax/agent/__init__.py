@@ -6,7 +6,8 @@
                 over a mesh (``on_mesh``).
   ``weighted``  networks as pure functions of their weights (``Weighted``), so jitted
                 planning takes the weights as arguments.
-  ``loop``      episodes, observation, ``run_pool`` / ``run_episodes`` and the execute step.
+  ``episode``   ``Episode`` and ``Frame``, an episode's record and its results-JSON entry.
+  ``loop``      observation, ``run_pool`` / ``run_episodes`` and the execute step.
 
 The tree-inspection names re-exported here (``tree_summary``, ``best_branch``,
 ``top_branches``, ``branch_images``, ``prior_top_actions``, ``BranchNode``) live in
@@ -14,8 +15,9 @@ The tree-inspection names re-exported here (``tree_summary``, ``best_branch``,
 """
 
 from tsjax.agent.config import AgentConfig, AgentError
-from tsjax.agent.loop import (STATE_OK, Episode, Frame, Hooks, action_to_plan, no_gain,
-                              observe, planner_config, run_episodes, run_pool, stack)
+from tsjax.agent.episode import STATE_OK, Episode, Frame
+from tsjax.agent.loop import (Hooks, action_to_plan, no_gain, observe, planner_config,
+                              run_episodes, run_pool, stack)
 from tsjax.agent.planners import (PLANNERS, Compiled, Planner, PriorFn, ScoreFn,
                                   compile_planner, greedy_actions, make_batch_score,
                                   make_plan_fn, make_planner, make_predict, on_mesh,

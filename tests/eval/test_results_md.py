@@ -11,7 +11,7 @@ import os
 import pytest
 
 from experiments import report
-from tsjax.eval import results_md
+from tsjax.eval import results_md, results_store, results_tables
 from tsjax.eval.errors import EvaluationError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -129,7 +129,7 @@ def test_without_common_scenes_each_setting_keeps_all_its_episodes(made_up):
 
 def test_sign_test_in_a_table_is_the_exact_tail():
   # 5 wins, 0 losses: p = 2 / 32.
-  assert results_md.pair_text(5, 0) == ("5–0", "0.062")
+  assert results_tables.pair_text(5, 0) == ("5–0", "0.062")
 
 
 def test_stop_thresholds_and_score_bands_by_hand(tmp_path):
@@ -175,11 +175,11 @@ edges = [0.85, 0.9, 0.95]
 
 
 def test_expand_ranges():
-  assert results_md.expand("a/s{1..3}.json") == ["a/s1.json", "a/s2.json", "a/s3.json"]
-  assert results_md.expand("x{0..1}_{5..6}") == ["x0_5", "x0_6", "x1_5", "x1_6"]
-  assert results_md.expand("plain.json") == ["plain.json"]
+  assert results_store.expand("a/s{1..3}.json") == ["a/s1.json", "a/s2.json", "a/s3.json"]
+  assert results_store.expand("x{0..1}_{5..6}") == ["x0_5", "x0_6", "x1_5", "x1_6"]
+  assert results_store.expand("plain.json") == ["plain.json"]
   with pytest.raises(EvaluationError):
-    results_md.expand("s{3..1}")
+    results_store.expand("s{3..1}")
 
 
 def test_report_command(made_up, tmp_path, capsys):

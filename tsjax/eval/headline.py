@@ -10,7 +10,8 @@ the files. No JAX.
 from __future__ import annotations
 
 from tsjax.eval.errors import EvaluationError
-from tsjax.eval.results_md import Store, ci, counts, episodes, md_table, pct
+from tsjax.eval.results_store import Store, episodes
+from tsjax.eval.results_tables import ci, counts, md_table, pct
 
 BEGIN = "<!-- results: made by python -m experiments.report --readme README.md -->"
 END = "<!-- /results -->"

@@ -64,7 +64,7 @@ def main(argv=None) -> int:
   # JAX loads here, once the flags are checked (--help and bad flags need none).
   from tsjax import camera, config, perception, photo  # pylint: disable=import-outside-toplevel
   from tsjax import photo_plan, photo_write  # pylint: disable=import-outside-toplevel
-  from tsjax.eval import closed_loop  # pylint: disable=import-outside-toplevel
+  from tsjax.eval import closed_loop, open_loop  # pylint: disable=import-outside-toplevel
   from tsjax.eval.networks import Networks  # pylint: disable=import-outside-toplevel
   from tsjax.provenance import provenance  # pylint: disable=import-outside-toplevel
   from tsjax.world import spec  # pylint: disable=import-outside-toplevel
@@ -73,8 +73,8 @@ def main(argv=None) -> int:
                             spec.DEFAULT_MAX_OBJECTS)
     nets = Networks(args.run)
     shot = photo.to_view(shot, nets.size)
-    out = closed_loop.plan_moves(nets, shot.rgb, shot.masks, shot.depth, args.method, plan,
-                                 args.steps, args.seed)
+    out = open_loop.plan_moves(nets, shot.rgb, shot.masks, shot.depth, args.method, plan,
+                               args.steps, args.seed)
   except (photo.PhotoError, camera.CameraError, perception.ObservationError,
           *closed_loop.input_errors()) as e:
     print(f"plan: {e}", file=sys.stderr)

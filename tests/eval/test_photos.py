@@ -48,7 +48,7 @@ def test_a_moved_camera_s_photograph_is_warped_and_planned(run, tmp_path):
 def test_the_hand_check_needs_the_depth(run):
   import numpy as np
   from tsjax import config as config_lib
-  from tsjax.eval import closed_loop
+  from tsjax.eval import open_loop
   from tsjax.eval.errors import EvaluationError
   nets = networks.Networks(run)
   plan = config_lib.search_tuned()
@@ -56,8 +56,8 @@ def test_the_hand_check_needs_the_depth(run):
   masks = np.zeros((1,) + tuple(nets.size), bool)
   masks[0, 10:20, 10:20] = True
   with pytest.raises(EvaluationError, match="--hand-check needs the image's depth"):
-    closed_loop.plan_moves(nets, np.zeros(tuple(nets.size) + (3,), np.uint8), masks, None,
-                           plan=plan)
+    open_loop.plan_moves(nets, np.zeros(tuple(nets.size) + (3,), np.uint8), masks, None,
+                         plan=plan)
 
 
 def test_bad_input_is_one_line_and_writes_nothing(run, tmp_path, capsys):

@@ -3,7 +3,8 @@
 Modules, one concept each: ``errors`` (the bad-input error), ``options`` (defaults, parsed
 lists, the checks of a search setting), ``metrics`` (records, summaries, intervals, a sign
 test), ``report`` (tables and files), ``networks`` (a run's networks), ``closed_loop``
-(episodes, ``evaluate_run``), ``sweep`` (``sweep_run``) and ``plots``.
+(episodes, ``evaluate_run``), ``open_loop`` (planning without executing: ``plan_once``,
+``plan_moves``), ``sweep`` (``sweep_run``) and ``plots``.
 
 The names of ``__all__`` load their module on first use, so that ``errors``, ``options``,
 ``metrics`` and ``report`` (and the command-line tools that check their arguments with
@@ -22,9 +23,9 @@ _HOMES = {
     "sign_test": "metrics", "summarize": "metrics", "wilson_ci": "metrics",
     "markdown_table": "report", "write_atomic": "report", "write_results": "report",
     "Networks": "networks", "untrained_run": "networks",
-    "PlanStep": "closed_loop", "evaluate_run": "closed_loop", "input_errors": "closed_loop",
-    "plan_once": "closed_loop", "run_method": "closed_loop",
+    "evaluate_run": "closed_loop", "input_errors": "closed_loop", "run_method": "closed_loop",
     "short_evaluation": "closed_loop", "tidy_scene": "closed_loop",
+    "PlanStep": "open_loop", "plan_once": "open_loop",
     "sweep_run": "sweep",
     "draw_actions": "plots", "plot_sweep": "plots", "plot_tree_summary": "plots",
     "save_episode": "plots",

@@ -15,10 +15,11 @@ from tqdm.auto import tqdm
 from tsjax import camera, names, photo, photo_plan, photo_write, render
 from tsjax import config as config_lib
 from tsjax.config import PlanConfig
-from tsjax.eval.closed_loop import plan_moves, sampled_episodes
+from tsjax.eval.closed_loop import sampled_episodes
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.metrics import wilson_ci
 from tsjax.eval.networks import Networks, check_run_dir
+from tsjax.eval.open_loop import plan_moves
 from tsjax.eval.options import check_known, check_plan, parse_names
 from tsjax.world import spec
 

@@ -61,7 +61,8 @@ SWITCHES = {
     "hand-check": ("search.hand_check", "a move is valid only if its object has a feasible "
                                         "grasp where it stands and that grasp's fingers (or "
                                         "suction cup) at the target stay off the other "
-                                        "objects' masks"),
+                                        "objects' masks; on by default when an arm carries "
+                                        "out the moves (--executor panda|mujoco)"),
 }
 
 
@@ -90,7 +91,10 @@ def add_search_flags(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> 
 
 
 def plan_from_args(args: argparse.Namespace) -> config_lib.PlanConfig:
-  """The preset named by ``--search`` with every given single flag applied.
+  """The preset named by ``--search`` with every given single flag applied; with an arm
+  executor (``args.executor`` not teleport) the hand check is on unless ``--no-hand-check``
+  (with the PyBullet Panda it made more moves go as planned and the teleport loop no worse:
+  results/hand_check).
 
   Raises:
     ConfigError: a value the config refuses (the message names the field).
@@ -103,6 +107,9 @@ def plan_from_args(args: argparse.Namespace) -> config_lib.PlanConfig:
       if isinstance(value, float) and not math.isfinite(value):
         raise config_lib.ConfigError(f"{flag}: expected a finite number, got {value}")
       assignments.append((field, value))
+  if (getattr(args, _dest("hand-check"), _UNSET) is _UNSET
+      and getattr(args, "executor", "teleport") != "teleport"):
+    assignments.append(("search.hand_check", True))  # an arm checks its hand unless told not
   try:
     return config_lib.override(config_lib.search_preset(args.search), assignments)
   except config_lib.ConfigError as e:  # name the flag, not the field

@@ -30,6 +30,9 @@ class PlannerConfig:
   sample_yaws: int = 12  # closing directions sampled over [0, 180)
   max_candidates: int = 250  # at most this many sampled grasp points (coarser grid if more)
   contact_tolerance: float = 0.004  # antipodal test: face misalignment allowed, metres
+  max_lever: float = 0.08  # sampled jaw grasps this close to the footprint's centroid:
+  #                          the pads resist little torque (a laptop held by its lid's
+  #                          edge swings out of them), metres
   robot_base: tuple[float, float] = (-0.46, 0.0)  # table (x, y) of the arm's base
   base_weight: float = 0.3  # cost per metre of distance from the base (prefer near rims)
   suction: bool = True  # no parallel-jaw grasp: a suction grasp on a flat top (plan_suction)

@@ -7,23 +7,27 @@ from the depth image (``plan_grasp``). The mask is back-projected with the depth
 axis: the grasp's centroid is that of the object's top band and its axis the principal axis
 of the visible surface.
 
-Objects wider than the gripper (``GRIPPER_MAX_OPENING``) across the minor axis get a
-grasp from ``sample_grasps``: parallel-jaw candidates over the object's surface points and
-closing directions, checked on the back-projected height map like a real tabletop robot's
-depth-based grasp sampler: the object's slice between the fingertips and its top must fit
-between the fingers, both fingers must come down on free space (heights below the
-fingertips: a rim grasp's inner finger goes inside a hollow container, a handle grasp's
-fingers beside the handle), and the palm must clear everything under the hand. The best
-one is a ``"rim"`` grasp (the object continues beyond one finger: a container wall, a
-plate's raised rim) or a ``"part"`` grasp (a handle, a knob, a lid, a neck). If none is
-feasible, ``plan_suction`` looks for a ``"suction"`` grasp: the closed fingertips carry a
-suction cup, pressed on a flat part of the top (plates, books, keyboards, trays; the arms
-hold the object by a force-limited rigid attachment while the cup is on, as simulated
-suction usually is). If that fails too (or ``PlannerConfig(suction=False)``), the grasp's
-``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the arm executors
-try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is reported as
-``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports such objects
-instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the centroid grasp always.
+Objects wider than the gripper (``GRIPPER_MAX_OPENING``) across the minor axis, and
+objects the centroid grasp cannot reach (``reaches``: its hand, raised to clear a taller
+neighbour, would close its fingers above the object), get a grasp from ``sample_grasps``:
+parallel-jaw candidates over the object's surface points and closing directions, checked
+on the back-projected height map like a real tabletop robot's depth-based grasp sampler:
+the object's slice between the fingertips and its top must fit between the fingers, both
+fingers must come down on free space (heights below the fingertips: a rim grasp's inner
+finger goes inside a hollow container, a handle grasp's fingers beside the handle), the
+palm must clear everything under the hand, and the grasp must lie near the footprint's
+centroid (``max_lever``). The best one is a ``"rim"`` grasp (the object continues beyond
+one finger: a container wall, a plate's raised rim) or a ``"part"`` grasp (a handle, a
+knob, a lid, a neck). If none is feasible, ``suction_grasps`` looks for a ``"suction"``
+grasp (the hand turned as little as needed to clear the neighbours): the closed fingertips
+carry a suction cup, pressed on a flat part of the top (plates, books, keyboards, trays;
+the arms hold the object by a force-limited rigid attachment while the cup is on, as
+simulated suction usually is). If that fails too (or ``PlannerConfig(suction=False)``),
+the grasp's ``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the
+arm executors try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is
+reported as ``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports
+such objects instead. ``PlannerConfig(grasp_mode="centroid")`` keeps the centroid grasp
+always.
 """
 
 from __future__ import annotations
@@ -70,7 +74,9 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   (``axis="mask"``, ``ellipse.fit_ellipse``). The fingers close across it; ``width`` is
   the surface's extent along the closing direction. The grasp height is ``grasp_depth``
   below the top near the grasp point, raised if needed so that the palm clears everything
-  under the hand's footprint, and never below ``min_grasp_height``.
+  under the hand's footprint, and never below ``min_grasp_height``. If the object is too
+  wide for that grasp, or the raise leaves its fingertips above the object (``reaches``),
+  the samplers of ``grasp_order`` look for another; ``strategy="none"`` if they find none.
 
   Args:
     obs_seg: [H, W_] int segmentation (object i has id i + 1).
@@ -123,17 +129,37 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
           config.min_grasp_height)
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
   centre = (float(x), float(y))
-  if (config.grasp_mode == "centroid"
-      or width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING):
+  fits = width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING
+  if config.grasp_mode == "centroid" or (fits and reaches(grasp, config)):
     return grasp, float(major), top_all, centre
   for kind in grasp_order(top_all, config):
     if kind == "suction":
-      found = plan_suction(xy, heights, mask, centre, close_yaw, config)
+      found = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config),
+                             config)
+      found = found[0] if found else None
     else:
       found = sample_grasps(xy, heights, mask, centre, config)
     if found is not None:
       return found, float(major), top_all, centre
   return grasp._replace(strategy="none"), float(major), top_all, centre
+
+
+def reaches(grasp: Grasp, config: PlannerConfig) -> bool:
+  """Whether a jaw grasp's fingertips come down onto the object: ``min_engagement`` below
+  its top, or as low as they ever go (``min_grasp_height``: a fork 4 mm thin). The palm
+  rule raises a grasp whose hand would land on a taller neighbour; raised above the
+  object's top, the fingers close on air."""
+  tip = grasp.z - FINGERTIP_BELOW_GRASP
+  lowest = config.min_grasp_height - FINGERTIP_BELOW_GRASP
+  return tip <= max(grasp.top_z - config.min_engagement, lowest) + 1e-9
+
+
+def hand_turns(yaw_deg: float, config: PlannerConfig) -> list[float]:
+  """Hand yaws every ``180 / sample_yaws`` degrees from ``yaw_deg``, the smallest turns
+  first (a suction cup is round: only the hand's footprint turns)."""
+  turns = sorted(range(config.sample_yaws),
+                 key=lambda k: abs(wrap_deg(180.0 * k / config.sample_yaws, 180.0)))
+  return [(yaw_deg + 180.0 * k / config.sample_yaws) % 180.0 for k in turns]
 
 
 def grasp_order(top_all: float, config: PlannerConfig) -> tuple[str, ...]:
@@ -223,7 +249,10 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       ``contact_tolerance`` of each other on both sides, so the faces the pads squeeze
       run across them (no corners, no tangent caps of round edges), and the slice's
       outermost points stand ``min_engagement`` above the fingertips (faces, not the
-      rounded top of a fruit squeezed above its equator).
+      rounded top of a fruit squeezed above its equator);
+    * the grasp point lies within ``max_lever`` of the footprint's centroid (the mask's
+      back-projected points: about the centre of mass), since the pads resist little
+      torque: a laptop pinched by its lid's edge swings out of them.
   Per closing direction the cheapest feasible one is kept: distance from the object's
   centre (torque) plus ``base_weight`` times the distance from the robot's base, less the
   engagement depth. Grasp quality beyond these tests is not weighed: at 6 mm pixels a
@@ -243,6 +272,7 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
   if win is None:
     return []
   cand, _, d, hh, obj = win
+  middle = xy[mask].mean(axis=0)  # the footprint's centroid: about the centre of mass
   found = []  # (cost, yaw index, grasp), one per closing direction
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
@@ -300,6 +330,9 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       continue
     gx = cand[:, 0] + shift * eu[0]
     gy = cand[:, 1] + shift * eu[1]
+    ok &= np.hypot(gx - middle[0], gy - middle[1]) <= config.max_lever
+    if not ok.any():
+      continue
     cost = (np.hypot(gx - centre[0], gy - centre[1])
             + config.base_weight * np.hypot(gx - config.robot_base[0],
                                             gy - config.robot_base[1])

@@ -19,11 +19,10 @@ import numpy as np
 
 from tsjax import camera, ellipse
 from tsjax.camera import pixel_to_table_at_height
-from tsjax.geometry import wrap_deg
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, heights_from_depth, object_mask
-from tsjax.robot.grasps import (grasp_order, jaw_grasps, plan_grasp_on, same_grasp,
-                                suction_grasps)
+from tsjax.robot.grasps import (grasp_order, hand_turns, jaw_grasps, plan_grasp_on,
+                                same_grasp, suction_grasps)
 from tsjax.robot.hand import (FINGERTIP_BELOW_GRASP, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
                               PALM_ABOVE_GRASP, finger_sweep, hand_frame)
 from tsjax.robot.types import Grasp, PlacePlan
@@ -166,9 +165,7 @@ def plan_pick_place(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   if (config.grasp_mode == "centroid" or grasp.strategy == "none"
       or not (check or avoided(grasp))):
     return plan
-  turns = sorted(range(config.sample_yaws),
-                 key=lambda k: abs(wrap_deg(180.0 * k / config.sample_yaws, 180.0)))
-  yaws = [(grasp.yaw_deg + 180.0 * k / config.sample_yaws) % 180.0 for k in turns]
+  yaws = hand_turns(grasp.yaw_deg, config)
   for kind in grasp_order(top_all, config):
     if kind == "suction":
       found = suction_grasps(xy, heights, mask, centre, yaws, config)

@@ -330,3 +330,70 @@ def test_pybullet_place_check_turns_the_hand_away_from_a_tall_neighbour(pybullet
   new, rep = pybullet_arm.execute(scene, plan)
   assert rep.success and not rep.collision, rep
   assert rep.position_error < 0.02 and rep.max_displacement < 0.01
+
+
+def test_pybullet_picks_a_toothpaste_beside_a_tall_bottle(pybullet_arm):
+  """The kit's toothpaste with a shampoo bottle 8.5 cm beyond it along the closing
+  direction: the centroid grasp's hand would land on the bottle, so the palm rule raises
+  it above the tube and the fingers close on air (``grasp_mode="centroid"``); the planned
+  grasp reaches the tube and moves it."""
+  from tsjax.world import objects
+  tube, bottle = objects.instances("toothpaste")[0], objects.instances("shampoo")[0]
+  scene = pybullet_arm.settle(make_scene(PlacedObject(tube, 0.05, -0.05, 90.0),
+                                         PlacedObject(bottle, 0.135, -0.05, 0.0)))
+  obs = observe(scene)
+  raised = places.plan_pick_place(*obs, 0, -0.1, -0.05, 0.0,
+                                  PlannerConfig(grasp_mode="centroid"))
+  _, rep = pybullet_arm.execute(scene, raised)
+  assert rep.reason == "grasp_missed", rep
+  plan = places.plan_pick_place(*obs, 0, -0.1, -0.05, 0.0)
+  assert plan.grasp.z < raised.grasp.z - 0.1
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.01 and rep.max_displacement < 0.01
+  assert math.hypot(new.objects[0].x + 0.1, new.objects[0].y + 0.05) < 0.02
+
+
+class _ReleaseHeight:
+  """An ``ArmSim`` that notes the held object's height when the fingers open or the cup
+  lets go."""
+
+  def __init__(self, sim, obj):
+    self._sim, self._obj, self.released_at = sim, obj, []
+
+  def __getattr__(self, name):
+    return getattr(self._sim, name)
+
+  def grip(self, width, force, seconds):
+    if width > 0.0:
+      self.released_at.append(float(self._sim.object_position(self._obj)[2]))
+    self._sim.grip(width, force, seconds)
+
+
+@pytest.mark.parametrize("kind", ["pybullet", "mujoco"])
+def test_arms_lower_the_object_onto_its_support_before_letting_go(kind, pybullet_arm):
+  """A plan whose release height is 2 cm too high (a misread support): the hand goes on
+  down until the box touches the table and only then opens, so the box is put down, not
+  dropped; with ``place_probe=0`` it opens 2 cm up."""
+  import dataclasses
+  from tsjax.robot import motion
+  from tsjax.robot import mujoco_arm
+  scene = pybullet_arm.settle(_box_scene())
+  target = (scene.objects[0].x - 0.05, scene.objects[0].y + 0.19)
+  plan = places.plan_pick_place(*observe(scene), 0, *target, 90.0)
+  high = plan._replace(place_z=plan.place_z + 0.02)
+  base = pybullet_arm.config if kind == "pybullet" else mujoco_arm.default_config()
+  heights = []
+  for cfg in (base, dataclasses.replace(base, place_probe=0.0)):
+    if kind == "pybullet":
+      sim = pybullet_arm._sim
+      sim.steps = 0
+      sim.reset_arm()
+      sim.load(scene)
+    else:
+      sim = mujoco_arm._Sim(scene, cfg)
+    probe = _ReleaseHeight(sim, 0)
+    _, rep = motion.execute_with(probe, scene, high, cfg, 0.1, 0.0)
+    assert rep.success, rep
+    heights.append(probe.released_at[0])
+  assert heights[0] < 0.004 and heights[1] > 0.015, heights

@@ -42,6 +42,47 @@ def test_grasp_height_clamped_above_the_table_and_raised_for_the_palm():
   g, _ = grasps.plan_grasp(seg, depth, 0)
   assert g.z == pytest.approx(0.15 - hand.PALM_ABOVE_GRASP + cfg.palm_clearance,
                               abs=1e-4)
+  # Raised 11 cm above a 4 mm object its fingers close on air, and 2 cm across and 4 mm
+  # high it has no other grasp: none.
+  assert not grasps.reaches(g, cfg) and g.strategy == "none"
+
+
+def test_a_short_object_beside_a_tall_one_is_not_grasped_above_its_top():
+  """The centroid grasp's hand (21 cm along the closing direction, +y here) would come
+  down on a 20 cm bottle 8 cm beside a 3 cm high tube: the palm rule raises that grasp
+  14 cm above the tube. The samplers find a grasp whose fingertips reach the tube and
+  whose hand clears the bottle (suction first for so low an object, else the jaws)."""
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.16, 0.04, 0.03),
+                          (0.0, 0.08, 0.0, 0.04, 0.04, 0.2)])
+  xy, h = backproject(depth)
+  cfg = PlannerConfig()
+  raised = grasps.plan_grasp_on(xy, h, seg == 1, PlannerConfig(grasp_mode="centroid"))[0]
+  assert raised.z - hand.FINGERTIP_BELOW_GRASP > 0.1 and not grasps.reaches(raised, cfg)
+  for config, kind in ((cfg, "suction"), (PlannerConfig(suction=False), "part")):
+    g = grasps.plan_grasp_on(xy, h, seg == 1, config)[0]
+    assert g.strategy == kind
+    assert g.z - hand.FINGERTIP_BELOW_GRASP <= 0.03 - (
+        config.min_engagement if kind == "part" else 0.0) + 1e-9
+    d = xy[seg == 2] - (g.x, g.y)
+    assert not hand.under_hand(d, g.yaw_deg).any()  # the bottle is not under the hand
+
+
+def test_jaw_grasps_stay_near_the_footprint_centroid():
+  """A laptop-like object: a 30 x 20 cm base 1.8 cm high and a 1 cm thick lid standing
+  20 cm high along its back edge. The lid's edge fits between the fingers, 10 cm from
+  the footprint's centroid (``max_lever`` 8 cm): held there, it swings out of the pads.
+  The base is sucked instead; without suction there is no grasp."""
+  seg, depth = synthetic([(0.05, 0.0, 0.0, 0.30, 0.20, 0.018),
+                          (0.05, -0.105, 0.0, 0.30, 0.01, 0.2)], camera.DEFAULT_SIZE)
+  seg[seg == 2] = 1
+  xy, h = backproject(depth)
+  mask = seg == 1
+  anywhere = grasps.jaw_grasps(xy, h, mask, (0.05, 0.0), PlannerConfig(max_lever=1.0))
+  assert anywhere and all(abs(g.y + 0.105) < 0.015 for g in anywhere)  # on the lid
+  assert grasps.jaw_grasps(xy, h, mask, (0.05, 0.0)) == []
+  g = grasps.plan_grasp_on(xy, h, mask, PlannerConfig())[0]
+  assert g.strategy == "suction" and g.top_z == pytest.approx(0.018, abs=1e-3)
+  assert grasps.plan_grasp_on(xy, h, mask, PlannerConfig(suction=False))[0].strategy == "none"
 
 
 def test_centroid_corrected_for_perspective():

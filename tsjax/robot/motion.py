@@ -6,7 +6,8 @@ object and grasp-point positions. ``pick_and_place`` plans the whole joint path 
 (``plan_path``: IK for every waypoint, each from the one before) and then drives it through
 
   home -> hover high above the object -> pre-grasp -> descend (hand pre-shaped) -> close
-  -> lift -> carry while turning the wrist -> lower -> release -> retreat
+  -> lift -> carry while turning the wrist -> lower -> lower slowly until the object
+  touches its support -> release -> back up -> retreat
 
 (with a suction grasp the fingers stay closed, and "close" and "release" switch the cup
 at their tips on and off: ``ArmSim.attach`` / ``detach``)
@@ -74,6 +75,13 @@ class ArmConfig:
   suction: bool = True
   suction_force: float = 60.0
   suction_reach: float = 0.006
+  # At the place the hand goes on down below the planned release height, at most
+  # place_probe, place_step at a time at place_speed, until the object touches its support:
+  # pushed up in the hand by contact_rise, or the hand held back (down by < half a step).
+  place_probe: float = 0.03
+  place_step: float = 0.002
+  place_speed: float = 0.05
+  contact_rise: float = 0.001
 
 
 def orientation_error(rot: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -185,14 +193,16 @@ class Segment(NamedTuple):
 
 
 def _line(sim: ArmSim, cfg: ArmConfig, q0: np.ndarray, p0, p1, yaw0: float,
-          yaw1: float) -> Segment | None:
+          yaw1: float, spacing: float | None = None,
+          speed: float | None = None) -> Segment | None:
   """IK waypoints along the straight line (p0, yaw0) -> (p1, yaw1), each solved from the
-  one before; None if any fails."""
+  one before, ``spacing`` apart (default ``cfg.waypoint``) at ``speed`` (default
+  ``cfg.speed``); None if any fails."""
   p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
   dist = float(np.linalg.norm(p1 - p0))
   turn = abs(yaw1 - yaw0)
-  n = max(1, int(math.ceil(max(dist / cfg.waypoint, turn / 5.0))))
-  seconds = max(dist / cfg.speed, turn / cfg.turn_speed)
+  n = max(1, int(math.ceil(max(dist / (spacing or cfg.waypoint), turn / 5.0))))
+  seconds = max(dist / (speed or cfg.speed), turn / cfg.turn_speed)
   steps = max(1, int(round(seconds / cfg.time_step / n)))
   qs, q = [], q0
   for k in range(1, n + 1):
@@ -224,7 +234,9 @@ def key_poses(plan: PlacePlan, cfg: ArmConfig, yaw0: float, hover_z: float):
 
 def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | None:
   """Every move of the script, solved before anything moves: a joint-space move from home
-  to the hover pose, then straight lines through the other key poses.
+  to the hover pose, then straight lines through the other key poses, and last the
+  slow line from the place pose ``place_probe`` further down (``lower_to_contact``; no
+  waypoints if they are out of reach).
 
   Tries the grasp yaw (grasp.yaw_deg or + 180) nearest the home wrist angle first; the
   hover pose is solved from several seeds (``panda_seeds``), every later waypoint from the
@@ -256,8 +268,32 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
           break
         path.append(seg)
       else:
-        return path
+        (px, py, pz), yaw = poses[5]
+        probe = _line(sim, cfg, path[5].targets[-1], (px, py, pz),
+                      (px, py, pz - cfg.place_probe), yaw, yaw, cfg.place_step,
+                      cfg.place_speed)
+        # Out of reach below the place pose: release there.
+        return path + [probe or Segment([], 1, (px, py, pz))]
   return None
+
+
+def lower_to_contact(sim: ArmSim, probe: Segment, obj: int, cfg: ArmConfig) -> list:
+  """Lower the held object waypoint by waypoint along ``probe`` (``place_step`` apart)
+  until it touches its support: pushed up in the hand (its height above the grasp point
+  risen by ``contact_rise``), or the hand held back (down by less than half a step).
+  Returns the waypoints driven to, in order."""
+  def rise():
+    return float(sim.object_position(obj)[2] - sim.grasp_point()[2])
+
+  step = cfg.place_probe / max(1, len(probe.targets))
+  base, z, done = rise(), float(sim.grasp_point()[2]), []
+  for q in probe.targets:
+    sim.track([q], probe.steps, 0.0, cfg.grip_force)
+    done.append(q)
+    z, z_before = float(sim.grasp_point()[2]), z
+    if rise() - base > cfg.contact_rise or z_before - z < 0.5 * step:
+      break
+  return done
 
 
 def execute_with(sim: ArmSim, scene, plan: PlacePlan, cfg: ArmConfig, settle_seconds: float,
@@ -346,7 +382,11 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   if not (reached and go(5, 0.0)):  # lower
     release()
     return Outcome(True, blocked=True)
+  done = lower_to_contact(sim, path[7], plan.obj, cfg)
   release()
+  # Back up the way it came down, then retreat from the place pose.
+  back = done[-2::-1] + [path[5].targets[-1]]
+  sim.track(back, path[7].steps, open_w, force)
   return Outcome(True, blocked=not go(6, open_w))  # retreat
 
 

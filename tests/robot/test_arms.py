@@ -397,3 +397,17 @@ def test_arms_lower_the_object_onto_its_support_before_letting_go(kind, pybullet
     assert rep.success, rep
     heights.append(probe.released_at[0])
   assert heights[0] < 0.004 and heights[1] > 0.015, heights
+
+
+def test_probe_depth_stays_within_the_place_checks_clearance():
+  """Below the planned release height the hand goes down at most ``place_probe`` and no
+  further than the slack the place check measured there (so the opening fingers stay
+  clear of the neighbours); an unmeasured slack leaves ``place_probe``."""
+  from tsjax.robot import motion, types
+  cfg = motion.ArmConfig()
+  g = types.Grasp(0.0, 0.0, 0.03, 0.0, 0.04, 0.06)
+  plan = types.PlacePlan(0, g, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.035, 0.2, 0.0)
+  assert motion.probe_depth(plan, cfg) == cfg.place_probe == 0.03  # hand_clearance NaN
+  assert motion.probe_depth(plan._replace(hand_clearance=0.012), cfg) == 0.012
+  assert motion.probe_depth(plan._replace(hand_clearance=0.5), cfg) == 0.03
+  assert motion.probe_depth(plan._replace(hand_clearance=-0.01), cfg) == 0.0

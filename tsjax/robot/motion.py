@@ -76,8 +76,10 @@ class ArmConfig:
   suction_force: float = 60.0
   suction_reach: float = 0.006
   # At the place the hand goes on down below the planned release height, at most
-  # place_probe, place_step at a time at place_speed, until the object touches its support:
-  # pushed up in the hand by contact_rise, or the hand held back (down by < half a step).
+  # place_probe (and no further than the plan's hand_clearance, so that the fingers open
+  # clear of the neighbours), place_step at a time at place_speed, until the object
+  # touches its support: pushed up in the hand by contact_rise, or the hand held back
+  # (down by less than half a step).
   place_probe: float = 0.03
   place_step: float = 0.002
   place_speed: float = 0.05
@@ -235,7 +237,7 @@ def key_poses(plan: PlacePlan, cfg: ArmConfig, yaw0: float, hover_z: float):
 def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | None:
   """Every move of the script, solved before anything moves: a joint-space move from home
   to the hover pose, then straight lines through the other key poses, and last the
-  slow line from the place pose ``place_probe`` further down (``lower_to_contact``; no
+  slow line from the place pose ``probe_depth`` further down (``lower_to_contact``; no
   waypoints if they are out of reach).
 
   Tries the grasp yaw (grasp.yaw_deg or + 180) nearest the home wrist angle first; the
@@ -270,11 +272,20 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
       else:
         (px, py, pz), yaw = poses[5]
         probe = _line(sim, cfg, path[5].targets[-1], (px, py, pz),
-                      (px, py, pz - cfg.place_probe), yaw, yaw, cfg.place_step,
+                      (px, py, pz - probe_depth(plan, cfg)), yaw, yaw, cfg.place_step,
                       cfg.place_speed)
         # Out of reach below the place pose: release there.
         return path + [probe or Segment([], 1, (px, py, pz))]
   return None
+
+
+def probe_depth(plan: PlacePlan, cfg: ArmConfig) -> float:
+  """How far below ``plan.place_z`` the hand may go looking for the support: at most
+  ``place_probe``, and no further than ``plan.hand_clearance`` (the slack the place check
+  measured at ``place_z`` beyond its palm and finger clearances; NaN: not measured)."""
+  if math.isnan(plan.hand_clearance):
+    return cfg.place_probe
+  return min(cfg.place_probe, max(0.0, plan.hand_clearance))
 
 
 def lower_to_contact(sim: ArmSim, probe: Segment, obj: int, cfg: ArmConfig) -> list:
@@ -285,7 +296,9 @@ def lower_to_contact(sim: ArmSim, probe: Segment, obj: int, cfg: ArmConfig) -> l
   def rise():
     return float(sim.object_position(obj)[2] - sim.grasp_point()[2])
 
-  step = cfg.place_probe / max(1, len(probe.targets))
+  if not probe.targets:
+    return []
+  step = float(np.linalg.norm(np.subtract(probe.end, sim.grasp_point()))) / len(probe.targets)
   base, z, done = rise(), float(sim.grasp_point()[2]), []
   for q in probe.targets:
     sim.track([q], probe.steps, 0.0, cfg.grip_force)

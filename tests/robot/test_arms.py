@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from tsjax.robot import executor, hand, places
-from tsjax.robot.config import PlannerConfig
+from tsjax.robot import ik
+from tsjax.robot.config import ArmConfig, PlannerConfig
 from tsjax.robot.depth import backproject
 from tsjax.world.scene import Instance, Part, PlacedObject
 
@@ -29,10 +30,9 @@ def _box_scene():
 
 
 def test_hand_conventions_agree_with_pybullet_kinematics(pybullet_arm):
-  from tsjax.robot import motion
   sim = pybullet_arm._sim
-  assert sim._hand_yaw_at(motion.HOME_Q) == pytest.approx(motion.HOME_YAW, abs=0.1)
-  q = sim.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  assert sim._hand_yaw_at(ik.HOME_Q) == pytest.approx(ik.HOME_YAW, abs=0.1)
+  q = sim.ik((0.1, 0.1, 0.05), 30.0, ik.HOME_Q)
   pos, _ = sim._fk(q)
   assert pos - (0, 0, sim.cfg.table_z) == pytest.approx((0.1, 0.1, 0.05), abs=1e-3)
   assert sim._hand_yaw_at(q) == pytest.approx(30.0, abs=1.0)
@@ -147,7 +147,6 @@ def test_fallback_teleports_only_what_the_arm_cannot_grasp(pybullet_arm):
   assert (new.objects[0].x, new.objects[0].y) == pytest.approx(
       (scene.objects[0].x, scene.objects[0].y), abs=0.01)
   # ... or does not try at all.
-  from tsjax.robot.motion import ArmConfig
   from tsjax.robot.pybullet_arm import PyBulletArm
   with PyBulletArm(ArmConfig(attempt_without_grasp=False)) as lazy:
     _, rep = lazy.execute(scene, plan)
@@ -228,7 +227,6 @@ def test_mujoco_suction_moves_a_plate():
 
 
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
-  from tsjax.robot import motion
   from tsjax.robot.mujoco_arm import _Sim, default_config
   mj = _Sim(_box_scene(), default_config())
   q = np.array([0.3, 0.2, -0.1, -2.0, 0.1, 2.3, 0.4])
@@ -241,7 +239,7 @@ def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
   num = np.stack([(mj._fk_jac(q + eps * np.eye(7)[k])[0] - p_mj) / eps for k in range(7)], 1)
   assert jac[:3] == pytest.approx(num, abs=1e-4)
   # Damped least squares on it reaches a top-down pose, as PyBullet's IK does.
-  q2 = mj.ik((0.1, 0.1, 0.05), 30.0, motion.HOME_Q)
+  q2 = mj.ik((0.1, 0.1, 0.05), 30.0, ik.HOME_Q)
   p2, r2, _ = mj._fk_jac(q2)
   assert p2 == pytest.approx((0.1, 0.1, 0.05 + mj.cfg.table_z), abs=1e-3)
   assert r2[:, 2] == pytest.approx((0.0, 0.0, -1.0), abs=0.02)  # the hand points down
@@ -253,13 +251,12 @@ def test_mujoco_moves_end_within_half_a_millimetre_of_their_target(strict):
   """A free-space move to a pre-grasp pose, tracked as the script does: with MuJoCo's
   settle tolerance the hand ends within 0.5 mm of the IK target; with the looser tolerance
   PyBullet's motors reach it at, MuJoCo's servos stop over a millimetre short."""
-  from tsjax.robot import motion
   from tsjax.robot.mujoco_arm import _Sim, default_config
-  cfg = default_config() if strict else motion.ArmConfig(time_step=0.002)
+  cfg = default_config() if strict else ArmConfig(time_step=0.002)
   mj = _Sim(_box_scene(), cfg)
   target = np.array([0.05, -0.12, 0.15])
-  q = mj.ik(target, 60.0, motion.HOME_Q)
-  mj.track([motion.HOME_Q + t * (q - motion.HOME_Q) for t in np.linspace(0.1, 1.0, 10)],
+  q = mj.ik(target, 60.0, ik.HOME_Q)
+  mj.track([ik.HOME_Q + t * (q - ik.HOME_Q) for t in np.linspace(0.1, 1.0, 10)],
            40, 0.08, 40.0)
   error = np.linalg.norm(mj.grasp_point() - mj._fk_jac(q)[0] + (0, 0, cfg.table_z))
   assert (error < 5e-4) == strict, error
@@ -404,7 +401,7 @@ def test_probe_depth_stays_within_the_place_checks_clearance():
   further than the slack the place check measured there (so the opening fingers stay
   clear of the neighbours); an unmeasured slack leaves ``place_probe``."""
   from tsjax.robot import motion, types
-  cfg = motion.ArmConfig()
+  cfg = ArmConfig()
   g = types.Grasp(0.0, 0.0, 0.03, 0.0, 0.04, 0.06)
   plan = types.PlacePlan(0, g, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.035, 0.2, 0.0)
   assert motion.probe_depth(plan, cfg) == cfg.place_probe == 0.03  # hand_clearance NaN

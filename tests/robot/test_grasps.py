@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tsjax import camera, geometry
-from tsjax.robot import grasps, hand, types
+from tsjax.robot import grasps, hand, suction, types
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject
 
@@ -142,7 +142,7 @@ def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbour
   seg = (seg > 0).astype(np.int16)
   cfg = PlannerConfig()
   xy, heights = backproject(depth)
-  g = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  g = suction.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert g.strategy == "suction"
   # The ridge's top is 3 cm wide, more than the 2.4 cm cup: the cup sits on it, at the
   # centre (the cheapest), with the ridge's height.
@@ -152,21 +152,21 @@ def test_suction_seals_only_on_a_flat_part_and_the_hand_must_clear_its_neighbour
   seg, depth = synthetic([tray[0], (0.0, 0.0, 0.0, 0.16, 0.015, 0.03)], size)
   seg = (seg > 0).astype(np.int16)
   xy, heights = backproject(depth)
-  g = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  g = suction.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert g.top_z == pytest.approx(0.02, abs=1e-3)
   assert abs(g.y) >= 0.0075 + cfg.suction_radius - mpp
   # A 20 cm tower beside a small tray: the hand cannot come down on the tray there.
   seg, depth = synthetic([(0.0, 0.0, 0.0, 0.09, 0.09, 0.02),
                           (0.0, 0.075, 0.0, 0.04, 0.04, 0.20)], size)
   xy, heights = backproject(depth)
-  along_y = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 90.0, cfg)
-  along_x = grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
+  along_y = suction.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 90.0, cfg)
+  along_x = suction.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg)
   assert along_y is None  # the hand, 21 cm along its closing direction, meets the tower
   assert along_x is not None and along_x.strategy == "suction"
   # No flat disc at all (a 1.2 cm wide bar): no suction grasp.
   seg, depth = synthetic([(0.0, 0.0, 0.0, 0.16, 0.012, 0.01)], size)
   xy, heights = backproject(depth)
-  assert grasps.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg) is None
+  assert suction.plan_suction(xy, heights, seg == 1, (0.0, 0.0), 0.0, cfg) is None
 
 
 def _open_box(x0, y0, side, wall, h):
@@ -209,10 +209,10 @@ def test_jaw_and_suction_grasps_agree_with_the_single_grasp_samplers():
           - min(g.top_z - (g.z - hand.FINGERTIP_BELOW_GRASP), 0.03) for g in jaws]
   assert cost == sorted(cost)
   yaws = (0.0, 45.0, 100.0)
-  sucked = grasps.suction_grasps(xy, heights, mask, (0.05, -0.1), yaws)
+  sucked = suction.suction_grasps(xy, heights, mask, (0.05, -0.1), yaws)
   assert [g.yaw_deg for g in sucked] == list(yaws)
   for g, y in zip(sucked, yaws):
-    assert g == grasps.plan_suction(xy, heights, mask, (0.05, -0.1), y)
+    assert g == suction.plan_suction(xy, heights, mask, (0.05, -0.1), y)
 
 
 def test_same_grasp_compares_kind_position_and_closing_direction():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tsjax import camera, geometry
-from tsjax.robot import executor, grasps, places, types
+from tsjax.robot import executor, grasps, places, suction, types
 from tsjax.robot.depth import backproject
 from tsjax.types import Action
 
@@ -121,7 +121,7 @@ def test_avoided_grasps_are_replaced_by_the_next_one():
   assert not any(grasps.same_grasp(third.grasp, g) for g in (plan.grasp, second.grasp))
   xy, heights = backproject(depth)
   every = (grasps.jaw_grasps(xy, heights, seg == 1, (0.05, -0.1))
-           + grasps.suction_grasps(xy, heights, seg == 1, (0.05, -0.1),
+           + suction.suction_grasps(xy, heights, seg == 1, (0.05, -0.1),
                                    [15.0 * k for k in range(12)]) + [plan.grasp])
   assert places.plan_pick_place(seg, depth, 0, -0.1, 0.15, 90.0, avoid=every
                                 ).grasp == plan.grasp

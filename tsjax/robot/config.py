@@ -1,4 +1,5 @@
-"""The low-level planner's constants (``tsjax.robot.grasps``, ``tsjax.robot.places``)."""
+"""The low-level planner's constants (``tsjax.robot.grasps``, ``tsjax.robot.places``) and the
+simulated arms' (``tsjax.robot.motion``, ``pybullet_arm``, ``mujoco_arm``)."""
 
 from __future__ import annotations
 
@@ -46,3 +47,48 @@ class PlannerConfig:
   #                           planner's patches (``AgentConfig.depth_axis``); else the mask's
   same_grasp_distance: float = 0.01  # grasps this close (metres) ... are the same grasp
   same_grasp_yaw: float = 20.0  # ... with closing directions this close (degrees)
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmConfig:
+  table_z: float = 0.626  # world height of the table top (pybullet_data table.urdf)
+  base_x: float = -0.46  # Panda base in the table frame: in front of the workspace, facing +x
+  base_y: float = 0.0
+  time_step: float = 1.0 / 240.0
+  speed: float = 0.3  # Cartesian speed of the hand, m/s
+  turn_speed: float = 90.0  # wrist turning speed, degrees/s
+  waypoint: float = 0.01  # spacing of IK waypoints along a line, metres
+  joint_speed: float = 1.5  # rad/s for joint-space moves
+  pregrasp: float = 0.10  # approach and retreat distance above the grasp / place, metres
+  grip_force: float = 40.0  # N per finger
+  finger_margin: float = 0.012  # fingers open this much wider than the object on each side
+  close_seconds: float = 0.5
+  open_seconds: float = 0.3
+  settle_tolerance: float = 0.003  # rad, joint error that ends a move
+  settle_steps: int = 120  # at most this many extra steps to reach a segment's end
+  lift_check: float = 0.02  # the object counts as lifted if it rose this much, metres
+  hold_tolerance: float = 0.03  # carried object within this of where it was in the hand
+  min_finger_gap: float = 0.002  # fingers closed tighter than this hold nothing
+  collision_threshold: float = 0.01  # another object moved more than this: collision
+  block_tolerance: float = 0.015  # grasp point this far from a reached waypoint: blocked
+  ik_position_tolerance: float = 0.003
+  ik_angle_tolerance: float = 3.0  # degrees
+  ik_restarts: int = 4  # random IK seeds for the hover pose, after the structured ones
+  # A plan with no feasible grasp (Grasp.strategy "none") still carries the centroid
+  # grasp: try it anyway (objects a little wider than the opening sometimes hold), or not.
+  attempt_without_grasp: bool = True
+  # A suction cup at the closed fingertips (plans of Grasp.strategy "suction"): it holds
+  # the object it touches (within suction_reach) by a rigid attachment of at most
+  # suction_force newtons; False: such plans are not attempted (reported "no_grasp").
+  suction: bool = True
+  suction_force: float = 60.0
+  suction_reach: float = 0.006
+  # At the place the hand goes on down below the planned release height, at most
+  # place_probe (and no further than the plan's hand_clearance, so that the fingers open
+  # clear of the neighbours), place_step at a time at place_speed, until the object
+  # touches its support: pushed up in the hand by contact_rise, or the hand held back
+  # (down by less than half a step).
+  place_probe: float = 0.03
+  place_step: float = 0.002
+  place_speed: float = 0.05
+  contact_rise: float = 0.001

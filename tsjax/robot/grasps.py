@@ -18,7 +18,7 @@ finger goes inside a hollow container, a handle grasp's fingers beside the handl
 palm must clear everything under the hand, and the grasp must lie near the footprint's
 centroid (``max_lever``). The best one is a ``"rim"`` grasp (the object continues beyond
 one finger: a container wall, a plate's raised rim) or a ``"part"`` grasp (a handle, a
-knob, a lid, a neck). If none is feasible, ``suction_grasps`` looks for a ``"suction"``
+knob, a lid, a neck). If none is feasible, ``suction.suction_grasps`` looks for a ``"suction"``
 grasp (the hand turned as little as needed to clear the neighbours): the closed fingertips
 carry a suction cup, pressed on a flat part of the top (plates, books, keyboards, trays;
 the arms hold the object by a force-limited rigid attachment while the cup is on, as
@@ -33,8 +33,6 @@ always.
 from __future__ import annotations
 
 import math
-from typing import Sequence
-
 import numpy as np
 
 from tsjax import camera, ellipse
@@ -43,7 +41,8 @@ from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, object_mask
 from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
                               GRIPPER_MAX_OPENING, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
-                              PALM_ABOVE_GRASP, finger_opening, under_hand)
+                              PALM_ABOVE_GRASP, finger_opening, hand_windows, under_hand)
+from tsjax.robot.suction import suction_grasps
 from tsjax.robot.types import Grasp, PlanError
 
 
@@ -184,40 +183,6 @@ def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
   return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
 
 
-def _hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
-                  config: PlannerConfig):
-  """Grasp candidates and what the hand could cover at each: the object's pixels on a
-  grid of about ``sample_spacing`` (at most ``max_candidates`` of them) and, for each,
-  the window of pixels within reach of the hand (off-image pixels are far away).
-
-  Returns:
-    None if the mask is empty, else (cand [C, 2] table (x, y), cand_h [C] heights,
-    d [C, M, 2] the window's points relative to the candidate, hh [C, M] their heights,
-    obj [C, M] bool whether they are the object's).
-  """
-  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
-  rows, cols = np.nonzero(mask)
-  stride = max(1, int(round(config.sample_spacing / pixel_m)))
-  while ((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates:
-    stride += 1
-  keep = (rows % stride == 0) & (cols % stride == 0)
-  rows, cols = rows[keep], cols[keep]
-  if rows.size == 0:
-    return None
-  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
-  far = np.array([1e3, 1e3])
-  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
-  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
-  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
-  off = np.arange(-rad, rad + 1)
-  wr = rows[:, None, None] + rad + off[None, :, None]  # [C, 2R+1, 1]
-  wc = cols[:, None, None] + rad + off[None, None, :]  # [C, 1, 2R+1]
-  cand = xy[rows, cols]
-  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]
-  return (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
-          obj_p[wr, wc].reshape(len(rows), -1))
-
-
 def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
                   config: PlannerConfig = PlannerConfig()) -> Grasp | None:
   """The best feasible top-down parallel-jaw grasp of one object (the cheapest of
@@ -268,7 +233,7 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
     if no candidate is feasible.
   """
   pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
-  win = _hand_windows(xy, heights, mask, config)
+  win = hand_windows(xy, heights, mask, config)
   if win is None:
     return []
   cand, _, d, hh, obj = win
@@ -348,71 +313,6 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
         float(gx[i]), float(gy[i]), float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw),
         float(width[i]), float(top[i]), "rim" if sides == 1 else "part")))
   return [g for _, _, g in sorted(found, key=lambda f: f[:2])]
-
-
-def plan_suction(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
-                 yaw_deg: float, config: PlannerConfig = PlannerConfig()) -> Grasp | None:
-  """A suction grasp: the closed fingertips, carrying a suction cup, pressed on a flat
-  part of the object's top (for objects no parallel-jaw grasp fits: plates, books, trays).
-
-  Candidates are the object's surface points on a ``sample_spacing`` grid. One is
-  feasible if the cup seals there: every back-projected surface point within
-  ``suction_radius`` of it belongs to the object and lies within ``suction_flatness`` of
-  its height; and if the hand fits: nothing under the hand's footprint (turned to
-  ``yaw_deg``) stands higher than ``palm_clearance`` below the palm. The cheapest wins,
-  with ``sample_grasps``' cost (distance from the centre, ``base_weight`` times distance
-  from the robot's base). The grasp point is ``FINGERTIP_BELOW_GRASP`` above the
-  fingertips, which go ``suction_press`` below the top.
-
-  Args:
-    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
-    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
-    yaw_deg: the hand's closing direction (the fingers are closed; it sets the footprint).
-    config: planner constants.
-
-  Returns:
-    The grasp (strategy "suction", width 0), or None if no candidate is feasible.
-  """
-  found = suction_grasps(xy, heights, mask, centre, (yaw_deg,), config)
-  return found[0] if found else None
-
-
-def suction_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
-                   yaws_deg: Sequence[float], config: PlannerConfig = PlannerConfig()
-                   ) -> list[Grasp]:
-  """``plan_suction``'s grasp for each hand yaw that has one (the cup is round: only the
-  hand's footprint turns with the yaw).
-
-  Args:
-    xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
-    mask: [H, W_] bool, the object's pixels; centre: its perceived centre (x, y).
-    yaws_deg: the hand yaws to try, degrees, in order.
-    config: planner constants.
-
-  Returns:
-    Suction grasps, in the order of their yaws; empty if none is feasible.
-  """
-  win = _hand_windows(xy, heights, mask, config)
-  if win is None:
-    return []
-  cand, hc, d, hh, obj = win
-  disc = np.hypot(d[..., 0], d[..., 1]) <= config.suction_radius
-  seals = np.all(~disc | (obj & (np.abs(hh - hc[:, None]) <= config.suction_flatness)), 1)
-  tip = hc - config.suction_press
-  cost = (np.hypot(cand[:, 0] - centre[0], cand[:, 1] - centre[1])
-          + config.base_weight * np.hypot(cand[:, 0] - config.robot_base[0],
-                                          cand[:, 1] - config.robot_base[1]))
-  found = []
-  for yaw in yaws_deg:
-    highest = np.where(under_hand(d, yaw), hh, 0.0).max(axis=1)
-    ok = seals & (highest <= tip + FINGERTIP_BELOW_GRASP + PALM_ABOVE_GRASP
-                  - config.palm_clearance)
-    if ok.any():
-      i = int(np.argmin(np.where(ok, cost, np.inf)))
-      found.append(Grasp(float(cand[i, 0]), float(cand[i, 1]),
-                         float(tip[i] + FINGERTIP_BELOW_GRASP), float(yaw % 180.0), 0.0,
-                         float(hc[i]), "suction"))
-  return found
 
 
 def same_grasp(a: Grasp, b: Grasp, config: PlannerConfig = PlannerConfig()) -> bool:

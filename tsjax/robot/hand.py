@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from tsjax import camera
 from tsjax.robot.config import PlannerConfig
 
 GRIPPER_MAX_OPENING = 0.08  # Franka hand: 2 x 0.04 m finger travel
@@ -55,3 +56,37 @@ def finger_sweep(along, across, width, config: PlannerConfig):
   half = finger_opening(width, config) / 2.0
   return (across <= FINGER_HALF_WIDTH) & (along >= width / 2.0) & (
       along <= half + FINGER_THICKNESS)
+
+
+def hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
+                 config: PlannerConfig):
+  """Grasp candidates and what the hand could cover at each: the object's pixels on a
+  grid of about ``sample_spacing`` (at most ``max_candidates`` of them) and, for each,
+  the window of pixels within reach of the hand (off-image pixels are far away).
+
+  Returns:
+    None if the mask is empty, else (cand [C, 2] table (x, y), cand_h [C] heights,
+    d [C, M, 2] the window's points relative to the candidate, hh [C, M] their heights,
+    obj [C, M] bool whether they are the object's).
+  """
+  pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
+  rows, cols = np.nonzero(mask)
+  stride = max(1, int(round(config.sample_spacing / pixel_m)))
+  while ((rows % stride == 0) & (cols % stride == 0)).sum() > config.max_candidates:
+    stride += 1
+  keep = (rows % stride == 0) & (cols % stride == 0)
+  rows, cols = rows[keep], cols[keep]
+  if rows.size == 0:
+    return None
+  rad = int(math.ceil(1.3 * (HAND_HALF_LENGTH + 0.01) / pixel_m))
+  far = np.array([1e3, 1e3])
+  xy_p = np.pad(xy, ((rad, rad), (rad, rad), (0, 0)))
+  xy_p[:rad], xy_p[-rad:], xy_p[:, :rad], xy_p[:, -rad:] = far, far, far, far
+  h_p, obj_p = np.pad(heights, rad), np.pad(mask, rad)
+  off = np.arange(-rad, rad + 1)
+  wr = rows[:, None, None] + rad + off[None, :, None]  # [C, 2R+1, 1]
+  wc = cols[:, None, None] + rad + off[None, None, :]  # [C, 1, 2R+1]
+  cand = xy[rows, cols]
+  d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]
+  return (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
+          obj_p[wr, wc].reshape(len(rows), -1))

@@ -28,119 +28,13 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from tsjax.geometry import wrap_deg, yaw_from_quat
+from tsjax.robot.config import ArmConfig
 from tsjax.robot.hand import GRIPPER_MAX_OPENING
+from tsjax.robot.ik import HOME_Q, HOME_YAW, panda_seeds, wrist_angle
 from tsjax.robot.types import ExecutionReport, PlacePlan, make_report
 
 GRIPPER_OPEN = GRIPPER_MAX_OPENING
-# The Panda of pybullet_data/franka_panda/panda.urdf: arm joint limits, and the home pose
-# (hand 0.41 m above the table, 0.48 m in front of the base, pointing down, closing along y).
-PANDA_LOWER = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671])
-PANDA_UPPER = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671])
-HOME_Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, math.pi / 4])
-HOME_YAW = -90.0  # hand yaw at HOME_Q, degrees
 MIN_REACH, MAX_REACH = 0.1, 0.95  # bounds on a top-down grasp point's distance from the base
-
-
-@dataclasses.dataclass(frozen=True)
-class ArmConfig:
-  table_z: float = 0.626  # world height of the table top (pybullet_data table.urdf)
-  base_x: float = -0.46  # Panda base in the table frame: in front of the workspace, facing +x
-  base_y: float = 0.0
-  time_step: float = 1.0 / 240.0
-  speed: float = 0.3  # Cartesian speed of the hand, m/s
-  turn_speed: float = 90.0  # wrist turning speed, degrees/s
-  waypoint: float = 0.01  # spacing of IK waypoints along a line, metres
-  joint_speed: float = 1.5  # rad/s for joint-space moves
-  pregrasp: float = 0.10  # approach and retreat distance above the grasp / place, metres
-  grip_force: float = 40.0  # N per finger
-  finger_margin: float = 0.012  # fingers open this much wider than the object on each side
-  close_seconds: float = 0.5
-  open_seconds: float = 0.3
-  settle_tolerance: float = 0.003  # rad, joint error that ends a move
-  settle_steps: int = 120  # at most this many extra steps to reach a segment's end
-  lift_check: float = 0.02  # the object counts as lifted if it rose this much, metres
-  hold_tolerance: float = 0.03  # carried object within this of where it was in the hand
-  min_finger_gap: float = 0.002  # fingers closed tighter than this hold nothing
-  collision_threshold: float = 0.01  # another object moved more than this: collision
-  block_tolerance: float = 0.015  # grasp point this far from a reached waypoint: blocked
-  ik_position_tolerance: float = 0.003
-  ik_angle_tolerance: float = 3.0  # degrees
-  ik_restarts: int = 4  # random IK seeds for the hover pose, after the structured ones
-  # A plan with no feasible grasp (Grasp.strategy "none") still carries the centroid
-  # grasp: try it anyway (objects a little wider than the opening sometimes hold), or not.
-  attempt_without_grasp: bool = True
-  # A suction cup at the closed fingertips (plans of Grasp.strategy "suction"): it holds
-  # the object it touches (within suction_reach) by a rigid attachment of at most
-  # suction_force newtons; False: such plans are not attempted (reported "no_grasp").
-  suction: bool = True
-  suction_force: float = 60.0
-  suction_reach: float = 0.006
-  # At the place the hand goes on down below the planned release height, at most
-  # place_probe (and no further than the plan's hand_clearance, so that the fingers open
-  # clear of the neighbours), place_step at a time at place_speed, until the object
-  # touches its support: pushed up in the hand by contact_rise, or the hand held back
-  # (down by less than half a step).
-  place_probe: float = 0.03
-  place_step: float = 0.002
-  place_speed: float = 0.05
-  contact_rise: float = 0.001
-
-
-def orientation_error(rot: np.ndarray, target: np.ndarray) -> np.ndarray:
-  """Small-angle rotation vector [3] that turns frame ``rot`` [3, 3] towards ``target``."""
-  return 0.5 * sum(np.cross(rot[:, i], target[:, i]) for i in range(3))
-
-
-def dls_ik(fk_jac, q0: np.ndarray, pos: np.ndarray, rot: np.ndarray, lower: np.ndarray,
-           upper: np.ndarray, iters: int = 150, damping: float = 0.05, max_step: float = 0.2,
-           tol_pos: float = 3e-4, tol_rot: float = 5e-3):
-  """Damped least squares IK with joint limits (each step clipped into them).
-
-  dq = J^T (J J^T + damping^2 I)^-1 [e_pos; e_rot], scaled to at most ``max_step`` rad.
-
-  Args:
-    fk_jac: q [7] -> (position [3], rotation [3, 3], Jacobian [6, 7] (linear; angular)).
-    q0: [7] start; pos [3], rot [3, 3]: the target pose; lower, upper: [7] limits.
-
-  Returns:
-    (q [7], position error m, rotation error rad) of the last iterate.
-  """
-  q = np.clip(np.asarray(q0, float), lower, upper)
-  for _ in range(iters):
-    p, r, jac = fk_jac(q)
-    e = np.concatenate([pos - p, orientation_error(r, rot)])
-    ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
-    if ep < tol_pos and er < tol_rot:
-      break
-    dq = jac.T @ np.linalg.solve(jac @ jac.T + damping ** 2 * np.eye(6), e)
-    dq *= min(1.0, max_step / (np.max(np.abs(dq)) + 1e-12))
-    q = np.clip(q + dq, lower, upper)
-  return q, ep, er
-
-
-def wrist_angle(xy, yaw_deg: float, cfg: ArmConfig) -> float:
-  """The Panda's q7 (radians, wrapped to [-pi, pi)) for a top-down hand at table (x, y)
-  with hand yaw yaw_deg, when the arm points at (x, y) with q3 = q5 = 0: hand yaw =
-  HOME_YAW + q1 - (q7 - pi/4)."""
-  q1 = math.atan2(xy[1] - cfg.base_y, xy[0] - cfg.base_x)
-  q7 = math.pi / 4 + q1 - math.radians(yaw_deg - HOME_YAW)
-  return (q7 + math.pi) % (2 * math.pi) - math.pi
-
-
-def panda_seeds(pos, yaw_deg: float, cfg: ArmConfig, random: int = 4) -> list[np.ndarray]:
-  """IK seeds for a top-down hand at a table-frame position and yaw: the arm turned towards
-  the point (q1), elbow bent by several amounts (q4), the hand kept vertical
-  (q6 = q2 - q4 with q3 = q5 = 0) and the wrist set for the yaw (hand yaw =
-  HOME_YAW + q1 - (q7 - pi/4)); then a fixed sequence of random seeds."""
-  q1 = math.atan2(pos[1] - cfg.base_y, pos[0] - cfg.base_x)
-  q7 = wrist_angle(pos, yaw_deg, cfg)
-  seeds = [HOME_Q.copy()]
-  for q2, q4 in ((-0.3, -2.2), (0.3, -2.9), (0.1, -2.5), (0.2, -1.6), (0.6, -1.2),
-                 (-0.6, -2.8)):
-    seeds.append(np.clip([q1, q2, 0.0, q4, 0.0, q2 - q4, q7], PANDA_LOWER, PANDA_UPPER))
-  rng = np.random.default_rng(0)
-  seeds += list(rng.uniform(PANDA_LOWER, PANDA_UPPER, (random, 7)))
-  return seeds
 
 
 class ArmSim(Protocol):

@@ -6,7 +6,7 @@ kept so that ``panda_grasptarget`` carries the grasp site), attached to the scen
 ``tsjax.render.mujoco.scene_xml(scene, table_z=...)`` with ``mujoco.MjSpec``. Joint
 position actuators (gravity compensated links), a force-limited position actuator on the
 fingers, elliptic friction cones with noslip iterations for grasping by friction. IK is
-damped least squares on ``mj_jacSite`` (``motion.dls_ik``) in a kinematic copy of the data.
+damped least squares on ``mj_jacSite`` (``ik.dls_ik``) in a kinematic copy of the data.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ import mujoco
 import numpy as np
 import pybullet_data
 
-from tsjax.robot import motion
-from tsjax.robot.motion import HOME_Q, ArmConfig
+from tsjax.robot import ik, motion
+from tsjax.robot.config import ArmConfig
+from tsjax.robot.ik import HOME_Q
 from tsjax.robot.pybullet_arm import hand_quat
 from tsjax.robot.types import ExecutionReport, PlacePlan, PlanError
 from tsjax.world.scene import Scene
@@ -174,7 +175,7 @@ class _Sim:
     x, y, z, w = hand_quat(yaw_deg)
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
-    q, ep, er = motion.dls_ik(self._fk_jac, seed, target, rot.reshape(3, 3), self.lower,
+    q, ep, er = ik.dls_ik(self._fk_jac, seed, target, rot.reshape(3, 3), self.lower,
                               self.upper)
     if ep > cfg.ik_position_tolerance or np.degrees(er) > cfg.ik_angle_tolerance:
       return None

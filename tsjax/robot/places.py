@@ -21,10 +21,10 @@ from tsjax import camera, ellipse
 from tsjax.camera import pixel_to_table_at_height
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, heights_from_depth, object_mask
-from tsjax.robot.grasps import (grasp_order, hand_turns, jaw_grasps, plan_grasp_on,
-                                same_grasp, suction_grasps)
+from tsjax.robot.grasps import grasp_order, hand_turns, jaw_grasps, plan_grasp_on, same_grasp
 from tsjax.robot.hand import (FINGERTIP_BELOW_GRASP, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
                               PALM_ABOVE_GRASP, finger_sweep, hand_frame)
+from tsjax.robot.suction import suction_grasps
 from tsjax.robot.types import Grasp, PlacePlan
 
 

@@ -22,8 +22,9 @@ import pybullet as pb
 import pybullet_data
 
 from tsjax.geometry import matrix_to_quat
-from tsjax.robot import motion
-from tsjax.robot.motion import HOME_Q, ArmConfig
+from tsjax.robot import ik, motion
+from tsjax.robot.config import ArmConfig
+from tsjax.robot.ik import HOME_Q
 from tsjax.robot.types import ExecutionReport, PlacePlan, PlanError
 from tsjax.world.scene import PlacedObject, Scene
 
@@ -181,14 +182,14 @@ class _Sim:
   def ik(self, pos, yaw_deg, seed):
     """PyBullet's ``calculateInverseKinematics`` (damped least squares from the seed,
     iterated to convergence); where that fails or leaves the joint limits, a limit-aware
-    damped least squares on PyBullet's ``calculateJacobian`` (``motion.dls_ik``)."""
+    damped least squares on PyBullet's ``calculateJacobian`` (``ik.dls_ik``)."""
     target = (float(pos[0]), float(pos[1]), float(pos[2]) + self.cfg.table_z)
     orn = hand_quat(yaw_deg)
     seed = np.asarray(seed, float)
     q = self._solve(target, orn, seed)
     if q is None:
       rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-      q, ep, er = motion.dls_ik(self._fk_jac, seed, np.array(target), rot, self.lower,
+      q, ep, er = ik.dls_ik(self._fk_jac, seed, np.array(target), rot, self.lower,
                                 self.upper)
       if (ep > self.cfg.ik_position_tolerance
           or math.degrees(er) > self.cfg.ik_angle_tolerance):

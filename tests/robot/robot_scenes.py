@@ -34,6 +34,16 @@ def synthetic(boxes, size=SIZE):
   return seg, depth
 
 
+def add_disc(seg, depth, x0, y0, r, h, label):
+  """Draws the top of an upright cylinder (centre x0, y0, radius r, height h) into seg and
+  depth as ``synthetic`` draws boxes, in place."""
+  rows, cols = np.indices(seg.shape)
+  x, y = camera.pixel_to_table_at_height(rows + 0.5, cols + 0.5, h, seg.shape)
+  inside = (x - x0) ** 2 + (y - y0) ** 2 <= r * r
+  seg[inside] = label
+  depth[inside] = camera.HEIGHT - h
+
+
 def make_scene(*objs):
   return Scene("mixed", tuple(objs))
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from tsjax import camera
-from tsjax.robot.depth import backproject, object_mask
+from tsjax.robot.depth import backproject, object_mask, outward_normals
 from tsjax.robot.types import PlanError
 
-from robot_scenes import SIZE
+from robot_scenes import SIZE, add_disc
 
 
 def test_back_projection_inverts_the_camera():
@@ -43,3 +43,24 @@ def test_object_mask_refuses_what_it_cannot_see():
     object_mask(seg, depth, 0)
   with pytest.raises(PlanError, match="same"):
     object_mask(seg, depth[:-1], 1)
+
+
+@pytest.mark.parametrize("size", [camera.DEFAULT_SIZE, SIZE])
+def test_outward_normals_of_a_disc_point_away_from_its_centre(size):
+  """At the outline pixels of a 3.8 cm disc's top the normal is radial: within 10 degrees
+  at the closed loop's 7.3 mm pixels, the blur (11 mm) smoothing their staircase."""
+  seg = np.zeros(size, np.int16)
+  depth = np.full(size, camera.HEIGHT, np.float32)
+  x0, y0, r = 0.05, -0.1, 0.038
+  add_disc(seg, depth, x0, y0, r, 0.1, 1)
+  xy, h = backproject(depth)
+  mask = seg == 1
+  pixel_m = camera.metres_per_pixel(size)[0]
+  n = outward_normals(h, mask, 0.011 / pixel_m)
+  inner = mask[1:-1, 1:-1] & mask[:-2, 1:-1] & mask[2:, 1:-1] & mask[1:-1, :-2] & mask[1:-1, 2:]
+  outline = mask & ~np.pad(inner, 1)
+  radial = xy[outline] - (x0, y0)
+  radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+  angle = np.degrees(np.arccos(np.clip(np.sum(n[outline] * radial, axis=1), -1.0, 1.0)))
+  assert outline.sum() > 20 and angle.max() < 10.0 and angle.mean() < 5.0
+  assert np.all(n[0, 0] == 0.0)  # far from the object the map is flat

@@ -1,6 +1,7 @@
 """Grasp planning from masks and depth: the centroid grasp, the jaw and suction samplers,
 and which grasps are the same."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ from tsjax.robot import grasps, hand, suction, types
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject
 
-from robot_scenes import SIZE, synthetic
+from robot_scenes import SIZE, add_disc, synthetic
 
 
 @pytest.mark.parametrize("yaw", [0.0, 30.0, 100.0])
@@ -223,3 +224,64 @@ def test_same_grasp_compares_kind_position_and_closing_direction():
   assert not grasps.same_grasp(g, g._replace(strategy="suction"))
   s = g._replace(strategy="suction")
   assert grasps.same_grasp(s, s._replace(yaw_deg=100.0))  # a cup is round
+
+
+def test_contact_tilt_is_the_tangent_of_the_normals_angle_to_the_pad():
+  """Row 0: normals 30 degrees off +u (mean of two edge points at 20 and 40 degrees is
+  30): tan 30. Row 1: square faces: 0. Row 2: the normal faces away from the pad: inf.
+  Row 3: no normal (flat map): 0."""
+  eu, ev = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+  unit = lambda deg: [math.cos(math.radians(deg)), math.sin(math.radians(deg))]
+  normals = np.array([[unit(20), unit(40)], [unit(0), unit(0)], [unit(180), unit(180)],
+                      [[0.0, 0.0], [0.0, 0.0]]])
+  edge = np.ones((4, 2), bool)
+  tilt = grasps.contact_tilt(edge, normals, eu, ev, +1.0)
+  assert tilt[0] == pytest.approx(math.tan(math.radians(30.0)))
+  assert tilt[1] == 0.0 and tilt[2] == np.inf and tilt[3] == 0.0
+  # The other pad faces -u: there the first three swap roles.
+  flipped = grasps.contact_tilt(edge, -normals, eu, ev, -1.0)
+  assert flipped[0] == pytest.approx(tilt[0]) and flipped[1] == 0.0
+  assert grasps.contact_tilt(edge, normals, eu, ev, -1.0)[1] == np.inf
+
+
+def _round(handle: bool, r=0.04, h=0.09, size=camera.DEFAULT_SIZE):
+  """A round cup 8 cm across, 9 cm high (top only), with or without a handle on its +x
+  side: a 1 cm wide bar from its wall out to 2.6 cm beyond it, 8 cm up."""
+  seg = np.zeros(size, np.int16)
+  depth = np.full(size, camera.HEIGHT, np.float32)
+  x0, y0 = 0.05, 0.1
+  if handle:
+    bar, bar_depth = synthetic([(x0 + r + 0.012, y0, 0.0, 0.03, 0.01, 0.08)], size)
+    seg[bar == 1], depth[bar == 1] = 1, bar_depth[bar == 1]
+  add_disc(seg, depth, x0, y0, r, h, 1)
+  xy, heights = backproject(depth)
+  return xy, heights, seg == 1, (x0, y0)
+
+
+def test_a_round_body_wider_than_the_opening_is_not_squeezed_across_a_chord():
+  """The fingers open to 8 cm, less 4 mm a side: a chord of an 8 cm cup they fit across
+  lies at least sqrt(4^2 - 3.6^2) = 1.74 cm from its centre, where the wall turns 25.8
+  degrees from the pads, outside the 20-degree friction test: no jaw grasp, even with the
+  antipodal test's tolerance opened (which at 7.3 mm pixels lets some chords through).
+  Without the friction test (friction_angle 90) the sampler squeezes such chords."""
+  xy, h, mask, centre = _round(handle=False)
+  assert grasps.jaw_grasps(xy, h, mask, centre) == []
+  loose = PlannerConfig(contact_tolerance=1.0)
+  assert grasps.jaw_grasps(xy, h, mask, centre, loose) == []
+  chords = grasps.jaw_grasps(xy, h, mask, centre,
+                             dataclasses.replace(loose, friction_angle=90.0))
+  assert chords and all(math.hypot(g.x - centre[0], g.y - centre[1]) > 0.015 for g in chords)
+  g = grasps.plan_grasp_on(xy, h, mask, PlannerConfig())[0]
+  assert g.strategy == "suction"  # its flat top instead
+
+
+def test_a_cup_with_a_handle_is_held_by_the_handle():
+  """The handle's 1 cm bar is squeezed across (closing along y, the bar 2.6-5.6 cm from
+  the centre) and not the body's chords."""
+  xy, h, mask, centre = _round(handle=True)
+  found = grasps.jaw_grasps(xy, h, mask, centre)
+  assert found
+  for g in found:
+    assert g.strategy == "part" and g.x - centre[0] > 0.04 and abs(g.y - centre[1]) < 0.01
+    assert abs(float(geometry.wrap_deg(g.yaw_deg - 90.0, 180.0))) <= 30.0
+    assert g.width < 0.025

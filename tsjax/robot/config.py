@@ -31,6 +31,10 @@ class PlannerConfig:
   sample_yaws: int = 12  # closing directions sampled over [0, 180)
   max_candidates: int = 250  # at most this many sampled grasp points (coarser grid if more)
   contact_tolerance: float = 0.004  # antipodal test: face misalignment allowed, metres
+  friction_angle: float = 20.0  # each squeezed face at most this far from square to the
+  #                               closing direction (within the pads' friction cone), degrees
+  normal_blur: float = 0.011  # the height map is blurred over this before faces' normals
+  #                             are read from its gradient, metres
   max_lever: float = 0.08  # sampled jaw grasps this close to the footprint's centroid:
   #                          the pads resist little torque (a laptop held by its lid's
   #                          edge swings out of them), metres

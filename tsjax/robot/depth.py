@@ -7,6 +7,7 @@ conversion goes through ``tsjax.camera``.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from tsjax import camera
@@ -43,3 +44,26 @@ def object_mask(seg: np.ndarray, depth: np.ndarray, obj_index: int) -> np.ndarra
     raise PlanError(f"plan_grasp: object {obj_index} is not visible (no pixel with "
                     f"segmentation id {obj_index + 1})")
   return mask
+
+
+def outward_normals(heights: np.ndarray, mask: np.ndarray, sigma_px: float = 1.0
+                    ) -> np.ndarray:
+  """[H, W, 2] unit table-frame (x, y) directions in which one object's height falls: the
+  outward normal of its outline and of the steps inside it (a lid's knob), read from the
+  gradient of its height map (other pixels 0) blurred by ``sigma_px``, which smooths the
+  pixels' staircase into the outline's direction. 0 where the blurred map is flat.
+
+  Args:
+    heights: [H, W] heights above the table (``backproject``); mask: [H, W] bool, the
+      object's pixels; sigma_px: the blur, pixels.
+  """
+  h = cv2.GaussianBlur(np.where(mask, heights, 0.0).astype(np.float32), (0, 0), sigma_px)
+  g_row, g_col = np.gradient(h.astype(np.float64))
+  size = mask.shape
+  r, c = size[0] / 2.0, size[1] / 2.0
+  at = np.array(camera.pixel_to_table(r, c, size))
+  jac = np.stack([np.array(camera.pixel_to_table(r + 1.0, c, size)) - at,
+                  np.array(camera.pixel_to_table(r, c + 1.0, size)) - at])  # d(x, y)/d(row, col)
+  g = np.linalg.solve(jac, np.stack([g_row.ravel(), g_col.ravel()])).T.reshape(size + (2,))
+  norm = np.linalg.norm(g, axis=-1, keepdims=True)
+  return np.where(norm > 1e-6, -g / np.maximum(norm, 1e-12), 0.0)

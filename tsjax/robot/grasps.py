@@ -38,7 +38,7 @@ import numpy as np
 from tsjax import camera, ellipse
 from tsjax.geometry import wrap_deg
 from tsjax.robot.config import PlannerConfig
-from tsjax.robot.depth import backproject, object_mask
+from tsjax.robot.depth import backproject, object_mask, outward_normals
 from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
                               GRIPPER_MAX_OPENING, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
                               PALM_ABOVE_GRASP, finger_opening, hand_windows, under_hand)
@@ -183,6 +183,30 @@ def _run_through_zero(sel: np.ndarray, u: np.ndarray, gap: float) -> np.ndarray:
   return sel & (u >= lo[:, None]) & (u <= hi[:, None]) & ~in_gap[:, None]
 
 
+def contact_tilt(edge: np.ndarray, normals: np.ndarray, eu: np.ndarray, ev: np.ndarray,
+                 side: float) -> np.ndarray:
+  """Per candidate row, tan of the angle between a pad's closing direction and the face
+  it squeezes: the mean outward normal (``depth.outward_normals``) of the slice's
+  outermost points on ``side`` (+1: the pad at largest u, -1: smallest). 0 for a face
+  square to the closing direction, tan(asin(d / r)) for a chord of a circle of radius r at
+  distance d from its centre; infinite for a face turned away from the pad. Rows with no
+  normal there (a flat map) give 0.
+
+  Args:
+    edge: [C, M] bool, the slice's outermost points on that side; normals: [C, M, 2] their
+      outward normals; eu, ev: [2] the closing direction and across it; side: +1 or -1.
+
+  Returns:
+    [C] tan of the tilt.
+  """
+  n = np.where(edge[..., None], normals, 0.0).sum(axis=1)  # [C, 2]
+  along, across = side * (n @ eu), np.abs(n @ ev)
+  flat = np.hypot(along, across) <= 1e-9
+  with np.errstate(invalid="ignore", divide="ignore"):
+    tilt = np.where(along > 0.0, across / along, np.inf)
+  return np.where(flat, 0.0, tilt)
+
+
 def sample_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
                   config: PlannerConfig = PlannerConfig()) -> Grasp | None:
   """The best feasible top-down parallel-jaw grasp of one object (the cheapest of
@@ -215,13 +239,18 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       run across them (no corners, no tangent caps of round edges), and the slice's
       outermost points stand ``min_engagement`` above the fingertips (faces, not the
       rounded top of a fruit squeezed above its equator);
+    * friction: the outward normal of each face the pads squeeze (``contact_tilt``, from
+      the height map's gradient blurred over ``normal_blur``) turns at most
+      ``friction_angle`` from the closing direction, so that the squeeze stays inside the
+      friction cone (a chord of a round glass does not); slices no wider than twice the
+      blur (handles) are left to the antipodal test;
     * the grasp point lies within ``max_lever`` of the footprint's centroid (the mask's
       back-projected points: about the centre of mass), since the pads resist little
       torque: a laptop pinched by its lid's edge swings out of them.
   Per closing direction the cheapest feasible one is kept: distance from the object's
   centre (torque) plus ``base_weight`` times the distance from the robot's base, less the
-  engagement depth. Grasp quality beyond these tests is not weighed: at 6 mm pixels a
-  slice up to about 30 degrees off a box's face normal can pass the antipodal test.
+  engagement depth. Grasp quality beyond these tests is not weighed; at 6 mm pixels a
+  face's tilt is read to within several degrees.
 
   Args:
     xy: [H, W_, 2] back-projected table (x, y) of every pixel; heights: [H, W_].
@@ -233,10 +262,11 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
     if no candidate is feasible.
   """
   pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
-  win = hand_windows(xy, heights, mask, config)
+  normals = outward_normals(heights, mask, config.normal_blur / pixel_m)
+  win = hand_windows(xy, heights, mask, config, fields=(normals,))
   if win is None:
     return []
-  cand, _, d, hh, obj = win
+  cand, _, d, hh, obj, (nrm,) = win
   middle = xy[mask].mean(axis=0)  # the footprint's centroid: about the centre of mass
   found = []  # (cost, yaw index, grasp), one per closing direction
   for k in range(config.sample_yaws):
@@ -275,17 +305,25 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
             np.abs(np.where(lo_half, u, np.inf).min(1) - np.where(hi_half, u, np.inf).min(1)),
             np.abs(np.where(lo_half, u, -np.inf).max(1)
                    - np.where(hi_half, u, -np.inf).max(1)))
-      # Faces, not a rounded top: the slice's outermost points stand min_engagement above
-      # the fingertips (a lid's or a wall's edge), else the pads squeeze above a bulge.
       edge_lo = grasped & (u <= umin[:, None] + pixel_m)
       edge_hi = grasped & (u >= umax[:, None] - pixel_m)
+      # Friction: each face the pads squeeze turns at most friction_angle from square to
+      # the closing direction (a chord of a round body pushes it out of the fingers). A
+      # slice within twice the blur (a handle) has no faces the blurred map can tell
+      # apart: the antipodal test below stands for it.
+      tilt = np.maximum(contact_tilt(edge_hi, nrm, eu, ev, +1.0),
+                        contact_tilt(edge_lo, nrm, eu, ev, -1.0))
+      # Faces, not a rounded top: the slice's outermost points stand min_engagement above
+      # the fingertips (a lid's or a wall's edge), else the pads squeeze above a bulge.
       face = np.minimum(np.where(edge_lo, hh, -np.inf).max(1),
                         np.where(edge_hi, hh, -np.inf).max(1)) - tip
       ok = (np.isfinite(top) & lo_half.any(axis=1) & hi_half.any(axis=1)
             & (face >= config.min_engagement)
             & (width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING)
             & (top - tip >= config.min_engagement)
-            & (skew <= config.contact_tolerance))
+            & (skew <= config.contact_tolerance)
+            & ((tilt <= math.tan(math.radians(config.friction_angle)) + 1e-9)
+               | (width <= 2.0 * config.normal_blur)))
       clear = fh <= tip - config.finger_clearance
       if np.all(clear | ~ok):
         break

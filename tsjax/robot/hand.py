@@ -59,15 +59,21 @@ def finger_sweep(along, across, width, config: PlannerConfig):
 
 
 def hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
-                 config: PlannerConfig):
+                 config: PlannerConfig, fields: tuple[np.ndarray, ...] = ()):
   """Grasp candidates and what the hand could cover at each: the object's pixels on a
   grid of about ``sample_spacing`` (at most ``max_candidates`` of them) and, for each,
   the window of pixels within reach of the hand (off-image pixels are far away).
 
+  Args:
+    xy, heights: ``depth.backproject``'s [H, W_, 2] and [H, W_]; mask: [H, W_] bool, the
+      object's pixels; config: planner constants; fields: more [H, W_, ...] images to read
+      in the same windows (off-image pixels 0).
+
   Returns:
     None if the mask is empty, else (cand [C, 2] table (x, y), cand_h [C] heights,
     d [C, M, 2] the window's points relative to the candidate, hh [C, M] their heights,
-    obj [C, M] bool whether they are the object's).
+    obj [C, M] bool whether they are the object's), and with ``fields`` a sixth item: the
+    fields' windows, [C, M, ...] each.
   """
   pixel_m = float(np.mean(camera.metres_per_pixel(mask.shape)))
   rows, cols = np.nonzero(mask)
@@ -88,5 +94,10 @@ def hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   wc = cols[:, None, None] + rad + off[None, None, :]  # [C, 1, 2R+1]
   cand = xy[rows, cols]
   d = xy_p[wr, wc].reshape(len(rows), -1, 2) - cand[:, None, :]
-  return (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
-          obj_p[wr, wc].reshape(len(rows), -1))
+  out = (cand, heights[rows, cols], d, h_p[wr, wc].reshape(len(rows), -1),
+         obj_p[wr, wc].reshape(len(rows), -1))
+  if not fields:
+    return out
+  pad = lambda f: np.pad(f, ((rad, rad), (rad, rad)) + ((0, 0),) * (f.ndim - 2))
+  return out + (tuple(pad(f)[wr, wc].reshape((len(rows), -1) + f.shape[2:])
+                      for f in fields),)

@@ -61,9 +61,12 @@ SWITCHES = {
     "hand-check": ("search.hand_check", "a move is valid only if its object has a feasible "
                                         "grasp where it stands and that grasp's fingers (or "
                                         "suction cup) at the target stay off the other "
-                                        "objects' masks; on by default when an arm carries "
-                                        "out the moves (--executor panda|mujoco)"),
+                                        "objects' masks"),
 }
+PRESETS_DEFAULT = "the preset's"
+# what a switch defaults to where that is not simply the preset's field
+SWITCH_DEFAULTS = {"hand-check": "on when an arm carries out the moves (--executor "
+                                 "panda|mujoco), else the preset's"}
 
 
 def _dest(flag: str) -> str:
@@ -83,10 +86,10 @@ def add_search_flags(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> 
       g.add_argument(flag, type=kind, default=_UNSET, dest=_dest(flag),
                      metavar=flag.lstrip("-").upper().replace("-", "_"),
                      choices=names.FINAL_MOVES if flag == "--final-move" else None,
-                     help=f"{text} (default: the preset's)")
+                     help=f"{text} (default: {PRESETS_DEFAULT})")
   for name, (field, text) in SWITCHES.items():
     g.add_argument(f"--{name}", dest=_dest(name), action="store_true", default=_UNSET,
-                   help=f"{text} (default: the preset's)")
+                   help=f"{text} (default: {SWITCH_DEFAULTS.get(name, PRESETS_DEFAULT)})")
     g.add_argument(f"--no-{name}", dest=_dest(name), action="store_false")
 
 

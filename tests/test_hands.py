@@ -115,6 +115,20 @@ def test_an_object_with_no_feasible_grasp_has_no_valid_move():
   assert checked[1].any()
 
 
+def test_objects_left_without_a_hand_have_no_valid_move():
+  """``hands.without``: the objects the closed loop could not start a move of lose every
+  move under the check; the others keep theirs; an empty set leaves the scene as it is."""
+  scene, _, _, _ = perceive([(0.1, -0.2, 0.0, 0.10, 0.04, 0.03),
+                             (-0.1, 0.2, 0.0, 0.10, 0.04, 0.03)])
+  before = np.asarray(validity.valid_actions(scene, scene.poses, hands=True))
+  assert before[0].any() and before[1].any()
+  stuck = hands.without(scene, {0})
+  after = np.asarray(validity.valid_actions(stuck, stuck.poses, hands=True))
+  assert not after[0].any()
+  np.testing.assert_array_equal(after[1], before[1])
+  assert hands.without(scene, set()) is scene
+
+
 def test_the_hand_check_off_is_the_plain_rule():
   scene, _, _, _ = perceive([(0.1, -0.2, 20.0, 0.12, 0.04, 0.03),
                              (-0.05, 0.1, 70.0, 0.1, 0.05, 0.05)])

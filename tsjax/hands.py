@@ -177,3 +177,15 @@ def with_hands(scene, seg, depth, config: PlannerConfig = PlannerConfig(),
       k = (side - h.shape[-1]) // 2
       hands[i, :, k:side - k, k:side - k] = h
   return perception.resize_patches(scene, side)._replace(hands=jnp.asarray(hands))
+
+
+def without(scene, objects):
+  """``scene`` with no hand for ``objects`` (indices): like objects with no feasible grasp,
+  they have no valid move (``validity.footprints`` with ``hands=True``). The closed loop
+  uses it for objects whose last move the arm could not start (``Episode.stuck``)."""
+  if not objects or scene.hands is None:
+    return scene
+  import jax.numpy as jnp
+
+  rows = jnp.asarray(sorted(objects))
+  return scene._replace(hands=jnp.asarray(scene.hands).at[rows].set(False))

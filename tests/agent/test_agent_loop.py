@@ -235,6 +235,44 @@ def test_a_missed_grasp_is_not_planned_again_for_the_same_object(retry):
   assert e.missed[0][0] == first
 
 
+class _ScriptedArm:
+  """An executor that reports the given reasons in turn; nothing moves."""
+
+  def __init__(self, reasons):
+    self.reasons = list(reasons)
+
+  def execute(self, scene, plan):
+    reason = self.reasons.pop(0)
+    report = robot.ExecutionReport(reason == "ok", 0.0, 0.0, 0.0, 0.0, False, False, False,
+                                   reason == "ik_failed", False, 0.0, 0.0, 0,
+                                   plan.grasp.strategy, reason)
+    return scene, report
+
+
+def test_an_object_the_arm_could_not_reach_is_left_alone_until_a_move_is_made():
+  """After an unreachable plan (``ik_failed``: nothing moved, so the same plan would fail
+  again) the object is ``stuck``; a move carried out frees it."""
+  from tsjax.render import render
+  scene = two_object_scene()
+  obs = render(scene)
+  e = agent.Episode("t", "office", scene)
+  e.frames.append(agent.Frame(None, 0.5, math.nan, None, None, math.nan))
+  arm = _ScriptedArm(["ik_failed", "ik_failed", "ok"])
+  config = agent.AgentConfig()
+  loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
+  assert e.stuck == {0}
+  loop._execute(e, obs, np.array([1, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
+  assert e.stuck == {0, 1}
+  loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
+  assert e.stuck == set()
+  # Observed with the hand check, a stuck object has no hand, so no valid move.
+  zeros = lambda rgb, mask: np.zeros(len(rgb), np.float32)
+  checked = with_search(dataclasses.replace(CFG, batch=1), hand_check=True)
+  e.stuck, e.pending = {0}, True
+  _, ps = loop._observe_all([e], checked, agent.Compiled(None, zeros, None, None))[0]
+  assert not np.asarray(ps.hands[0]).any() and np.asarray(ps.hands[1]).any()
+
+
 def test_the_judge_grades_through_its_own_renderer():
   """Observed through MuJoCo, judged through PyBullet (``evaluate --observer mujoco``): the
   planner's scorer sees MuJoCo's image, the judge PyBullet's, of the same state."""

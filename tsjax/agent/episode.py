@@ -48,6 +48,9 @@ class Episode:
   judge_score: float = float("nan")  # Ψ_judge of the last observation
   pending: bool = True  # the current state has not been observed yet
   missed: dict = dataclasses.field(default_factory=dict)  # object -> [Grasp] that missed it
+  # objects whose last move the arm could not start (out of reach: ``ik_failed``, or no
+  # grasp): the search leaves them alone until a move is carried out (``hands.without``)
+  stuck: set = dataclasses.field(default_factory=set)
 
   @property
   def success(self) -> bool:

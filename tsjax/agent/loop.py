@@ -144,6 +144,8 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
   if not pending:
     return {}
   seen = {k: observe(chunk[k].scene, config) for k in pending}
+  if config.search.hand_check:
+    seen = {k: (obs, hands.without(ps, chunk[k].stuck)) for k, (obs, ps) in seen.items()}
   rgbs = [seen[k][0].rgb for k in pending]
   masks = [seen[k][0].seg > 0 for k in pending]
   psi = _scores(compiled.score, rgbs, masks, config.batch)
@@ -329,6 +331,10 @@ def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi
   e.reports.append(report)
   if report.grasp_missed:
     e.missed.setdefault(a[0], []).append(plan.grasp)
+  if report.reason in ("ik_failed", "no_grasp"):  # nothing moved: the same plan would fail
+    e.stuck.add(a[0])
+  else:
+    e.stuck.clear()
   broken = failures(e.scene, config.off_tolerance, config.overlap_tolerance)
   if broken.overlap or report.collision:
     e.collisions += 1

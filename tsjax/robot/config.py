@@ -77,7 +77,8 @@ class ArmConfig:
   block_tolerance: float = 0.015  # grasp point this far from a reached waypoint: blocked
   ik_position_tolerance: float = 0.003
   ik_angle_tolerance: float = 3.0  # degrees
-  ik_restarts: int = 4  # random IK seeds for the hover pose, after the structured ones
+  ik_restarts: int = 16  # random IK seeds for the hover pose, after the structured ones:
+  #                        near the base 4 found no path for 3 of 4 objects, 16 for 2
   # A plan with no feasible grasp (Grasp.strategy "none") still carries the centroid
   # grasp: try it anyway (objects a little wider than the opening sometimes hold), or not.
   attempt_without_grasp: bool = True

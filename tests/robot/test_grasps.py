@@ -285,3 +285,22 @@ def test_a_cup_with_a_handle_is_held_by_the_handle():
     assert g.strategy == "part" and g.x - centre[0] > 0.04 and abs(g.y - centre[1]) < 0.01
     assert abs(float(geometry.wrap_deg(g.yaw_deg - 90.0, 180.0))) <= 30.0
     assert g.width < 0.025
+
+
+@pytest.mark.parametrize("gap,centroid", [(0.008, False), (0.05, True)])
+def test_the_centroid_grasps_fingers_do_not_come_down_on_a_neighbour(gap, centroid):
+  """A knife-like bar (20 x 2 cm, 1 cm high) and a 3 cm high box ``gap`` beside it across
+  its major axis, where the closing fingers are: opened to 2 + 2 x 1.2 cm, they come down
+  1.2-2.6 cm from the bar's side. At 8 mm a finger would land on the box: the centroid
+  grasp is raised above the bar and given up for another grasp; at 5 cm it stays, as low
+  as it goes (the palm clears the box)."""
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.20, 0.02, 0.01),
+                          (0.0, 0.01 + gap + 0.03, 0.0, 0.20, 0.06, 0.03)])
+  xy, h = backproject(depth)
+  g = grasps.plan_grasp_on(xy, h, seg == 1, PlannerConfig())[0]
+  assert (g.strategy == "centroid") == centroid
+  if centroid:
+    assert g.z == pytest.approx(PlannerConfig().min_grasp_height, abs=1e-6)
+  landing = grasps.fingers_at(xy[seg == 2] - (g.x, g.y), g.yaw_deg, g.width, PlannerConfig())
+  tip = g.z - hand.FINGERTIP_BELOW_GRASP
+  assert g.strategy == "suction" or not (h[seg == 2][landing] > tip).any()

@@ -41,7 +41,8 @@ from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, object_mask, outward_normals
 from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
                               GRIPPER_MAX_OPENING, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
-                              PALM_ABOVE_GRASP, finger_opening, hand_windows, under_hand)
+                              PALM_ABOVE_GRASP, finger_opening, hand_frame, hand_windows,
+                              under_hand)
 from tsjax.robot.suction import suction_grasps
 from tsjax.robot.types import Grasp, PlanError
 
@@ -73,7 +74,9 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   (``axis="mask"``, ``ellipse.fit_ellipse``). The fingers close across it; ``width`` is
   the surface's extent along the closing direction. The grasp height is ``grasp_depth``
   below the top near the grasp point, raised if needed so that the palm clears everything
-  under the hand's footprint, and never below ``min_grasp_height``. If the object is too
+  under the hand's footprint and the fingertips, pre-shaped to the width plus
+  ``finger_margin`` a side, clear what lies where they come down (``fingers_at``) by
+  ``finger_clearance``, and never below ``min_grasp_height``. If the object is too
   wide for that grasp, or the raise leaves its fingertips above the object (``reaches``),
   the samplers of ``grasp_order`` look for another; ``strategy="none"`` if they find none.
 
@@ -126,6 +129,13 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   highest = float(heights.reshape(-1)[under].max(initial=0.0))
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
+  # The fingers come down beside the object at the pre-shaped opening: raised to clear
+  # what stands there (not the table: as low as finger_clearance counts as the table).
+  landing = fingers_at(xy.reshape(-1, 2) - (x, y), close_yaw, width, config)
+  h_land = heights.reshape(-1)[landing]
+  below = float(h_land[h_land > config.finger_clearance].max(initial=0.0))
+  if below > 0.0:
+    z = max(z, below + config.finger_clearance + FINGERTIP_BELOW_GRASP)
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
   centre = (float(x), float(y))
   fits = width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING
@@ -141,6 +151,16 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
     if found is not None:
       return found, float(major), top_all, centre
   return grasp._replace(strategy="none"), float(major), top_all, centre
+
+
+def fingers_at(d: np.ndarray, yaw_deg: float, width: float, config: PlannerConfig
+               ) -> np.ndarray:
+  """[...] bool: which points ``d`` [..., 2] (table offsets from the grasp point) lie under
+  the two fingers as they come down, open to ``finger_opening(width)``, closing along
+  ``yaw_deg``."""
+  along, across = hand_frame(d, yaw_deg)
+  half = finger_opening(width, config) / 2.0
+  return (across <= FINGER_HALF_WIDTH) & (along >= half) & (along <= half + FINGER_THICKNESS)
 
 
 def reaches(grasp: Grasp, config: PlannerConfig) -> bool:

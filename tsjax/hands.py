@@ -182,7 +182,7 @@ def with_hands(scene, seg, depth, config: PlannerConfig = PlannerConfig(),
 def without(scene, objects):
   """``scene`` with no hand for ``objects`` (indices): like objects with no feasible grasp,
   they have no valid move (``validity.footprints`` with ``hands=True``). The closed loop
-  uses it for objects whose last move the arm could not start (``Episode.stuck``)."""
+  uses it for objects the arm cannot move from where they stand (``Episode.stuck``)."""
   if not objects or scene.hands is None:
     return scene
   import jax.numpy as jnp

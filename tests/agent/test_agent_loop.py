@@ -243,34 +243,52 @@ class _ScriptedArm:
 
   def execute(self, scene, plan):
     reason = self.reasons.pop(0)
-    report = robot.ExecutionReport(reason == "ok", 0.0, 0.0, 0.0, 0.0, False, False, False,
+    report = robot.ExecutionReport(reason == "ok", 0.0, 0.0, 0.0, 0.0,
+                                   reason == "grasp_missed", False, False,
                                    reason == "ik_failed", False, 0.0, 0.0, 0,
                                    plan.grasp.strategy, reason)
     return scene, report
 
 
-def test_an_object_the_arm_could_not_reach_is_left_alone_until_a_move_is_made():
+def test_an_object_the_arm_cannot_move_is_left_alone_until_it_is_seen_to_move():
   """After an unreachable plan (``ik_failed``: nothing moved, so the same plan would fail
-  again) the object is ``stuck``; a move carried out frees it."""
+  again) or a second missed grasp, the object is ``stuck`` where its mask was; moves of
+  others do not free it, being seen 2 pixels or more from there does."""
   from tsjax.render import render
   scene = two_object_scene()
   obs = render(scene)
   e = agent.Episode("t", "office", scene)
   e.frames.append(agent.Frame(None, 0.5, math.nan, None, None, math.nan))
-  arm = _ScriptedArm(["ik_failed", "ik_failed", "ok"])
+  arm = _ScriptedArm(["ik_failed", "ok", "grasp_missed", "grasp_missed"])
   config = agent.AgentConfig()
-  loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
-  assert e.stuck == {0}
-  loop._execute(e, obs, np.array([1, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
-  assert e.stuck == {0, 1}
-  loop._execute(e, obs, np.array([0, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5, config, arm)
-  assert e.stuck == set()
+  act = lambda obj: loop._execute(e, obs, np.array([obj, 6, 8, 0]), np.zeros((2, 2, 3)), 0.5,
+                                  config, arm)
+  act(0)
+  assert set(e.stuck) == {0}
+  assert e.stuck[0] == pytest.approx(loop.mask_centre(obs.seg, 0))
+  act(1)  # carried out: object 0 is where it was
+  assert set(e.stuck) == {0}
+  act(1)
+  assert set(e.stuck) == {0}  # one miss: tried again
+  act(1)
+  assert set(e.stuck) == {0, 1}
+  loop.unstick(e, obs.seg)
+  assert set(e.stuck) == {0, 1}
+  moved = np.zeros_like(obs.seg)
+  moved[2:] = obs.seg[:-2]  # everything seen 2 rows further down
+  moved[moved == 2] = 0  # object 1 out of sight
+  e.stuck[0] = (e.stuck[0][0] + 0.5, e.stuck[0][1])  # 1.5 rows: not yet moved
+  loop.unstick(e, moved)
+  assert set(e.stuck) == {0}
+  loop.unstick(e, np.roll(moved, 1, axis=0))
+  assert set(e.stuck) == set()
   # Observed with the hand check, a stuck object has no hand, so no valid move.
   zeros = lambda rgb, mask: np.zeros(len(rgb), np.float32)
   checked = with_search(dataclasses.replace(CFG, batch=1), hand_check=True)
-  e.stuck, e.pending = {0}, True
+  e.stuck, e.pending = {0: loop.mask_centre(obs.seg, 0)}, True
   _, ps = loop._observe_all([e], checked, agent.Compiled(None, zeros, None, None))[0]
   assert not np.asarray(ps.hands[0]).any() and np.asarray(ps.hands[1]).any()
+  assert set(e.stuck) == {0}
 
 
 def test_the_judge_grades_through_its_own_renderer():

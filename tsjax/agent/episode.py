@@ -48,9 +48,11 @@ class Episode:
   judge_score: float = float("nan")  # Ψ_judge of the last observation
   pending: bool = True  # the current state has not been observed yet
   missed: dict = dataclasses.field(default_factory=dict)  # object -> [Grasp] that missed it
-  # objects whose last move the arm could not start (out of reach: ``ik_failed``, or no
-  # grasp): the search leaves them alone until a move is carried out (``hands.without``)
-  stuck: set = dataclasses.field(default_factory=set)
+  # objects the arm cannot move from where they stand: a plan it could not start (out of
+  # reach, ``ik_failed``, or no grasp) or a second missed grasp. Object -> its mask's
+  # centroid (row, col) then; the search leaves it alone (``hands.without``) until it is
+  # seen to have moved (``agent.loop.unstick``)
+  stuck: dict = dataclasses.field(default_factory=dict)
 
   @property
   def success(self) -> bool:

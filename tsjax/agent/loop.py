@@ -22,6 +22,7 @@ JSON's episode record).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -66,6 +67,28 @@ def stack(scenes: Sequence[PatchScene]) -> PatchScene:
   """B PatchScenes -> one batched PatchScene (leading axis B on every field; patches padded
   to the largest side, ``perception.stack``)."""
   return perception.stack(list(scenes))
+
+
+STUCK_AFTER_MISSES = 2  # missed grasps of one object before the loop gives it up
+STUCK_MOVED_PIXELS = 2.0  # a stuck object seen this far (its mask centroid) from where it
+#                           was is tried again
+
+
+def mask_centre(seg: np.ndarray, obj: int) -> tuple[float, float]:
+  """(row, col) centroid of object ``obj``'s mask (segmentation id obj + 1); NaN if hidden."""
+  rows, cols = np.nonzero(np.asarray(seg) == obj + 1)
+  if rows.size == 0:
+    return (math.nan, math.nan)
+  return (float(rows.mean()), float(cols.mean()))
+
+
+def unstick(e: Episode, seg: np.ndarray) -> None:
+  """Forget the stuck objects of ``e`` now seen ``STUCK_MOVED_PIXELS`` or more from where
+  they were (pushed by another move, say): from there the arm may reach them."""
+  for obj, (r0, c0) in list(e.stuck.items()):
+    r, c = mask_centre(seg, obj)
+    if not math.hypot(r - r0, c - c0) < STUCK_MOVED_PIXELS:  # moved, or hidden (NaN)
+      del e.stuck[obj]
 
 
 def action_to_plan(obs, action, config: AgentConfig, avoid=()) -> robot.PlacePlan:
@@ -145,7 +168,9 @@ def _observe_all(chunk: list[Episode], config: AgentConfig, compiled: Compiled):
     return {}
   seen = {k: observe(chunk[k].scene, config) for k in pending}
   if config.search.hand_check:
-    seen = {k: (obs, hands.without(ps, chunk[k].stuck)) for k, (obs, ps) in seen.items()}
+    for k, (obs, ps) in seen.items():
+      unstick(chunk[k], obs.seg)
+      seen[k] = (obs, hands.without(ps, set(chunk[k].stuck)))
   rgbs = [seen[k][0].rgb for k in pending]
   masks = [seen[k][0].seg > 0 for k in pending]
   psi = _scores(compiled.score, rgbs, masks, config.batch)
@@ -331,10 +356,10 @@ def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi
   e.reports.append(report)
   if report.grasp_missed:
     e.missed.setdefault(a[0], []).append(plan.grasp)
-  if report.reason in ("ik_failed", "no_grasp"):  # nothing moved: the same plan would fail
-    e.stuck.add(a[0])
-  else:
-    e.stuck.clear()
+  # Nothing moved, so the same plan would fail again; or a second grasp missed it.
+  if (report.reason in ("ik_failed", "no_grasp")
+      or len(e.missed.get(a[0], ())) >= STUCK_AFTER_MISSES):
+    e.stuck[a[0]] = mask_centre(obs.seg, a[0])
   broken = failures(e.scene, config.off_tolerance, config.overlap_tolerance)
   if broken.overlap or report.collision:
     e.collisions += 1

@@ -40,12 +40,17 @@ def test_grasp_height_clamped_above_the_table_and_raised_for_the_palm():
   # A tall box 6 cm away along the closing direction (+y here) is under the palm.
   seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.02, 0.004),
                           (0.0, 0.06, 0.0, 0.03, 0.03, 0.15)])
-  g, _ = grasps.plan_grasp(seg, depth, 0)
+  g, _ = grasps.plan_grasp(seg, depth, 0, PlannerConfig(grasp_mode="centroid"))
   assert g.z == pytest.approx(0.15 - hand.PALM_ABOVE_GRASP + cfg.palm_clearance,
                               abs=1e-4)
-  # Raised 11 cm above a 4 mm object its fingers close on air, and 2 cm across and 4 mm
-  # high it has no other grasp: none.
-  assert not grasps.reaches(g, cfg) and g.strategy == "none"
+  # Raised 11 cm above a 4 mm object its fingers would close on air: the sampler takes
+  # it 3-4 cm along, the fingertips as low as they go, the hand clear of the box.
+  assert not grasps.reaches(g, cfg)
+  xy, h = backproject(depth)
+  sampled = grasps.plan_grasp(seg, depth, 0, cfg)[0]
+  assert sampled.strategy == "part" and sampled.z == pytest.approx(cfg.min_grasp_height)
+  assert 0.02 < abs(sampled.x) < cfg.max_lever and abs(sampled.y) < 0.01
+  assert not hand.under_hand(xy[seg == 2] - (sampled.x, sampled.y), sampled.yaw_deg).any()
 
 
 def test_a_short_object_beside_a_tall_one_is_not_grasped_above_its_top():
@@ -304,3 +309,24 @@ def test_the_centroid_grasps_fingers_do_not_come_down_on_a_neighbour(gap, centro
   landing = grasps.fingers_at(xy[seg == 2] - (g.x, g.y), g.yaw_deg, g.width, PlannerConfig())
   tip = g.z - hand.FINGERTIP_BELOW_GRASP
   assert g.strategy == "suction" or not (h[seg == 2][landing] > tip).any()
+
+
+def test_a_thin_object_too_wide_for_the_centroid_grasp_is_held_across_a_thin_part():
+  """Scissors-like: blades 10 x 1.4 cm, 4 mm high, joined at their pivot to finger rings
+  (two 4 x 4 cm square loops of 5 mm bars, 6 mm high) 9 cm across together: too wide
+  across for the centroid grasp, and far thinner than ``min_engagement``. The sampler
+  squeezes the blades with the fingertips as low as they go."""
+  bars = [(0.05, 0.0, 0.0, 0.10, 0.014, 0.004)]
+  for cy in (-0.0225, 0.0225):  # two square loops of 5 mm bars, 6 mm high
+    bars += [(-0.02, cy + dy, 0.0, 0.04, 0.005, 0.006) for dy in (-0.0175, 0.0175)]
+    bars += [(-0.02 + dx, cy, 0.0, 0.005, 0.04, 0.006) for dx in (-0.0175, 0.0175)]
+  seg, depth = synthetic(bars)
+  mask = seg > 0
+  xy, h = backproject(depth)
+  found = grasps.jaw_grasps(xy, h, mask, tuple(xy[mask].mean(axis=0)))
+  assert found
+  g = found[0]
+  cfg = PlannerConfig()
+  assert g.z == pytest.approx(cfg.min_grasp_height, abs=1e-6)  # as low as it goes
+  assert g.x > 0.0 and abs(g.y) < 0.01 and g.width < 0.03  # across the blades
+  assert grasps.plan_grasp_on(xy, h, mask, cfg)[0].strategy == "part"

@@ -253,7 +253,9 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       to the middle of its u-extent and its width must leave ``min_finger_margin`` per side;
     * both fingers (|v| <= FINGER_HALF_WIDTH, FINGER_THICKNESS thick, at the pre-shaped
       opening) must come down on free space: every height there ``finger_clearance``
-      below the fingertips, raising the grasp (once) if that keeps ``min_engagement``;
+      below the fingertips, raising the grasp (once) if that keeps ``min_engagement``
+      (or, for a thing thinner than that, the fingertips as low as they go, as
+      ``reaches`` allows the centroid grasp);
     * antipodal: the slice's two halves across the fingers (v < 0, v >= 0) end within
       ``contact_tolerance`` of each other on both sides, so the faces the pads squeeze
       run across them (no corners, no tangent caps of round edges), and the slice's
@@ -288,6 +290,7 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
     return []
   cand, _, d, hh, obj, (nrm,) = win
   middle = xy[mask].mean(axis=0)  # the footprint's centroid: about the centre of mass
+  lowest = config.min_grasp_height - FINGERTIP_BELOW_GRASP  # the fingertips go no lower
   found = []  # (cost, yaw index, grasp), one per closing direction
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
@@ -316,7 +319,8 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       uu = np.abs(u - shift[:, None])
       finger = in_v & (uu >= opening[:, None] / 2.0) & (
           uu <= opening[:, None] / 2.0 + FINGER_THICKNESS)
-      fh = np.where(finger, hh, 0.0).max(axis=1)
+      # what stands under the fingers (the table, up to finger_clearance, does not)
+      fh = np.where(finger & (hh > config.finger_clearance), hh, -np.inf).max(axis=1)
       # Antipodal: the slice's halves across the fingers (v < 0, v >= 0) end at the same
       # faces, else the pads squeeze a corner or a curved edge, which slips out.
       lo_half, hi_half = grasped & (v < 0.0), grasped & (v >= 0.0)
@@ -337,10 +341,12 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       # the fingertips (a lid's or a wall's edge), else the pads squeeze above a bulge.
       face = np.minimum(np.where(edge_lo, hh, -np.inf).max(1),
                         np.where(edge_hi, hh, -np.inf).max(1)) - tip
+      # A thin thing (scissors' blades) engages less: its fingertips go as low as they go.
+      low = tip <= lowest + 1e-9
       ok = (np.isfinite(top) & lo_half.any(axis=1) & hi_half.any(axis=1)
-            & (face >= config.min_engagement)
+            & ((face >= config.min_engagement) | (low & (face > 0.0)))
             & (width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING)
-            & (top - tip >= config.min_engagement)
+            & ((top - tip >= config.min_engagement) | low)
             & (skew <= config.contact_tolerance)
             & ((tilt <= math.tan(math.radians(config.friction_angle)) + 1e-9)
                | (width <= 2.0 * config.normal_blur)))

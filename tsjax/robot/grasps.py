@@ -41,8 +41,8 @@ from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject, object_mask, outward_normals
 from tsjax.robot.hand import (FINGER_HALF_WIDTH, FINGER_THICKNESS, FINGERTIP_BELOW_GRASP,
                               GRIPPER_MAX_OPENING, HAND_HALF_LENGTH, HAND_HALF_WIDTH,
-                              PALM_ABOVE_GRASP, finger_opening, hand_frame, hand_windows,
-                              under_hand)
+                              PALM_ABOVE_GRASP, finger_opening, fingers_down, hand_frame,
+                              hand_windows, under_hand)
 from tsjax.robot.suction import suction_grasps
 from tsjax.robot.types import Grasp, PlanError
 
@@ -130,10 +130,10 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   z = max(top_z - config.grasp_depth, highest - PALM_ABOVE_GRASP + config.palm_clearance,
           config.min_grasp_height)
   # The fingers come down beside the object at the pre-shaped opening: raised to clear
-  # what stands there (not the table: as low as finger_clearance counts as the table).
+  # what stands there.
   landing = fingers_at(xy.reshape(-1, 2) - (x, y), close_yaw, width, config)
   h_land = heights.reshape(-1)[landing]
-  below = float(h_land[h_land > config.finger_clearance].max(initial=0.0))
+  below = float(h_land[stands(h_land, config)].max(initial=0.0))
   if below > 0.0:
     z = max(z, below + config.finger_clearance + FINGERTIP_BELOW_GRASP)
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
@@ -156,21 +156,29 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
 def fingers_at(d: np.ndarray, yaw_deg: float, width: float, config: PlannerConfig
                ) -> np.ndarray:
   """[...] bool: which points ``d`` [..., 2] (table offsets from the grasp point) lie under
-  the two fingers as they come down, open to ``finger_opening(width)``, closing along
-  ``yaw_deg``."""
-  along, across = hand_frame(d, yaw_deg)
-  half = finger_opening(width, config) / 2.0
-  return (across <= FINGER_HALF_WIDTH) & (along >= half) & (along <= half + FINGER_THICKNESS)
+  the two fingers as they come down (``hand.fingers_down``), closing along ``yaw_deg``."""
+  return fingers_down(*hand_frame(d, yaw_deg), width, config)
+
+
+def stands(heights: np.ndarray, config: PlannerConfig) -> np.ndarray:
+  """[...] bool: which heights are something the fingertips must clear: above
+  ``finger_clearance`` (lower is the table, where the fingertips of a thin thing's grasp
+  come down)."""
+  return heights > config.finger_clearance
+
+
+def lowest_tip(config: PlannerConfig) -> float:
+  """The fingertips' lowest height (the grasp point at ``min_grasp_height``), metres."""
+  return config.min_grasp_height - FINGERTIP_BELOW_GRASP
 
 
 def reaches(grasp: Grasp, config: PlannerConfig) -> bool:
   """Whether a jaw grasp's fingertips come down onto the object: ``min_engagement`` below
-  its top, or as low as they ever go (``min_grasp_height``: a fork 4 mm thin). The palm
-  rule raises a grasp whose hand would land on a taller neighbour; raised above the
-  object's top, the fingers close on air."""
+  its top, or as low as they ever go (``lowest_tip``: a fork 4 mm thin). The palm rule
+  raises a grasp whose hand would land on a taller neighbour; raised above the object's
+  top, the fingers close on air."""
   tip = grasp.z - FINGERTIP_BELOW_GRASP
-  lowest = config.min_grasp_height - FINGERTIP_BELOW_GRASP
-  return tip <= max(grasp.top_z - config.min_engagement, lowest) + 1e-9
+  return tip <= max(grasp.top_z - config.min_engagement, lowest_tip(config)) + 1e-9
 
 
 def hand_turns(yaw_deg: float, config: PlannerConfig) -> list[float]:
@@ -252,8 +260,8 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       slice of a rim grasp); the grasp point moves
       to the middle of its u-extent and its width must leave ``min_finger_margin`` per side;
     * both fingers (|v| <= FINGER_HALF_WIDTH, FINGER_THICKNESS thick, at the pre-shaped
-      opening) must come down on free space: every height there ``finger_clearance``
-      below the fingertips, raising the grasp (once) if that keeps ``min_engagement``
+      opening: ``hand.fingers_down``) must come down on free space: whatever stands there
+      (``stands``: not the table) ``finger_clearance`` below the fingertips, raising the grasp (once) if that keeps ``min_engagement``
       (or, for a thing thinner than that, the fingertips as low as they go, as
       ``reaches`` allows the centroid grasp);
     * antipodal: the slice's two halves across the fingers (v < 0, v >= 0) end within
@@ -290,7 +298,6 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
     return []
   cand, _, d, hh, obj, (nrm,) = win
   middle = xy[mask].mean(axis=0)  # the footprint's centroid: about the centre of mass
-  lowest = config.min_grasp_height - FINGERTIP_BELOW_GRASP  # the fingertips go no lower
   found = []  # (cost, yaw index, grasp), one per closing direction
   for k in range(config.sample_yaws):
     yaw = 180.0 * k / config.sample_yaws
@@ -315,12 +322,8 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       with np.errstate(invalid="ignore"):
         # Pixel centres: the surface reaches about half a pixel beyond each extreme one.
         shift, width = (umin + umax) / 2.0, umax - umin + pixel_m
-      opening = finger_opening(width, config)
-      uu = np.abs(u - shift[:, None])
-      finger = in_v & (uu >= opening[:, None] / 2.0) & (
-          uu <= opening[:, None] / 2.0 + FINGER_THICKNESS)
-      # what stands under the fingers (the table, up to finger_clearance, does not)
-      fh = np.where(finger & (hh > config.finger_clearance), hh, -np.inf).max(axis=1)
+      finger = fingers_down(np.abs(u - shift[:, None]), np.abs(v), width[:, None], config)
+      fh = np.where(finger & stands(hh, config), hh, -np.inf).max(axis=1)
       # Antipodal: the slice's halves across the fingers (v < 0, v >= 0) end at the same
       # faces, else the pads squeeze a corner or a curved edge, which slips out.
       lo_half, hi_half = grasped & (v < 0.0), grasped & (v >= 0.0)
@@ -342,7 +345,7 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       face = np.minimum(np.where(edge_lo, hh, -np.inf).max(1),
                         np.where(edge_hi, hh, -np.inf).max(1)) - tip
       # A thin thing (scissors' blades) engages less: its fingertips go as low as they go.
-      low = tip <= lowest + 1e-9
+      low = tip <= lowest_tip(config) + 1e-9
       ok = (np.isfinite(top) & lo_half.any(axis=1) & hi_half.any(axis=1)
             & ((face >= config.min_engagement) | (low & (face > 0.0)))
             & (width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING)

@@ -58,6 +58,15 @@ def finger_sweep(along, across, width, config: PlannerConfig):
       along <= half + FINGER_THICKNESS)
 
 
+def fingers_down(along, across, width, config: PlannerConfig):
+  """[...] bool: which points, at distances ``along`` and ``across`` (``hand_frame``) from
+  a jaw grasp's point, the two fingers come down through, pre-shaped to
+  ``finger_opening(width)`` for an object slice of ``width``: a finger's width across, a
+  finger's thickness beyond the opening. The grasp samplers check the heights there."""
+  half = finger_opening(width, config) / 2.0
+  return (across <= FINGER_HALF_WIDTH) & (along >= half) & (along <= half + FINGER_THICKNESS)
+
+
 def hand_windows(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
                  config: PlannerConfig, fields: tuple[np.ndarray, ...] = ()):
   """Grasp candidates and what the hand could cover at each: the object's pixels on a

@@ -408,3 +408,46 @@ def test_probe_depth_stays_within_the_place_checks_clearance():
   assert motion.probe_depth(plan._replace(hand_clearance=0.012), cfg) == 0.012
   assert motion.probe_depth(plan._replace(hand_clearance=0.5), cfg) == 0.03
   assert motion.probe_depth(plan._replace(hand_clearance=-0.01), cfg) == 0.0
+
+
+def _lowest_hand_away_from(sim, seg, column, radius=0.05):
+  """Lowest height of the hand's links (the hand, the fingers) along a move's joint targets,
+  over the points more than ``radius`` from the (x, y) ``column`` (the hover point's)."""
+  import pybullet as pb
+  low = math.inf
+  for q in seg.targets:
+    for j, v in enumerate(q):
+      pb.resetJointState(sim.ik_robot, j, v, physicsClientId=sim.ik_client)
+    for link in range(7, pb.getNumJoints(sim.ik_robot, physicsClientId=sim.ik_client)):
+      p = pb.getLinkState(sim.ik_robot, link, computeForwardKinematics=True,
+                          physicsClientId=sim.ik_client)[4]
+      if math.hypot(p[0] - column[0], p[1] - column[1]) > radius:
+        low = min(low, p[2] - sim.cfg.table_z)
+  return low
+
+
+@pytest.mark.parametrize("kind", ["pybullet", "mujoco"])
+def test_hand_stays_high_on_its_way_to_an_object_near_the_base(kind, pybullet_arm):
+  # Office scenario 4 of seed 0: the planner moves the stapler, 0.26 m from the base,
+  # towards the table's centre. A joint-space move from home to its hover pose swings the
+  # hand down to 2 cm above the table near the base and sweeps the stapler off the
+  # table; the level transit keeps the hand at the home height until above it.
+  from tsjax import scenarios
+  from tsjax.agent import loop
+  from tsjax.agent.config import AgentConfig
+  from tsjax.config import search_preset
+  from tsjax.robot import motion
+  config = AgentConfig(plan=search_preset("tuned"), size=(96, 128))
+  scene = scenarios.scenario(0, "office", 4).scene
+  assert scene.objects[0].instance.category == "stapler"
+  obs, _ = loop.observe(scene, config)
+  plan = loop.action_to_plan(obs, (0, 6, 8, 1), config)
+  sim = pybullet_arm._sim
+  sim.reset_arm()
+  path = motion.plan_path(sim, plan, pybullet_arm.config)
+  assert path is not None
+  assert _lowest_hand_away_from(sim, path[0], path[0].end[:2]) > 0.12
+  arm = pybullet_arm if kind == "pybullet" else executor.make_executor("mujoco")
+  _, rep = arm.execute(scene, plan)
+  assert rep.success, rep.reason
+  assert rep.position_error < 0.01 and not rep.collision

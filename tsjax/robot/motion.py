@@ -110,6 +110,28 @@ def _line(sim: ArmSim, cfg: ArmConfig, q0: np.ndarray, p0, p1, yaw0: float,
   return Segment(qs, steps, tuple(p1))
 
 
+def _level_transit(sim: ArmSim, cfg: ArmConfig, home, q_hover: np.ndarray, hover,
+                   yaw: float) -> Segment | None:
+  """Home -> the hover pose ``q_hover`` without sweeping the table. A joint-space move to a
+  hover pose near the base swings the hand down to the table on the way; instead the hand
+  goes along a level line at the home grasp point's height to above the hover point (the
+  wrist turning on the way), then straight down to it. The lines are solved backwards
+  from ``q_hover`` (so the arm arrives in its IK branch), which leaves a joint-space move
+  between two arm poses with the hand at the home point, high above everything. None if a
+  waypoint is out of reach."""
+  above = (hover[0], hover[1], max(float(home[2]), hover[2]))
+  up = _line(sim, cfg, q_hover, hover, above, yaw, yaw)
+  if up is None:
+    return None
+  back = _line(sim, cfg, up.targets[-1], above, home, yaw, HOME_YAW)
+  if back is None:
+    return None
+  start = _joint_move(cfg, HOME_Q, back.targets[-1], home)
+  targets = (start.targets + back.targets[-2::-1] + [up.targets[-1]] + up.targets[-2::-1]
+             + [q_hover])
+  return Segment(targets, max(start.steps, back.steps, up.steps), tuple(hover))
+
+
 def _joint_move(cfg: ArmConfig, q0: np.ndarray, q1: np.ndarray, end) -> Segment:
   n = max(1, int(math.ceil(np.max(np.abs(q1 - q0)) / (cfg.joint_speed * 0.02))))
   return Segment([q0 + (k / n) * (q1 - q0) for k in range(1, n + 1)],
@@ -129,14 +151,16 @@ def key_poses(plan: PlacePlan, cfg: ArmConfig, yaw0: float, hover_z: float):
 
 
 def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | None:
-  """Every move of the script, solved before anything moves: a joint-space move from home
-  to the hover pose, then straight lines through the other key poses, and last the
+  """Every move of the script, solved before anything moves (the arm is at home): from
+  home to the hover pose, then straight lines through the other key poses, and last the
   slow line from the place pose ``probe_depth`` further down (``lower_to_contact``; no
   waypoints if they are out of reach).
 
-  Tries the grasp yaw (grasp.yaw_deg or + 180) nearest the home wrist angle first; the
-  hover pose is solved from several seeds (``panda_seeds``), every later waypoint from the
-  one before, so the arm never jumps between IK branches. None if no choice works.
+  Tries the grasp yaw (grasp.yaw_deg or + 180) nearest the home wrist angle first. The
+  hover pose is reached by ``_level_transit`` where its waypoints are in reach, else by a
+  joint-space move to the hover pose solved from several seeds (``panda_seeds``); every
+  later waypoint is solved from the one before, so the arm never jumps between IK
+  branches. None if no choice works.
   """
   g = plan.grasp
   hover_z = max(plan.travel_z, g.z + cfg.pregrasp)
@@ -149,15 +173,10 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
   cands = [HOME_YAW + float(wrap_deg(c - HOME_YAW)) for c in (g.yaw_deg, g.yaw_deg + 180.0)]
   cost = [max(abs(wrist_angle((g.x, g.y), c, cfg)),
               abs(wrist_angle((tx, ty), c + plan.rotation_deg, cfg))) for c in cands]
+  home = np.asarray(sim.grasp_point(), float)
   for i in np.argsort(cost):
     poses = key_poses(plan, cfg, cands[i], hover_z)
-    tried = []
-    for seed in panda_seeds(poses[0][0], poses[0][1], cfg, cfg.ik_restarts):
-      q = sim.ik(*poses[0], seed)
-      if q is None or any(np.max(np.abs(q - t)) < 0.05 for t in tried):
-        continue  # unreachable, or a branch that already failed
-      tried.append(q)
-      path = [_joint_move(cfg, HOME_Q, q, poses[0][0])]
+    for path in _transits(sim, cfg, home, poses[0]):
       for (p0, y0), (p1, y1) in zip(poses[:-1], poses[1:]):
         seg = _line(sim, cfg, path[-1].targets[-1], p0, p1, y0, y1)
         if seg is None:
@@ -171,6 +190,19 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
         # Out of reach below the place pose: release there.
         return path + [probe or Segment([], 1, (px, py, pz))]
   return None
+
+
+def _transits(sim: ArmSim, cfg: ArmConfig, home, hover):
+  """The first moves to try, each as a one-segment path: for each IK branch of the hover
+  pose ``(position, yaw)`` (solved from each seed, ``panda_seeds``), ``_level_transit``,
+  or where that is out of reach a joint-space move from home."""
+  tried = []
+  for seed in panda_seeds(hover[0], hover[1], cfg, cfg.ik_restarts):
+    q = sim.ik(*hover, seed)
+    if q is None or any(np.max(np.abs(q - t)) < 0.05 for t in tried):
+      continue  # unreachable, or a branch that already failed
+    tried.append(q)
+    yield [_level_transit(sim, cfg, home, q, *hover) or _joint_move(cfg, HOME_Q, q, hover[0])]
 
 
 def probe_depth(plan: PlacePlan, cfg: ArmConfig) -> float:

@@ -75,6 +75,10 @@ class ArmConfig:
   min_finger_gap: float = 0.002  # fingers closed tighter than this hold nothing
   collision_threshold: float = 0.01  # another object moved more than this: collision
   block_tolerance: float = 0.015  # grasp point this far from a reached waypoint: blocked
+  # A line's waypoints (1 cm or 5 degrees apart, each solved from the one before) may
+  # turn a joint at most this much from one to the next; more is a jump to another IK
+  # branch, not a path along the line.
+  max_joint_step: float = 0.5
   ik_position_tolerance: float = 0.003
   ik_angle_tolerance: float = 3.0  # degrees
   ik_restarts: int = 16  # random IK seeds for the hover pose, after the structured ones:

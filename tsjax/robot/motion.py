@@ -93,7 +93,11 @@ def _line(sim: ArmSim, cfg: ArmConfig, q0: np.ndarray, p0, p1, yaw0: float,
           speed: float | None = None) -> Segment | None:
   """IK waypoints along the straight line (p0, yaw0) -> (p1, yaw1), each solved from the
   one before, ``spacing`` apart (default ``cfg.waypoint``) at ``speed`` (default
-  ``cfg.speed``); None if any fails."""
+  ``cfg.speed``), slower where a joint would turn faster than ``cfg.joint_speed`` (near
+  a singularity a centimetre can take a third of a radian, and servos lag so far behind
+  that the hand leaves the line): there joint-space steps are put between the waypoints.
+  None if any fails or turns a joint more than ``cfg.max_joint_step`` from the waypoint
+  before (another IK branch)."""
   p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
   dist = float(np.linalg.norm(p1 - p0))
   turn = abs(yaw1 - yaw0)
@@ -103,10 +107,15 @@ def _line(sim: ArmSim, cfg: ArmConfig, q0: np.ndarray, p0, p1, yaw0: float,
   qs, q = [], q0
   for k in range(1, n + 1):
     a = k / n
-    q = sim.ik(p0 + a * (p1 - p0), yaw0 + a * (yaw1 - yaw0), q)
-    if q is None:
+    q_next = sim.ik(p0 + a * (p1 - p0), yaw0 + a * (yaw1 - yaw0), q)
+    if q_next is None:
       return None
-    qs.append(q)
+    turn_q = float(np.max(np.abs(q_next - q)))
+    if turn_q > cfg.max_joint_step:
+      return None
+    m = max(1, int(math.ceil(turn_q / (cfg.joint_speed * steps * cfg.time_step) - 1e-9)))
+    qs += [q + (j / m) * (q_next - q) for j in range(1, m)] + [q_next]
+    q = q_next
   return Segment(qs, steps, tuple(p1))
 
 

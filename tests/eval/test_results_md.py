@@ -174,6 +174,42 @@ edges = [0.85, 0.9, 0.95]
     results_md.render(root)
 
 
+def test_stages_table_by_hand(tmp_path):
+  root = str(tmp_path / "results")
+  prov = {"commit": "a" * 40, "command": "python -m experiments.train", "config": {}}
+  _write(root, "j/old.json", {"seconds": {"data": 60.0, "scorer": 900.0, "scorer_e1": 300.0,
+                                           "total": 1260.0}, "provenance": prov})
+  _write(root, "j/new.json", {"seconds": {"data": 30.0, "scorer": 500.0, "total": 530.0},
+                              "provenance": prov})
+  _write(root, "j/experiment.toml", """title = "Jobs"
+
+[[settings]]
+name = "old"
+files = ["j/old.json"]
+
+[[settings]]
+name = "new"
+files = ["j/new.json"]
+
+[[tables]]
+kind = "stages"
+settings = ["old", "new"]
+
+[[tables]]
+kind = "stages"
+settings = ["old", "new"]
+groups = [{label = "scorers", stages = ["scorer", "scorer_e1"]}]
+""")
+  text = results_md.render(root)
+  # Every stage: data 60 vs 30 (2.00×), scorer 900 vs 500 (1.80×), scorer_e1 only in old.
+  assert "| data | 60 | 30 | 2.00× |" in text
+  assert "| scorer | 900 | 500 | 1.80× |" in text
+  assert "| scorer_e1 | 300 | – | – |" in text
+  # Grouped: scorers 1,200 vs 500 (2.40×); the total 1,260 vs 530 (2.38×) closes each table.
+  assert "| scorers | 1,200 | 500 | 2.40× |" in text
+  assert text.count("| total | 1,260 | 530 | 2.38× |") == 2
+
+
 def test_expand_ranges():
   assert results_store.expand("a/s{1..3}.json") == ["a/s1.json", "a/s2.json", "a/s3.json"]
   assert results_store.expand("x{0..1}_{5..6}") == ["x0_5", "x0_6", "x1_5", "x1_6"]

@@ -29,6 +29,8 @@ setting may name files of another experiment's folder. The kinds of table:
 * ``place_check``: ``settings`` of ``experiments.place_check`` files.
 * ``bench``: ``setting`` (one ``experiments.bench --json`` file), ``rows`` of ``key``,
   ``label``, ``fmt`` and ``target``.
+* ``stages``: ``settings`` (each one main job's ``metrics.json``), ``groups`` (optional
+  ``label`` and ``stages`` to sum): wall seconds per stage, and the first's ÷ each other's.
 
 Episodes pair across settings by ``(env, scene)``: a pair is a win for a setting when its
 episode is judged tidy and the other setting's is not. No JAX.
@@ -46,7 +48,7 @@ from typing import Callable
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.results_store import EXPERIMENT, Store, expand
 from tsjax.eval.results_tables import (bench, closed_loop, place_check, score_bands,
-                                       stop_thresholds)
+                                       stages, stop_thresholds)
 
 HEADER = """# Results
 
@@ -71,7 +73,8 @@ under each section say which commit wrote them and how.
 
 TABLES: dict[str, Callable[[Store, dict, dict], list[str]]] = {
     "closed_loop": closed_loop, "stop_thresholds": stop_thresholds,
-    "score_bands": score_bands, "place_check": place_check, "bench": bench}
+    "score_bands": score_bands, "place_check": place_check, "bench": bench,
+    "stages": stages}
 
 
 def _notes(rels: list[str], provs: list[dict]) -> str:

@@ -212,3 +212,29 @@ def bench(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
     rows.append([r["label"], f"`{r['key']}`", format(v, r.get("fmt", "")),
                  r.get("target", "–")])
   return md_table(["figure", "key", "measured", "target"], rows)
+
+
+def stages(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
+  """Wall seconds per stage of main jobs (each setting one run's ``metrics.json``, its
+  ``seconds``), and how many times longer the first setting took than each other. The
+  table's optional ``groups`` (``[{label, stages}]``) sum stages that the jobs split
+  differently; by default every stage is a row. The last row is the total."""
+  names_ = table["settings"]
+  runs = []
+  for name in names_:
+    files = setting_files(settings[name])
+    if len(files) != 1:
+      raise EvaluationError(f"a stages table reads one file per setting ({name!r})")
+    runs.append(store.load(files[0])["seconds"])
+  groups = table.get("groups") or [
+      {"label": k, "stages": [k]}
+      for k in dict.fromkeys(k for r in runs for k in r if k != "total")]
+  rows = []
+  for g in groups + [{"label": "total", "stages": ["total"]}]:
+    vals = [sum(r[k] for k in g["stages"] if k in r) if any(k in r for k in g["stages"])
+            else None for r in runs]
+    row = [g["label"]] + ["–" if v is None else f"{v:,.0f}" for v in vals]
+    row += [f"{vals[0] / v:.2f}×" if vals[0] and v else "–" for v in vals[1:]]
+    rows.append(row)
+  return md_table(["stage"] + [f"{n} (s)" for n in names_]
+                  + [f"{names_[0]} ÷ {n}" for n in names_[1:]], rows)

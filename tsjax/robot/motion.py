@@ -126,8 +126,9 @@ def _level_transit(sim: ArmSim, cfg: ArmConfig, home, q_hover: np.ndarray, hover
   goes along a level line at the home grasp point's height to above the hover point (the
   wrist turning on the way), then straight down to it. The lines are solved backwards
   from ``q_hover`` (so the arm arrives in its IK branch), which leaves a joint-space move
-  between two arm poses with the hand at the home point, high above everything. None if a
-  waypoint is out of reach."""
+  between two arm poses with the hand at the home point, 0.41 m above the table; on the
+  way between them the hand still dips (to 0.16 m for the stapler 0.26 m from the base
+  whose direct move came down to 0.02 m). None if a waypoint is out of reach."""
   above = (hover[0], hover[1], max(float(home[2]), hover[2]))
   up = _line(sim, cfg, q_hover, hover, above, yaw, yaw)
   if up is None:
@@ -166,9 +167,9 @@ def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | N
   waypoints if they are out of reach).
 
   Tries the grasp yaw (grasp.yaw_deg or + 180) nearest the home wrist angle first. The
-  hover pose is reached by ``_level_transit`` where its waypoints are in reach, else by a
-  joint-space move to the hover pose solved from several seeds (``panda_seeds``); every
-  later waypoint is solved from the one before, so the arm never jumps between IK
+  hover pose is solved from several seeds (``panda_seeds``), each branch reached by
+  ``_level_transit`` (a joint-space move where that is out of reach; ``_transits``);
+  every later waypoint is solved from the one before, so the arm never jumps between IK
   branches. None if no choice works.
   """
   g = plan.grasp

@@ -31,14 +31,14 @@ def test_line_keeps_its_waypoints_where_the_joints_turn_slowly():
 
 def test_line_slows_down_where_a_joint_would_turn_faster_than_joint_speed():
   cfg = ArmConfig()
-  seg = motion._line(_LinearArm([1.0, 20.0, 0, 0, 0, 0, 0]), cfg, np.zeros(7),
-                     (0, 0, 0.1), (0.1, 0, 0.1), 0.0, 0.0)
+  arm = _LinearArm([1.0, 20.0, 0, 0, 0, 0, 0])
+  seg = motion._line(arm, cfg, np.zeros(7), (0, 0, 0.1), (0.1, 0, 0.1), 0.0, 0.0)
   # Joint 1 turns 0.2 rad per waypoint; at most 1.5 * 8 / 240 = 0.05 per target: each
   # waypoint is reached through 4 targets, the hand's speed cut to 0.3 / 4 m/s.
   assert len(seg.targets) == 40 and seg.steps == 8
   steps = np.abs(np.diff(np.array([np.zeros(7)] + seg.targets), axis=0)).max(axis=1)
   assert steps.max() <= cfg.joint_speed * seg.steps * cfg.time_step + 1e-12
-  assert seg.targets[3] == pytest.approx(_LinearArm([1.0, 20.0, 0, 0, 0, 0, 0]).gains * 0.01)
+  assert seg.targets[3] == pytest.approx(arm.gains * 0.01)
   assert seg.targets[-1][1] == pytest.approx(2.0)
 
 

@@ -148,3 +148,42 @@ def test_depth_footprint_keeps_a_flat_object_on_its_axis():
     assert deep.major == pytest.approx(plain.major, rel=0.05)
   with pytest.raises(ValueError, match="depth"):
     ellipse.fit_ellipse(mask, obs.depth[:-1])
+
+
+def _pen_mask():
+  """A pen seen from above at 96×128 (from the quick dataset): a column of 18 pixels and
+  one pixel beside its end, a contour OpenCV fits only after jittering it at random."""
+  m = np.zeros((96, 128), bool)
+  m[32:50, 68] = True
+  m[49, 69] = True
+  return m
+
+
+def test_a_degenerate_contour_gets_the_moments_whatever_came_before():
+  m = _pen_mask()
+  contours, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                 cv2.CHAIN_APPROX_NONE)
+  points = contours[0].reshape(-1, 2).astype(np.float32)
+  cv2.setRNGSeed(3)
+  a = cv2.fitEllipse(points)
+  cv2.setRNGSeed(4)
+  assert cv2.fitEllipse(points) != a  # OpenCV's own fit depends on its generator here
+  fits = set()
+  for seed in range(16):  # what earlier fits in the process left behind: before, seeds 10
+    cv2.setRNGSeed(seed)  # and 12 made OpenCV's fit a 630 and an 800 px ellipse, accepted
+    fits.add(ellipse.fit_ellipse(m))
+  assert len(fits) == 1
+  major, minor, angle = ellipse.moment_ellipse(m)
+  e = fits.pop()
+  assert (e.major, e.minor) == (major, minor)
+  assert e.major_yaw_deg == pytest.approx(
+      float(ellipse.camera.image_angle_to_yaw(angle)) % 180.0)
+
+
+def test_a_regular_contour_keeps_opencvs_fit():
+  m = _rect_mask((40, 60), 30, 9, 30.0)
+  contours, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                 cv2.CHAIN_APPROX_NONE)
+  (_, _), (d1, d2), _ = cv2.fitEllipse(contours[0].reshape(-1, 2).astype(np.float32))
+  e = ellipse.fit_ellipse(m)
+  assert e.major == pytest.approx(max(d1, d2)) and e.minor == pytest.approx(min(d1, d2))

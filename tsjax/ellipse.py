@@ -89,11 +89,12 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
   object's side, which skews its mask's ellipse (a laptop's by up to 25°); the centre
   stays the mask's centroid, where the patches are cut and pasted.
 
-  A mask too small for a fit (a contour of < 5 points), or one so thin that the fit
+  A mask too small for a fit (a contour of < 5 points), one whose contour OpenCV can only
+  fit after jittering it at random (``_contour_fit``), or one so thin that the fit
   degenerates (a knife seen edge-on: OpenCV can return axes of 1 and 0 pixels at an
   arbitrary angle), gets the ellipse of its second moments (``moment_ellipse``) instead:
   the fit is used only when finite, at least a pixel across, and no shorter than half the
-  moments' major axis.
+  moments' major axis. The result is a function of the mask (and depth) alone.
 
   An ellipse with minor ≥ ``ISOTROPIC``·major has no meaningful angle: a square coaster's
   came out anywhere in 0–45° of its sides, so "bin 0" never squared it with the table.
@@ -119,8 +120,9 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
     pixels, contour = to_footprint(pixels, depth), to_footprint(contour, depth)
   moments = _moments(pixels)
   major, minor, major_img = moments
-  if len(contour) >= 5:
-    (_, _), (d1, d2), angle = cv2.fitEllipse(contour.astype(np.float32))
+  box = _contour_fit(contour) if len(contour) >= 5 else None
+  if box is not None:
+    (_, _), (d1, d2), angle = box
     # OpenCV's angle rotates the first axis (length d1) from +col towards +row.
     fit = (d1, d2, angle) if d1 >= d2 else (d2, d1, angle + 90.0)
     if all(map(math.isfinite, fit)) and fit[1] >= 1.0 and fit[0] >= 0.5 * moments[0]:
@@ -129,6 +131,23 @@ def fit_ellipse(mask: np.ndarray, depth: np.ndarray | None = None) -> Ellipse:
     major_img = _rect_angle(contour)
   yaw = float(camera.image_angle_to_yaw(major_img)) % 180.0
   return Ellipse(center, float(major), float(minor), yaw)
+
+
+def _contour_fit(contour: np.ndarray):
+  """``cv2.fitEllipse`` of a contour [n, 2] (n >= 5), or None where it is degenerate.
+
+  On a contour of nearly collinear points (a pen 1 px wide) OpenCV jitters the points with
+  its global random generator and fits again, so the result depended on how many such fits
+  the process had made before (one cached patch of the policy differed between two runs of
+  the same job). Fitted under two seeds, a contour whose fit is the same both times is one
+  OpenCV fits as it is; one whose fits differ is degenerate, and gets the moments.
+  """
+  points = contour.astype(np.float32)
+  fits = []
+  for seed in (0, 1):
+    cv2.setRNGSeed(seed)
+    fits.append(cv2.fitEllipse(points))
+  return fits[0] if fits[0] == fits[1] else None
 
 
 def axis_rotation(current_major_yaw_deg: float, target_major_yaw_deg: float) -> float:

@@ -330,3 +330,19 @@ def test_a_thin_object_too_wide_for_the_centroid_grasp_is_held_across_a_thin_par
   assert g.z == pytest.approx(cfg.min_grasp_height, abs=1e-6)  # as low as it goes
   assert g.x > 0.0 and abs(g.y) < 0.01 and g.width < 0.03  # across the blades
   assert grasps.plan_grasp_on(xy, h, mask, cfg)[0].strategy == "part"
+
+
+def test_a_blade_lying_flat_is_sucked_rather_than_pinched_by_its_edge():
+  cfg = PlannerConfig()
+  # A knife's blade: 3 mm tall, so the pads (their tips 1.5 mm above the table at the
+  # lowest) would squeeze 1.5 mm of its edge, under min_pinch = 3 mm.
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.03, 0.003)])
+  g, _ = grasps.plan_grasp(seg, depth, 0, cfg)
+  assert g.strategy == "suction"
+  for other in (dataclasses.replace(cfg, min_pinch=0.0), PlannerConfig(suction=False)):
+    pinched, _ = grasps.plan_grasp(seg, depth, 0, other)
+    assert pinched.strategy == "centroid" and not grasps.pinches(pinched, cfg)
+  # 6 mm tall, the pads squeeze 4.5 mm of its side: the centroid grasp stands.
+  seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.03, 0.006)])
+  g, _ = grasps.plan_grasp(seg, depth, 0, cfg)
+  assert g.strategy == "centroid" and grasps.pinches(g, cfg)

@@ -27,6 +27,7 @@ class PlannerConfig:
   min_finger_margin: float = 0.004  # ... and at least this much (opening permitting)
   finger_clearance: float = 0.004  # fingertips at least this far above what is under them
   min_engagement: float = 0.008  # fingertips at least this far below the grasped top
+  min_pinch: float = 0.003  # a centroid grasp pinching less of the side goes to suction
   sample_spacing: float = 0.008  # spacing of sampled grasp points, metres
   sample_yaws: int = 12  # closing directions sampled over [0, 180)
   max_candidates: int = 250  # at most this many sampled grasp points (coarser grid if more)

@@ -79,6 +79,8 @@ def plan_grasp(obs_seg: np.ndarray, obs_depth: np.ndarray, obj_index: int,
   ``finger_clearance``, and never below ``min_grasp_height``. If the object is too
   wide for that grasp, or the raise leaves its fingertips above the object (``reaches``),
   the samplers of ``grasp_order`` look for another; ``strategy="none"`` if they find none.
+  A centroid grasp that reaches but pinches less than ``min_pinch`` of the object's side
+  (``pinches``: a knife or a fork lying flat) is kept only if no suction grasp is found.
 
   Args:
     obs_seg: [H, W_] int segmentation (object i has id i + 1).
@@ -139,7 +141,14 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
   centre = (float(x), float(y))
   fits = width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING
-  if config.grasp_mode == "centroid" or (fits and reaches(grasp, config)):
+  if config.grasp_mode == "centroid":
+    return grasp, float(major), top_all, centre
+  if fits and reaches(grasp, config):
+    if config.suction and not pinches(grasp, config):
+      # A thin thing's side (a knife's blade) slips out of the pads; a cup on its top holds.
+      held = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config), config)
+      if held:
+        return held[0], float(major), top_all, centre
     return grasp, float(major), top_all, centre
   for kind in grasp_order(top_all, config):
     if kind == "suction":
@@ -179,6 +188,13 @@ def reaches(grasp: Grasp, config: PlannerConfig) -> bool:
   top, the fingers close on air."""
   tip = grasp.z - FINGERTIP_BELOW_GRASP
   return tip <= max(grasp.top_z - config.min_engagement, lowest_tip(config)) + 1e-9
+
+
+def pinches(grasp: Grasp, config: PlannerConfig) -> bool:
+  """Whether a jaw grasp's pads squeeze at least ``min_pinch`` of the object's side (its
+  top above the fingertips). A knife's blade, 2 mm above the lowest the fingertips go, is
+  pinched by its upper edge; MuJoCo's pads let it slide out on the lift."""
+  return grasp.top_z - (grasp.z - FINGERTIP_BELOW_GRASP) >= config.min_pinch - 1e-9
 
 
 def hand_turns(yaw_deg: float, config: PlannerConfig) -> list[float]:

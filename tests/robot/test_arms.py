@@ -351,6 +351,24 @@ def test_pybullet_picks_a_toothpaste_beside_a_tall_bottle(pybullet_arm):
   assert math.hypot(new.objects[0].x + 0.1, new.objects[0].y + 0.05) < 0.02
 
 
+def test_pybullet_carries_a_tall_bottle_high_enough_to_clear_another(pybullet_arm):
+  """A 24 cm cleanser carried across another, held 3.5 cm under its top: its bottom clears
+  the other's top by travel_clearance at a 0.49 m transit. Capped at 0.32 m (the
+  fallback where the arm cannot reach higher) it knocks the other over."""
+  from tsjax.world import objects
+  bottle = objects.instances("cleanser")[0]
+  scene = pybullet_arm.settle(make_scene(PlacedObject(bottle, 0.0, -0.15, 0.0),
+                                         PlacedObject(bottle, 0.0, 0.0, 0.0)))
+  obs = observe(scene)
+  plan = places.plan_pick_place(*obs, 0, 0.0, 0.15, 0.0)
+  assert plan.travel_z > 0.45
+  new, rep = pybullet_arm.execute(scene, plan)
+  assert rep.success and not rep.collision, rep
+  assert rep.max_displacement < 0.005
+  _, low = pybullet_arm.execute(scene, plan._replace(travel_z=ArmConfig().low_travel_z))
+  assert low.collision
+
+
 class _ReleaseHeight:
   """An ``ArmSim`` that notes the held object's height when the fingers open or the cup
   lets go."""

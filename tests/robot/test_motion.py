@@ -48,3 +48,32 @@ def test_line_refuses_a_jump_to_another_ik_branch_and_an_unreachable_waypoint():
   assert motion._line(jump, cfg, np.zeros(7), (0, 0, 0.1), (0.1, 0, 0.1), 0.0, 0.0) is None
   short = _LinearArm([1.0] * 7, reach=0.05)
   assert motion._line(short, cfg, np.zeros(7), (0, 0, 0.1), (0.1, 0, 0.1), 0.0, 0.0) is None
+
+
+def test_a_transit_out_of_reach_is_solved_again_at_the_low_travel_height(monkeypatch):
+  from tsjax.robot.types import Grasp, PlacePlan
+  cfg = ArmConfig()
+  tried = []
+
+  def solve(sim, plan, cfg):  # reaches transits up to 0.4 m
+    tried.append(plan.travel_z)
+    return None if plan.travel_z > 0.4 else [plan.travel_z]
+
+  monkeypatch.setattr(motion, "solve_path", solve)
+  g = Grasp(0.0, 0.0, 0.2, 0.0, 0.05, 0.24)
+  plan = PlacePlan(obj=0, grasp=g, center_x=0.0, center_y=0.0, major_yaw_deg=0.0,
+                   target_x=0.1, target_y=0.0, target_major_yaw_deg=0.0, rotation_deg=0.0,
+                   place_z=0.2, travel_z=0.48, support_z=0.0)
+  assert motion.plan_path(None, plan, cfg) == [cfg.low_travel_z] and tried == [0.48, 0.32]
+  tried.clear()
+  assert motion.plan_path(None, plan._replace(travel_z=0.38), cfg) == [0.38]
+  assert tried == [0.38]
+  tried.clear()
+  assert motion.plan_path(None, plan._replace(travel_z=0.3), cfg) == [0.3]
+  assert tried == [0.3]
+  monkeypatch.setattr(motion, "solve_path", lambda sim, plan, cfg: tried.append(plan.travel_z))
+  tried.clear()
+  assert motion.plan_path(None, plan, cfg) is None and tried == [0.48, 0.32]
+  tried.clear()
+  assert motion.plan_path(None, plan._replace(travel_z=0.3), cfg) is None
+  assert tried == [0.3]  # at or under the low height already: nothing lower to try

@@ -20,7 +20,11 @@ class PlannerConfig:
   top_quantile: float = 0.9  # robust "top": this quantile of the heights there
   travel_clearance: float = 0.04  # carried object's bottom above everything else, metres
   min_lift: float = 0.08  # grasp point at least this far above the grasp height in transit
-  max_travel_height: float = 0.32  # cap on the transit height of the grasp point, metres
+  # Cap on the transit height of the grasp point, metres. The carried object's bottom
+  # clears everything else by travel_clearance below it: a 24 cm cleanser held 3.5 cm
+  # under its top needs 0.49 m beside another (at 0.32 it swept 3 of 30 tall bottles'
+  # neighbours); ``ArmConfig.low_travel_z`` is the fallback where the arm cannot reach.
+  max_travel_height: float = 0.5
   release_clearance: float = 0.005  # object bottom above its support when released
   grasp_mode: str = "auto"  # "auto": centroid if it fits, else sample_grasps; "centroid"
   finger_margin: float = 0.012  # fingers open this much wider than the object per side
@@ -80,6 +84,7 @@ class ArmConfig:
   # turn a joint at most this much from one to the next; more is a jump to another IK
   # branch, not a path along the line.
   max_joint_step: float = 0.5
+  low_travel_z: float = 0.32  # a path out of reach at the plan's travel height: this one
   ik_position_tolerance: float = 0.003
   ik_angle_tolerance: float = 3.0  # degrees
   ik_restarts: int = 16  # random IK seeds for the hover pose, after the structured ones:

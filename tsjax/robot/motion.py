@@ -161,6 +161,16 @@ def key_poses(plan: PlacePlan, cfg: ArmConfig, yaw0: float, hover_z: float):
 
 
 def plan_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | None:
+  """Every move of the script (``solve_path``) at the plan's travel height, or where that
+  is out of reach at ``cfg.low_travel_z`` (the carried object may then brush the tops of
+  taller neighbours on its way). None if neither works."""
+  path = solve_path(sim, plan, cfg)
+  if path is None and plan.travel_z > cfg.low_travel_z:
+    path = solve_path(sim, plan._replace(travel_z=cfg.low_travel_z), cfg)
+  return path
+
+
+def solve_path(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> list[Segment] | None:
   """Every move of the script, solved before anything moves (the arm is at home): from
   home to the hover pose, then straight lines through the other key poses, and last the
   slow line from the place pose ``probe_depth`` further down (``lower_to_contact``; no

@@ -277,9 +277,9 @@ def jaw_grasps(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray, centre,
       to the middle of its u-extent and its width must leave ``min_finger_margin`` per side;
     * both fingers (|v| <= FINGER_HALF_WIDTH, FINGER_THICKNESS thick, at the pre-shaped
       opening: ``hand.fingers_down``) must come down on free space: whatever stands there
-      (``stands``: not the table) ``finger_clearance`` below the fingertips, raising the grasp (once) if that keeps ``min_engagement``
-      (or, for a thing thinner than that, the fingertips as low as they go, as
-      ``reaches`` allows the centroid grasp);
+      (``stands``: not the table) ``finger_clearance`` below the fingertips, raising the
+      grasp (once) if that keeps ``min_engagement`` (or, for a thing thinner than that,
+      the fingertips as low as they go, as ``reaches`` allows the centroid grasp);
     * antipodal: the slice's two halves across the fingers (v < 0, v >= 0) end within
       ``contact_tolerance`` of each other on both sides, so the faces the pads squeeze
       run across them (no corners, no tangent caps of round edges), and the slice's

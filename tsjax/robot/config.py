@@ -71,6 +71,7 @@ class ArmConfig:
   pregrasp: float = 0.10  # approach and retreat distance above the grasp / place, metres
   grip_force: float = 40.0  # N per finger
   finger_margin: float = 0.012  # fingers open this much wider than the object on each side
+  release_margin: float = 0.004  # ... and at the place, letting go, only this much
   close_seconds: float = 0.5
   open_seconds: float = 0.3
   settle_tolerance: float = 0.003  # rad, joint error that ends a move

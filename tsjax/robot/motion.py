@@ -288,6 +288,9 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   # Pre-shape the hand to the object's width plus a margin: a wide-open hand hits neighbours.
   # With suction the fingers stay closed: their tips carry the cup.
   open_w = 0.0 if suction else min(GRIPPER_OPEN, plan.grasp.width + 2 * cfg.finger_margin)
+  # At the place the fingers open only as far as letting go needs: a pre-shaped opening
+  # sweeps the pads into a neighbour beside the target (a book 1 cm, from a pen's place).
+  let_go_w = min(open_w, plan.grasp.width + 2 * cfg.release_margin)
   force = cfg.grip_force
 
   def go(k: int, width: float) -> bool:
@@ -296,12 +299,12 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     sim.track(seg.targets, seg.steps, width, force)
     return np.linalg.norm(sim.grasp_point() - seg.end) <= cfg.block_tolerance
 
-  def release() -> None:
+  def release(width: float = open_w) -> None:
     if suction:
       sim.detach()
       sim.step(int(round(cfg.open_seconds / cfg.time_step)))
     else:
-      sim.grip(open_w, force, cfg.open_seconds)
+      sim.grip(width, force, cfg.open_seconds)
 
   def holding() -> bool:
     """The grasp still holds: fingers not closed on nothing (suction: always)."""
@@ -342,11 +345,11 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     release()
     return Outcome(True, blocked=True)
   done = lower_to_contact(sim, path[7], plan.obj, cfg)
-  release()
+  release(let_go_w)
   # Back up the way it came down, then retreat from the place pose.
   back = done[-2::-1] + [path[5].targets[-1]]
-  sim.track(back, path[7].steps, open_w, force)
-  return Outcome(True, blocked=not go(6, open_w))  # retreat
+  sim.track(back, path[7].steps, let_go_w, force)
+  return Outcome(True, blocked=not go(6, let_go_w))  # retreat
 
 
 def read_scene(scene, object_pose):

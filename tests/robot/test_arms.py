@@ -414,6 +414,30 @@ def test_arms_lower_the_object_onto_its_support_before_letting_go(kind, pybullet
   assert heights[0] < 0.004 and heights[1] > 0.015, heights
 
 
+def test_pybullet_fingers_let_go_without_sweeping_a_neighbour_beside_the_target(pybullet_arm):
+  """A box put down 10 mm from a low block along its closing direction (the place check
+  off): opened to the 12 mm pre-shape the fingers push the block; opened release_margin
+  = 4 mm they leave it."""
+  import dataclasses
+  box, block = box_instance(0.10, 0.05, 0.06), box_instance(0.08, 0.03, 0.03, mass=0.05,
+                                                             category="block")
+  # The box is placed at (0, 0.1), yaw 0: fingers close along y, its sides at y = 0.075 and
+  # 0.125; the block's near side at y = 0.135.
+  scene = pybullet_arm.settle(make_scene(PlacedObject(box, 0.05, -0.15, 0.0),
+                                         PlacedObject(block, 0.0, 0.15, 0.0)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.0, 0.1, 0.0,
+                                PlannerConfig(place_check=False))
+  assert plan.grasp.yaw_deg % 180.0 == pytest.approx(90.0, abs=1.0)
+  reps = {}
+  for margin in (ArmConfig().release_margin, ArmConfig().finger_margin):
+    arm = executor.make_executor("pybullet")
+    arm.config = dataclasses.replace(arm.config, release_margin=margin)
+    reps[margin] = arm.execute(scene, plan)[1]
+    arm.close()
+  assert reps[0.004].success and reps[0.004].max_displacement < 0.005, reps[0.004]
+  assert reps[0.012].max_displacement > 0.005, reps[0.012]
+
+
 def test_probe_depth_stays_within_the_place_checks_clearance():
   """Below the planned release height the hand goes down at most ``place_probe`` and no
   further than the slack the place check measured there (so the opening fingers stay

@@ -428,14 +428,15 @@ def test_pybullet_fingers_let_go_without_sweeping_a_neighbour_beside_the_target(
   plan = places.plan_pick_place(*observe(scene), 0, 0.0, 0.1, 0.0,
                                 PlannerConfig(place_check=False))
   assert plan.grasp.yaw_deg % 180.0 == pytest.approx(90.0, abs=1.0)
+  narrow, wide = ArmConfig().release_margin, ArmConfig().finger_margin  # 4 and 12 mm
   reps = {}
-  for margin in (ArmConfig().release_margin, ArmConfig().finger_margin):
+  for margin in (narrow, wide):
     arm = executor.make_executor("pybullet")
     arm.config = dataclasses.replace(arm.config, release_margin=margin)
     reps[margin] = arm.execute(scene, plan)[1]
     arm.close()
-  assert reps[0.004].success and reps[0.004].max_displacement < 0.005, reps[0.004]
-  assert reps[0.012].max_displacement > 0.005, reps[0.012]
+  assert reps[narrow].success and reps[narrow].max_displacement < 0.005, reps[narrow]
+  assert reps[wide].max_displacement > 0.005, reps[wide]
 
 
 def test_probe_depth_stays_within_the_place_checks_clearance():

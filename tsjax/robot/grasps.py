@@ -141,22 +141,19 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   grasp = Grasp(float(x), float(y), float(z), float(close_yaw), width, top_z)
   centre = (float(x), float(y))
   fits = width + 2.0 * config.min_finger_margin <= GRIPPER_MAX_OPENING
+
+  def sucked() -> Grasp | None:
+    found = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config), config)
+    return found[0] if found else None
+
   if config.grasp_mode == "centroid":
     return grasp, float(major), top_all, centre
   if fits and reaches(grasp, config):
-    if config.suction and not pinches(grasp, config):
-      # A thin thing's side (a knife's blade) slips out of the pads; a cup on its top holds.
-      held = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config), config)
-      if held:
-        return held[0], float(major), top_all, centre
-    return grasp, float(major), top_all, centre
+    # A thin thing's side (a knife's blade) slips out of the pads; a cup on its top holds.
+    held = sucked() if config.suction and not pinches(grasp, config) else None
+    return (grasp if held is None else held), float(major), top_all, centre
   for kind in grasp_order(top_all, config):
-    if kind == "suction":
-      found = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config),
-                             config)
-      found = found[0] if found else None
-    else:
-      found = sample_grasps(xy, heights, mask, centre, config)
+    found = sucked() if kind == "suction" else sample_grasps(xy, heights, mask, centre, config)
     if found is not None:
       return found, float(major), top_all, centre
   return grasp._replace(strategy="none"), float(major), top_all, centre

@@ -16,7 +16,10 @@ naming it, exit status 2.
 
 Many devices and hosts: every network trains data-parallel over all devices
 (``tsjax.parallel.mesh``; the global batches are the preset's, and one that does not
-divide over the devices is refused, exit status 2). ``--coordinator HOST:PORT
+divide over the devices is refused, exit status 2), and an ensemble's members train side
+by side, each on its share of them (``tsjax.parallel.lanes``); on a CPU the cores are split
+into devices for that (``--set cpu_devices=N``; default one per core, at most the
+ensemble's size). ``--coordinator HOST:PORT
 --num-processes N --process-id I`` joins N processes (the same command on each; a SLURM
 or Open MPI launch is detected without them); each reads its rows of every batch and
 process 0 alone writes. With N > 1 the dataset must exist (``--data``, made by
@@ -34,7 +37,7 @@ import sys
 
 from experiments import flags
 from tsjax import config as config_lib
-from tsjax import parallel
+from tsjax import cores, parallel
 from tsjax import run as run_lib
 from tsjax import scorer
 from tsjax.data import schema
@@ -107,9 +110,11 @@ def check_layout(config: config_lib.TrainConfig, mesh, data_given: bool) -> str:
     raise parallel.ParallelError(f"{processes} processes train on an existing dataset: "
                                  "make it with python -m experiments.generate, then pass "
                                  "--data DIR")
+  split = (f"; ensembles side by side on {parallel.devices(parallel.ensemble_mesh())} CPU "
+           "devices" if parallel.cpu_split() else "")
   return (f"experiments.train: preset {config.preset} on {parallel.describe(mesh)}; batches "
           f"scorer {config.scorer.batch} ({scorer_share} per device), policy "
-          f"{policy.batch} ({policy_share} per device)")
+          f"{policy.batch} ({policy_share} per device){split}")
 
 
 def _open(run_dir: str, config: config_lib.TrainConfig, resume: bool) -> dict:
@@ -134,6 +139,7 @@ def main(argv=None) -> int:
     print(f"experiments.train: error: {e}", file=sys.stderr)
     return 2
   try:
+    parallel.split_cpu(config.split_cpu_into(cores.local_cores()))  # before JAX starts
     flags.start_distributed(args)
     mesh = parallel.mesh()
     layout = check_layout(config, mesh, args.data is not None)
@@ -156,7 +162,8 @@ def main(argv=None) -> int:
               f"{run_dir} once training has finished", flush=True)
     metrics.update(preset=config.preset, config=config_lib.to_dict(config))
     ctx = Context(config, data_dir, run_dir, make_data=args.data is None,
-                  progress=not args.no_progress and main_process, mesh=mesh)
+                  progress=not args.no_progress and main_process, mesh=mesh,
+                  ensemble_mesh=parallel.ensemble_mesh())
     metrics = run_stages(ctx, metrics)
   except parallel.ParallelError as e:
     print(f"experiments.train: error: {e}", file=sys.stderr)

@@ -276,3 +276,59 @@ print("ok")
 def test_one_policy_step_on_four_devices_matches_one():
   proc = run_python(POLICY_STEP_ON_FOUR, devices=4, args=[ROOT], timeout=900)
   assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]
+
+
+# Split CPU cores: three members (looped) on the two devices of a split CPU train side by
+# side, member k on device k mod 2, each with bitwise the weights ``fit`` gives it alone on
+# one device; single networks and the planner's meshes keep the first device only. Vmapped,
+# the lane of two stacks them and the lane of one steps its member alone.
+SPLIT = """
+import os, tempfile
+import numpy as np, jax
+from tsjax import parallel, scorer
+from tsjax.config import ScorerConfig
+from tsjax.data import stream
+
+assert parallel.split_cpu(2) and parallel.cpu_split()
+assert not parallel.split_cpu(3)  # the backend has started: its devices stay
+assert jax.local_device_count() == 2
+assert parallel.devices(parallel.mesh()) == 1 and parallel.devices(parallel.local_mesh()) == 1
+every = parallel.ensemble_mesh()
+assert parallel.devices(every) == 2 and parallel.record(parallel.mesh())["split_cpu_devices"] == 2
+lanes = parallel.lanes(every, 3)
+assert [[d.id for d in l.devices.flat] for l in lanes] == [[0], [1]]
+assert parallel.lanes(every, 1) == [every]
+
+tmp = tempfile.mkdtemp()
+rng = np.random.default_rng(0)
+F, size = 32, (32, 48)
+frames = stream.ArrayFrames(rng.integers(0, 256, (F, *size, 3), dtype=np.uint8),
+                            rng.integers(-1, 3, (F, *size)).astype(np.int8),
+                            rng.uniform(size=F).astype(np.float32))
+cfgs = [ScorerConfig(width=4, size=size, lr=3e-3, batch=8, epochs=2, seed=s) for s in (0, 2, 4)]
+flat = lambda t: np.concatenate([np.ravel(x) for x in jax.tree_util.tree_leaves(t)])
+alone = [scorer.fit(c, frames, ckpt_path=os.path.join(tmp, f"alone{k}.ckpt"), progress=False)
+         for k, c in enumerate(cfgs)]
+side = scorer.fit_ensemble(cfgs, frames, [os.path.join(tmp, f"side{k}.ckpt") for k in range(3)],
+                           vmap=False, progress=False)
+for (p1, s1, h1), (p2, s2, h2) in zip(alone, side):
+  assert np.array_equal(flat(p1), flat(p2)) and np.array_equal(flat(s1), flat(s2))
+  assert h1 == h2
+stacked = scorer.fit_ensemble(cfgs, frames,
+                              [os.path.join(tmp, f"stacked{k}.ckpt") for k in range(3)],
+                              vmap=True, progress=False)
+for k, ((p1, _, h1), (p2, _, h2)) in enumerate(zip(alone, stacked)):
+  if k == 1:  # alone on its lane: its own train_step
+    assert np.array_equal(flat(p1), flat(p2)), k
+  np.testing.assert_allclose(h1, h2, rtol=1e-3)
+print("ok")
+"""
+
+
+def test_ensemble_members_on_split_cpu_devices_keep_the_weights_of_one_alone():
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  env["PYTHONPATH"] = os.pathsep.join([ROOT] + [p for p in [os.environ.get("PYTHONPATH")]
+                                               if p])
+  proc = subprocess.run([sys.executable, "-c", SPLIT], env=env, capture_output=True,
+                        text=True, timeout=600)
+  assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]

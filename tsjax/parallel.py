@@ -15,6 +15,14 @@ stream tsjax uses (see ``tsjax/__init__.py``).
 On a CPU machine ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` gives N devices,
 and processes joined over 127.0.0.1 use gloo collectives, so all of this runs and is tested
 on one machine.
+
+Ensembles: the members of an ensemble train side by side, member k on lane k mod L of
+``lanes`` (L blocks of every process's devices), data-parallel within its lane. A CPU's
+cores can be split into several devices for that alone (``split_cpu``): two programs on the
+two devices of a 2-core machine keep the cores busier than one program on both (1.37× the
+images per second of the quick scorer's training, ``experiments.bench``). Such devices
+share the same cores, so everything else runs on the first of them: ``mesh`` and
+``local_mesh`` then hold one device per process, and ``ensemble_mesh`` all of them.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import numpy as np
 
 AXIS = "data"
 DEFAULT_TIMEOUT_S = 60  # how long ``initialize`` waits for every process to join
+_split = {"cpu": False}  # whether ``split_cpu`` split this process's CPU into devices
 
 
 class ParallelError(ValueError):
@@ -121,21 +130,89 @@ def initialize(dist: Distributed = Distributed()) -> None:
                         f"{first[:200]}") from None
 
 
+def split_cpu(n: int) -> bool:
+  """Split this process's CPU into ``n`` JAX devices (``jax_num_cpu_devices``), for
+  ensemble members to train side by side (``lanes``). Call it before any JAX operation
+  (``initialize`` may follow); once the backend has started, or when ``XLA_FLAGS`` forces
+  a device count, the devices stay as they are. GPU and TPU backends are unaffected.
+  Returns whether the split was asked for.
+  """
+  import jax  # pylint: disable=import-outside-toplevel
+  if n <= 1 or "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+    return False  # one device, or devices the user forced: those stay
+  try:
+    jax.config.update("jax_num_cpu_devices", n)
+  except RuntimeError:  # the backend has started: its devices stay
+    return False
+  _split["cpu"] = True
+  return True
+
+
+def cpu_split() -> bool:
+  """Whether this process's devices are CPU cores split by ``split_cpu``."""
+  import jax  # pylint: disable=import-outside-toplevel
+  return (_split["cpu"] and jax.default_backend() == "cpu"
+          and jax.local_device_count() > 1)
+
+
+def _network_devices() -> list:
+  """Every device of every process, or the first of each process's when ``split_cpu``
+  split the CPU (those devices share the same cores)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  if not cpu_split():
+    return jax.devices()
+  first: dict[int, Any] = {}
+  for d in jax.devices():
+    first.setdefault(d.process_index, d)
+  return [first[p] for p in sorted(first)]
+
+
 def mesh():
   """The 1-D mesh over every device of every process, axis ``data`` (GSPMD-style, auto
-  axis types)."""
+  axis types); one device per process when ``split_cpu`` split the CPU."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from jax.sharding import AxisType  # pylint: disable=import-outside-toplevel
+  devs = _network_devices()
+  return jax.make_mesh((len(devs),), (AXIS,), axis_types=(AxisType.Auto,), devices=devs)
+
+
+def ensemble_mesh():
+  """The 1-D mesh over every device of every process, split CPU devices included: what
+  an ensemble's members spread over (``lanes``)."""
   import jax  # pylint: disable=import-outside-toplevel
   from jax.sharding import AxisType  # pylint: disable=import-outside-toplevel
   return jax.make_mesh((jax.device_count(),), (AXIS,), axis_types=(AxisType.Auto,))
 
 
+def lanes(m, members: int) -> list:
+  """The meshes ``members`` networks train side by side on: the mesh's devices split into
+  L blocks per process (L the largest divisor of each process's devices that is at most
+  ``members``), lane j taking block j of every process, in process order. Member k trains
+  on lane k mod L. One lane (the mesh itself) for a single network or a one-device mesh.
+  """
+  from jax.sharding import AxisType, Mesh  # pylint: disable=import-outside-toplevel
+  by_process: dict[int, list] = {}
+  for d in m.devices.flat:
+    by_process.setdefault(d.process_index, []).append(d)
+  local = min(len(v) for v in by_process.values())
+  n = max(k for k in range(1, max(1, min(members, local)) + 1) if local % k == 0)
+  if n == 1:
+    return [m]
+  per = local // n
+  return [Mesh(np.array([d for p in sorted(by_process)
+                         for d in by_process[p][j * per:(j + 1) * per]]), (AXIS,),
+               axis_types=(AxisType.Auto,))
+          for j in range(n)]
+
+
 def local_mesh():
   """The 1-D mesh over this process's own devices, axis ``data``: work that each process
-  does apart (``evaluate``'s share of the episodes, ``process_share``)."""
+  does apart (``evaluate``'s share of the episodes, ``process_share``); its first device
+  alone when ``split_cpu`` split the CPU."""
   import jax  # pylint: disable=import-outside-toplevel
   from jax.sharding import AxisType  # pylint: disable=import-outside-toplevel
-  return jax.make_mesh((jax.local_device_count(),), (AXIS,), axis_types=(AxisType.Auto,),
-                       devices=jax.local_devices())
+  devs = jax.local_devices()[:1] if cpu_split() else jax.local_devices()
+  return jax.make_mesh((len(devs),), (AXIS,), axis_types=(AxisType.Auto,), devices=devs)
 
 
 def spans_processes(m) -> bool:
@@ -298,7 +375,10 @@ def record(m=None) -> dict:
     d = jax.device_count()
   else:
     d = devices(m) * (1 if spans_processes(m) else jax.process_count())
-  return {"devices": d, "processes": jax.process_count()}
+  out = {"devices": d, "processes": jax.process_count()}
+  if cpu_split():
+    out["split_cpu_devices"] = jax.local_device_count()  # per process, for ensembles
+  return out
 
 
 def describe(m=None) -> str:

@@ -13,8 +13,9 @@ closed-loop run of every method with the tuned search unless the config's ``eval
 
 The members of a family (the planner's ``scorer`` and ``scorer_e1`` .., the ``judge`` and
 ``judge_e1`` ..) train together, one pass over the frames feeding all
-(``scorer.fit_ensemble``, vmapped when ``ensemble_step`` is "vmap"); each keeps its stage,
-checkpoint and metrics. The frames are streamed from a ``tsjax.data.stream.FrameStore``:
+(``scorer.fit_ensemble``, side by side on the lanes of ``ctx.ensemble_mesh``, vmapped
+within a lane when ``ensemble_step`` is "vmap"); each keeps its stage, checkpoint and
+metrics. The frames are streamed from a ``tsjax.data.stream.FrameStore``:
 no stage holds the dataset's images in memory.
 
 Many devices and processes: every network trains data-parallel over ``ctx.mesh`` (by
@@ -65,6 +66,8 @@ class Context:
   make_data: bool  # generate data_dir if it is missing or unfinished
   progress: bool = True
   mesh: Any = None  # the devices training runs on (None: ``parallel.mesh()``)
+  ensemble_mesh: Any = None  # the devices ensembles spread over (None: ``mesh`` if given,
+  # else ``parallel.ensemble_mesh()``)
   _labels: dict | None = None
   _store: stream.FrameStore | None = None
 
@@ -107,6 +110,12 @@ class Context:
     if self.mesh is None:
       self.mesh = parallel.mesh()
     return self.mesh
+
+  def ensemble_devices(self):
+    """The mesh an ensemble's members spread over (``parallel.lanes``)."""
+    if self.ensemble_mesh is None:
+      self.ensemble_mesh = self.mesh if self.mesh is not None else parallel.ensemble_mesh()
+    return self.ensemble_mesh
 
   def release(self) -> None:
     """Drop the labels and the frame store (they are reopened on demand)."""
@@ -199,7 +208,8 @@ def _fit(ctx: Context, name: str, part: str, cfg: config_lib.ScorerConfig,
                                 [n for n, _ in members],
                                 vmap=ctx.config.ensemble_step == "vmap",
                                 stream_config=ctx.config.stream, progress=ctx.progress,
-                                mesh=ctx.devices())
+                                mesh=ctx.ensemble_devices() if len(members) > 1
+                                else ctx.devices())
   k = [n for n, _ in members].index(name)
   return (*results[k], [n for n, _ in members])
 

@@ -3,7 +3,11 @@
 ``run(quick) -> dict`` of flat keys (DESIGN.md, "Benchmark JSON"):
   scorer.infer_img_per_s, scorer.train_img_per_s  (width 64), with scorer.size / batch / width;
   scorer.w32.infer_img_per_s, scorer.w32.train_img_per_s  (width 32);
-  nn.im2col_speedup_small_map  (lax conv time / im2col time for a 3x3 conv on a 2x2 map).
+  nn.im2col_speedup_small_map  (lax conv time / im2col time for a 3x3 conv on a 2x2 map);
+  scorer.ensemble_img_per_s, scorer.ensemble_split_img_per_s, scorer.ensemble_split_speedup
+  (the quick preset's four planner scorers, width 16, stepped in turn on one CPU device and
+  side by side on the CPU split into one device per core, ``tsjax.parallel.split_cpu``;
+  each in a fresh process, interleaved rounds, the ratio the median of the rounds').
 A 1-output ResNet-18 at 96x128, batch 32, jitted; compilation and warm-up are excluded and
 every timed call ends with block_until_ready. The training step is forward + backward + an
 Adam update with train-mode batch norm. ``python -m experiments.benchmarks.nn [--quick]``
@@ -12,7 +16,9 @@ prints the dict as JSON.
 
 from __future__ import annotations
 
+import os
 import statistics
+import subprocess
 import sys
 import time
 
@@ -81,6 +87,70 @@ def _im2col_speedup(iters: int) -> float:
   return _seconds_per_call(direct, (w, x), iters) / _seconds_per_call(im2col, (w, x), iters)
 
 
+def ensemble_rate(devices: int, steps: int, members: int = 4) -> float:
+  """Images per second of the quick preset's ``members`` planner scorers stepped in turn,
+  member k on lane k mod L of the CPU split into ``devices`` (1: no split). Must run in a
+  process whose JAX backend has not started."""
+  # pylint: disable=import-outside-toplevel
+  import numpy as np
+  from tsjax import config as config_lib
+  from tsjax import parallel
+  from tsjax.scorer import network
+
+  parallel.split_cpu(devices)
+  cfg = config_lib.preset("quick").scorer
+  lanes = parallel.lanes(parallel.ensemble_mesh(), members)
+  aug = network.Augment(cfg.translate_px, cfg.brightness, cfg.color)
+  rng = np.random.default_rng(0)
+  ts, batches = [], []
+  for k in range(members):
+    lane = lanes[k % len(lanes)]
+    params, state = network.init(jax.random.PRNGKey(k), cfg)
+    ts.append(parallel.replicate(lane, network.TrainState(
+        params, state, network.optimizer().init(params))))
+    batches.append(parallel.shard(lane, (
+        rng.integers(0, 256, (cfg.batch, *cfg.size, 3), dtype=np.uint8),
+        rng.integers(-1, 4, (cfg.batch, *cfg.size)).astype(np.int8),
+        rng.uniform(size=cfg.batch).astype(np.float32))))
+  key, lr = np.asarray(jax.random.PRNGKey(0)), np.float32(cfg.lr)
+
+  def steps_of(n):
+    for _ in range(n):
+      for k in range(members):
+        ts[k], _ = network.train_step(ts[k], *batches[k], key, lr, aug, cfg.dtype)
+    jax.block_until_ready(ts)
+
+  steps_of(2)
+  start = time.perf_counter()
+  steps_of(steps)
+  return steps * members * cfg.batch / (time.perf_counter() - start)
+
+
+def _ensemble_child(devices: int, steps: int) -> float:
+  code = (f"from experiments.benchmarks.nn import ensemble_rate; "
+          f"print(ensemble_rate({devices}, {steps}))")
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=env, check=True)
+  return float(out.stdout.strip().splitlines()[-1])
+
+
+def _ensemble_split(rounds: int, steps: int) -> dict:
+  """The ensemble's images per second on one CPU device and on the CPU split into one
+  device per core (at most 4), ``rounds`` interleaved rounds of a fresh process each."""
+  from tsjax import cores  # pylint: disable=import-outside-toplevel
+  split = max(2, min(4, cores.local_cores()))
+  one, many = [], []
+  for _ in range(rounds):
+    one.append(_ensemble_child(1, steps))
+    many.append(_ensemble_child(split, steps))
+  return {"scorer.ensemble_img_per_s": statistics.median(one),
+          "scorer.ensemble_split_img_per_s": statistics.median(many),
+          "scorer.ensemble_split_devices": split,
+          "scorer.ensemble_split_speedup": statistics.median(
+              [b / a for a, b in zip(one, many)])}
+
+
 def run(quick: bool = False) -> dict:
   """The nn figures as a flat dict (see the module docstring)."""
   infer_iters, train_iters, conv_iters = (3, 2, 5) if quick else (10, 5, 20)
@@ -90,6 +160,7 @@ def run(quick: bool = False) -> dict:
     results[f"{prefix}.infer_img_per_s"] = infer
     results[f"{prefix}.train_img_per_s"] = train
   results["nn.im2col_speedup_small_map"] = _im2col_speedup(conv_iters)
+  results.update(_ensemble_split(*((1, 5) if quick else (3, 20))))
   return results
 
 

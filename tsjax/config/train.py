@@ -122,6 +122,10 @@ class TrainConfig:
   batches are those it would get alone): ``ensemble_step = "vmap"`` steps them as one
   jitted ``train_step`` vmapped over their stacked parameters (equal to training alone up
   to float rounding), ``"loop"`` steps each in turn (bitwise equal to training alone).
+  The members spread over the devices side by side (``tsjax.parallel.lanes``); on a CPU
+  backend the cores are split into ``cpu_devices`` devices for that (0: one per local core,
+  at most as many as the larger ensemble; 1: no split), and every other stage runs on the
+  first of them (``tsjax.parallel.split_cpu``). A member's weights do not depend on it.
   ``stream`` sets how the frames are read.
   ``policy`` is the policy's ``IQLConfig`` (None: ``policy_preset(preset)``) and
   ``evaluation`` the closing closed-loop evaluation's scenarios per environment (None: 1;
@@ -135,6 +139,7 @@ class TrainConfig:
   ensemble: int = 1
   judge_ensemble: int | None = None
   ensemble_step: str = "vmap"
+  cpu_devices: int = 0
   stream: StreamConfig = StreamConfig()
   policy: IQLConfig | None = None
   evaluation: Any = None
@@ -146,6 +151,8 @@ class TrainConfig:
       _check((v is None and name == "judge_ensemble")
              or (isinstance(v, int) and 1 <= v <= MAX_ENSEMBLE),
              f"{name}: expected an integer in [1, {MAX_ENSEMBLE}], got {v!r}")
+    _check(isinstance(self.cpu_devices, int) and self.cpu_devices >= 0,
+           f"cpu_devices: expected an integer >= 0, got {self.cpu_devices!r}")
     _check(self.ensemble_step in ENSEMBLE_STEPS,
            f"ensemble_step: expected one of {ENSEMBLE_STEPS}, got {self.ensemble_step!r}")
     _check(self.data.size == self.scorer.size,
@@ -156,6 +163,12 @@ class TrainConfig:
     if family == "judge" and self.judge_ensemble is not None:
       return self.judge_ensemble
     return self.ensemble
+
+  def split_cpu_into(self, cores: int) -> int:
+    """The CPU devices ``cpu_devices`` asks for on a machine of ``cores`` local cores."""
+    if self.cpu_devices:
+      return self.cpu_devices
+    return max(1, min(cores, max(self.members("scorer"), self.members("judge"))))
 
   def binary(self) -> ScorerConfig:
     """The TSMCTS-binary ablation: the main scorer's recipe with binary labels."""

@@ -13,8 +13,9 @@ process, axis ``data``): each global batch of ``config.batch`` frames is sharded
 ``data`` (each process decodes only its rows, ``parallel.process_rows``), the parameters
 and the Adam state are replicated, and the jitted step's means (the loss, batch-norm
 statistics) run over the global batch. The batches are the same whatever the mesh; on
-one device the weights are those of an unsharded step. Only process 0 writes checkpoints
-(after the weights reach every host, ``parallel.to_host``).
+one device the weights are those of an unsharded step. An ensemble's members train side
+by side, each on a lane of the devices (``parallel.lanes``), data-parallel within it. Only
+process 0 writes checkpoints (after the weights reach every host, ``parallel.to_host``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from typing import Callable, NamedTuple, Protocol, Sequence
+from typing import Any, Callable, NamedTuple, Protocol, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -165,35 +166,62 @@ def _open_member(config: ScorerConfig, path: str, name: str, n: int) -> _Member:
   return _Member(config, path, name, k_aug, ts, epochs_done, history)
 
 
-def _batch_reader(frames: Frames, labels: np.ndarray, per_member: bool):
-  """idx [M, b] -> the members' batches, the union of their frames decoded once: stacked
-  (rgb [M,b,H,W_,3], seg [M,b,H,W_], target [M,b]), or a list of M (rgb, seg, target)."""
+def _batch_reader(frames: Frames, labels: np.ndarray):
+  """idx [M, b] -> each member's batch [(rgb [b,H,W_,3], seg [b,H,W_], target [b])], the
+  union of their frames decoded once."""
 
   def read(idx):
     union, inverse = np.unique(idx, return_inverse=True)
     rgb, seg = frames.read(union)
     inverse = inverse.reshape(idx.shape)
-    if per_member:
-      return [(rgb[inv], seg[inv], labels[ids]) for inv, ids in zip(inverse, idx)]
-    return rgb[inverse], seg[inverse], labels[idx]
+    return [(rgb[inv], seg[inv], labels[ids]) for inv, ids in zip(inverse, idx)]
 
   return read
 
 
-def _putter(mesh, batch: int, stacked: bool) -> Callable:
-  """This process's rows of a step's batches -> global arrays sharded on ``data``: the
-  batch axis of the stacked [M, B, ...] arrays, or of each member's [B, ...] ones."""
-  if stacked:
-    return lambda tree: parallel.shard_along(mesh, tree, 1, batch)
-  return lambda tree: parallel.shard(mesh, tree, batch)
+class _Unit(NamedTuple):
+  """Members that step together: several stacked into one ``ensemble_step`` (vmap), or
+  one through its own ``train_step``; on one lane of the ensemble's devices."""
+
+  members: tuple[int, ...]  # indices into the group
+  mesh: Any  # the lane (``parallel.lanes``)
+  stacked: bool
+
+
+def _units(m: int, vmap: bool, mesh) -> list[_Unit]:
+  """Member k on lane k mod L; with ``vmap`` a lane's members step as one stacked unit."""
+  lanes = parallel.lanes(mesh, m)
+  on = [tuple(range(j, m, len(lanes))) for j in range(len(lanes))]
+  if vmap:
+    return [_Unit(ks, lane, len(ks) > 1) for ks, lane in zip(on, lanes)]
+  return [_Unit((k,), lanes[k % len(lanes)], False) for k in range(m)]
+
+
+def _putter(units: list[_Unit], batch: int) -> Callable:
+  """The members' batches (this process's rows) -> each unit's global arrays on its lane,
+  sharded on ``data``: the batch axis of a stacked unit's [M, B, ...] arrays, or of one
+  member's [B, ...] ones."""
+
+  def put(per_member):
+    out = []
+    for u in units:
+      if u.stacked:
+        tree = tuple(np.stack(a) for a in zip(*(per_member[k] for k in u.members)))
+        out.append(parallel.shard_along(u.mesh, tree, 1, batch))
+      else:
+        out.append(parallel.shard(u.mesh, per_member[u.members[0]], batch))
+    return out
+
+  return put
 
 
 def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap: bool,
                  stream_config: StreamConfig, progress: bool,
                  on_epoch: Callable[[int, list], None] | None, mesh) -> list[_Member]:
   """Train members that have finished the same epochs to the end, one pass over the
-  frames a step feeding all, data-parallel over ``mesh``; checkpoint each after every
-  epoch (process 0 writes, every process waits for it)."""
+  frames a step feeding all, side by side on the lanes of ``mesh`` (``parallel.lanes``)
+  and data-parallel within each; checkpoint each after every epoch (process 0 writes,
+  every process waits for it)."""
   from tqdm.auto import tqdm  # pylint: disable=import-outside-toplevel
 
   config, n, m = group[0].config, len(labels), len(group)
@@ -203,38 +231,43 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
   lrs = _lr_schedule(config, steps_per_epoch * config.epochs)
   aug = (Augment(config.translate_px, config.brightness, config.color)
          if config.augment else None)
-  stacked = vmap and m > 1
-  ts = _stack([g.ts for g in group]) if stacked else [g.ts for g in group]
-  ts = parallel.replicate(mesh, ts)
-  keys = np.stack([np.asarray(g.key) for g in group])  # [M, 2]
+  units = _units(m, vmap, mesh)
+  for u in units:
+    parallel.per_device(b, u.mesh, f"{group[0].name}: scorer.batch")
+  ts = [parallel.replicate(u.mesh, _stack([group[k].ts for k in u.members]) if u.stacked
+                           else group[u.members[0]].ts) for u in units]
+  keys = [np.stack([np.asarray(group[k].key) for k in u.members]) for u in units]
   histories = [list(g.history) for g in group]
   desc = group[0].name if m == 1 else f"{group[0].name} (+{m - 1})"
+  order = [k for u in units for k in u.members]  # member of each loss column
   for epoch in range(start, config.epochs):
     orders = [np.random.default_rng((g.config.seed, epoch)).permutation(n) for g in group]
     idx = [np.stack([np.sort(o[i * b:(i + 1) * b]) for o in orders])[:, rows]
            for i in range(steps_per_epoch)]  # [M, B / processes] per step
-    batches = stream.prefetch(_batch_reader(frames, labels, per_member=not stacked), idx,
-                              stream_config.workers, stream_config.prefetch,
-                              put=_putter(mesh, b, stacked))
+    batches = stream.prefetch(_batch_reader(frames, labels), idx, stream_config.workers,
+                              stream_config.prefetch, put=_putter(units, b))
     totals, pending = [0.0] * m, []
     bar = tqdm(total=steps_per_epoch, desc=f"{desc} epoch {epoch + 1}/{config.epochs}",
                disable=not progress, leave=False)
     try:
       for i, batch in enumerate(batches):
         step = epoch * steps_per_epoch + i
-        if stacked:
-          rgb, seg, y = batch
-          ts, value = ensemble_step(ts, rgb, seg, y, keys, np.int32(step), lrs[step], aug,
-                                    config.dtype)
-        else:
-          out = [train_step(t, *one, np.asarray(jax.random.fold_in(k, step)), lrs[step], aug,
-                            config.dtype)
-                 for t, one, k in zip(ts, batch, keys)]
-          ts, value = [o[0] for o in out], [o[1] for o in out]
-        pending.append(value)
+        values = []
+        for j, (u, one) in enumerate(zip(units, batch)):
+          if u.stacked:
+            ts[j], value = ensemble_step(ts[j], *one, keys[j], np.int32(step), lrs[step],
+                                         aug, config.dtype)
+          else:
+            key = np.asarray(jax.random.fold_in(keys[j][0], step))
+            ts[j], value = train_step(ts[j], *one, key, lrs[step], aug, config.dtype)
+          values.append(value)
+        pending.append(values)
         if len(pending) == config.log_every or i == steps_per_epoch - 1:
-          # [S, M]: the host syncs here only
-          values = np.stack([np.reshape(v, (m,)) for v in parallel.to_host(pending)])
+          # [S, M] in ``order``: the host syncs here only
+          host = np.stack([np.concatenate([np.reshape(v, (-1,)) for v in row])
+                           for row in parallel.to_host(pending)])
+          values = np.empty_like(host)
+          values[:, order] = host
           first = step - len(pending) + 1
           bad = np.argwhere(~np.isfinite(values))
           if len(bad):
@@ -249,8 +282,7 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
     finally:
       batches.close()
       bar.close()
-    host = parallel.to_host(ts)  # every process takes part
-    members = _unstack(host, m) if stacked else host
+    members = _members(units, parallel.to_host(ts), m)  # every process takes part
     for k, g in enumerate(group):
       histories[k].append(totals[k] / steps_per_epoch)
       if parallel.is_main():
@@ -260,9 +292,18 @@ def _train_group(group: list[_Member], frames: Frames, labels: np.ndarray, vmap:
     start = epoch + 1
     if on_epoch is not None:
       on_epoch(epoch + 1, [h[-1] for h in histories])
-  members = _unstack(parallel.to_host(ts), m) if stacked else parallel.to_host(ts)
+  members = _members(units, parallel.to_host(ts), m)
   return [g._replace(ts=t, epochs_done=config.epochs, history=h)
           for g, t, h in zip(group, members, histories)]
+
+
+def _members(units: list[_Unit], states: list, m: int) -> list:
+  """The units' (host) states -> each member's TrainState, in member order."""
+  out = [None] * m
+  for u, t in zip(units, states):
+    for k, one in zip(u.members, _unstack(t, len(u.members)) if u.stacked else [t]):
+      out[k] = one
+  return out
 
 
 def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Sequence[str],
@@ -275,23 +316,26 @@ def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Se
   all of them, member k visiting exactly the batches ``fit`` would give it alone.
 
   Members resume from their checkpoints; a finished one is only loaded, and members that
-  have finished different numbers of epochs train in groups of equal progress. With
-  ``vmap`` the members' steps are one jitted ``ensemble_step`` (equal to training alone up
-  to float rounding: XLA computes the vmapped convolutions as grouped ones); without, each
-  member's own ``train_step`` runs in turn, giving bitwise the weights of ``fit`` alone.
+  have finished different numbers of epochs train in groups of equal progress. The
+  members spread over the lanes of ``mesh`` (``parallel.lanes``: member k on lane k mod L,
+  data-parallel within it), whose steps the host dispatches without waiting, so the lanes
+  run side by side. With ``vmap`` the members of a lane step as one jitted
+  ``ensemble_step`` (equal to training alone up to float rounding: XLA computes the vmapped
+  convolutions as grouped ones); without, each member's own ``train_step`` runs, giving
+  bitwise the weights of ``fit`` alone on one device (a lane of one device each).
 
   Args:
     configs: the members' recipes.
     frames: the training frames (``Frames``).
     ckpt_paths: each member's checkpoint file (created, resumed, overwritten atomically).
     names: what progress bars and errors call each member (default scorer, scorer_1, ...).
-    vmap: step the members as one vmapped step.
+    vmap: step the members of each lane as one vmapped step.
     stream_config: background decoding threads and prefetch depth.
     progress: show tqdm bars.
     on_epoch: called with (epochs done, [mean loss of the epoch] per member of the group)
       after each epoch's checkpoints.
-    mesh: the devices the steps run on, data-parallel (default ``parallel.mesh()``: all
-      of every process).
+    mesh: the devices the members spread over (default ``parallel.ensemble_mesh()``:
+      every device of every process, split CPU devices included).
 
   Returns:
     [(params, state, train loss per epoch)] per member, numpy on every process.
@@ -300,7 +344,7 @@ def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Se
     TrainingDiverged: a non-finite loss, reported at its first step (the checkpoints of
       the last good epoch stay).
     CheckpointError: a checkpoint belongs to another config or other data.
-    ParallelError: the batch does not divide over the mesh's devices.
+    ParallelError: the batch does not divide over a lane's devices.
     ValueError: fewer frames than one batch, other image sizes, or recipes that differ by
       more than the seed.
   """
@@ -316,8 +360,7 @@ def fit_ensemble(configs: Sequence[ScorerConfig], frames: Frames, ckpt_paths: Se
       raise ValueError(f"fit_ensemble: {name}'s recipe differs from {names[0]}'s by more "
                        "than the seed")
   n = _check_frames(frames, configs[0], names[0])
-  mesh = parallel.mesh() if mesh is None else mesh
-  parallel.per_device(configs[0].batch, mesh, f"{names[0]}: scorer.batch")
+  mesh = parallel.ensemble_mesh() if mesh is None else mesh
   labels = targets(frames.psi, configs[0].binary)
   members = [_open_member(c, p, name, n) for c, p, name in zip(configs, ckpt_paths, names)]
   for done in sorted({g.epochs_done for g in members if g.epochs_done < g.config.epochs}):
@@ -376,7 +419,7 @@ def fit(config: ScorerConfig, rgb, seg: np.ndarray | None = None,
   callback = None if on_epoch is None else (lambda e, losses: on_epoch(e, losses[0]))
   (out,) = fit_ensemble([config], frames, [ckpt_path], [name], vmap=False,
                         stream_config=stream_config, progress=progress, on_epoch=callback,
-                        mesh=mesh)
+                        mesh=parallel.mesh() if mesh is None else mesh)
   return out
 
 

@@ -226,6 +226,41 @@ def test_mujoco_suction_moves_a_plate():
   assert rep.reason == "grasp_missed"
 
 
+def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
+  """Each pad presses on what it holds with ``grip_force`` (the URDF's 20 N effort limit
+  on the finger joint had left 10 N a pad, and a mug by its handle swung in them)."""
+  import mujoco
+  from tsjax.robot import mujoco_arm
+  squeeze = []
+  grip = mujoco_arm._Sim.grip
+
+  def recorded(sim, width, force, seconds):
+    grip(sim, width, force, seconds)
+    if width > 0.0:
+      return
+    m, d, f = sim.model, sim.data, np.zeros(6)
+    pads = {}
+    for c in d.contact[:d.ncon]:
+      for g in (c.geom1, c.geom2):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        if name.endswith("finger_pad"):
+          mujoco.mj_contactForce(m, d, list(d.contact).index(c), f)
+          pads[name] = pads.get(name, 0.0) + f[0]
+    squeeze.append(pads)
+
+  monkeypatch.setattr(mujoco_arm._Sim, "grip", recorded)
+  arm = mujoco_arm.MujocoArm()
+  scene = arm.settle(make_scene(PlacedObject(box_instance(0.08, 0.02, 0.05), 0.05, -0.1, 0.0)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 0.0)
+  assert plan.grasp.strategy == "centroid"
+  _, rep = arm.execute(scene, plan)
+  assert rep.success, rep
+  (pads,) = squeeze
+  assert len(pads) == 2
+  for force in pads.values():
+    assert abs(force - arm.config.grip_force) < 0.15 * arm.config.grip_force, pads
+
+
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
   from tsjax.robot.mujoco_arm import _Sim, default_config
   mj = _Sim(_box_scene(), default_config())

@@ -5,8 +5,9 @@ The arm is ``pybullet_data/franka_panda/panda.urdf`` compiled by MuJoCo's URDF i
 kept so that ``panda_grasptarget`` carries the grasp site), attached to the scene of
 ``tsjax.render.mujoco.scene_xml(scene, table_z=...)`` with ``mujoco.MjSpec``. Joint
 position actuators (gravity compensated links), a force-limited position actuator on the
-fingers, elliptic friction cones with noslip iterations for grasping by friction. IK is
-damped least squares on ``mj_jacSite`` (``ik.dls_ik``) in a kinematic copy of the data.
+fingers (each pad squeezes with ``ArmConfig.grip_force``, as in PyBullet), elliptic
+friction cones with noslip iterations for grasping by friction. IK is damped least squares
+on ``mj_jacSite`` (``ik.dls_ik``) in a kinematic copy of the data.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch objects and table, 
 PAD_HALF = (0.0085, 0.002, 0.011)  # fingertip pad boxes, half extents in the finger frame
 PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, 40 N squeeze
 HAND_BODY = "panda/panda_hand"  # the fingers' parent: suction welds objects to it
+FINGER_KP, FINGER_KV = 2000.0, 50.0  # the fingers' position servo (N/m, N s/m)
 
 
 def default_config() -> ArmConfig:
@@ -80,6 +82,10 @@ def build_spec(scene: Scene, cfg: ArmConfig) -> mujoco.MjSpec:
   for joint in robot.joints:
     joint.armature = 0.1
     joint.damping = [5.0 if joint.name.startswith("panda_joint") else 2.0, 0.0, 0.0]
+    if joint.name.startswith("panda_finger_joint"):
+      # The URDF's effort limit (20 N) caps what an actuator may apply at the joint: the
+      # pads squeezed with about 10 N each. The servo's own force range limits it instead.
+      joint.actfrcrange = [-2.0 * cfg.grip_force, 2.0 * cfg.grip_force]
   # Box pads on the inner fingertips (the convex hull of finger.obj slants and rounds
   # there), protruding 0.5 mm so that thin objects are squeezed by flat vertical faces.
   for name, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
@@ -104,9 +110,20 @@ def build_spec(scene: Scene, cfg: ArmConfig) -> mujoco.MjSpec:
     act.forcelimited, act.forcerange = True, [-ARM_FORCE[k], ARM_FORCE[k]]
   act = spec.add_actuator(name="fingers", target="panda/panda_finger_joint1",
                           trntype=mujoco.mjtTrn.mjTRN_JOINT)
-  act.set_to_position(kp=2000.0, kv=50.0)
-  act.forcelimited, act.forcerange = True, [-cfg.grip_force, cfg.grip_force]
+  act.set_to_position(kp=FINGER_KP, kv=FINGER_KV)
+  # The servo drives the left finger; the mimic constraint pushes the right one, so the
+  # pads share its force: twice grip_force squeezes with grip_force a pad (PyBullet's two
+  # finger motors have grip_force each).
+  act.forcelimited, act.forcerange = True, [-2.0 * cfg.grip_force, 2.0 * cfg.grip_force]
   return spec
+
+
+def finger_target(width: float, force: float) -> float:
+  """The finger servo's set point for an opening ``width``: half of it; closed (``width``
+  0) far enough beyond shut that the servo saturates, so that each pad squeezes what it
+  holds with ``force`` whatever its width, as PyBullet's finger motors do (a set point of
+  0 pressed a 13 mm handle with ``FINGER_KP`` times the finger's 6.5 mm from shut)."""
+  return width / 2.0 if width > 0.0 else -2.0 * force / FINGER_KP
 
 
 class _Sim:
@@ -186,7 +203,7 @@ class _Sim:
 
   def track(self, targets, steps_each, finger_width, finger_force):
     d = self.data
-    d.ctrl[7] = finger_width / 2.0
+    d.ctrl[7] = finger_target(finger_width, finger_force)
     for q in targets:
       d.ctrl[:7] = q
       self.step(steps_each)
@@ -196,7 +213,7 @@ class _Sim:
       self.step(10)
 
   def grip(self, width, force, seconds):
-    self.data.ctrl[7] = width / 2.0
+    self.data.ctrl[7] = finger_target(width, force)
     self.step(int(round(seconds / self.cfg.time_step)))
 
   def finger_gap(self) -> float:

@@ -32,9 +32,11 @@ ARM_KP = (3000.0, 3000.0, 3000.0, 3000.0, 1500.0, 1500.0, 1500.0)
 ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch objects and table, not itself
 PAD_HALF = (0.0085, 0.002, 0.011)  # fingertip pad boxes, half extents in the finger frame
-PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, 40 N squeeze
+PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, a firm squeeze
 HAND_BODY = "panda/panda_hand"  # the fingers' parent: suction welds objects to it
 FINGER_KP, FINGER_KV = 2000.0, 50.0  # the fingers' position servo (N/m, N s/m)
+FINGER_OPEN_FORCE = 20.0  # N, at most, opening (the URDF's effort limit): at 80 N a pad
+#                           opening from a pitcher's handle pressed its wall with 37 N
 
 
 def default_config() -> ArmConfig:
@@ -43,8 +45,15 @@ def default_config() -> ArmConfig:
   PyBullet's motors: at the shared 0.003 rad the hand stopped 1-3.6 mm off the pre-grasp
   point (PyBullet: 0.02-0.5 mm), while a 7.5 cm glass leaves 2-3 mm each side of the open
   fingers, and fingers landed on cup and glass rims (60 random moves, seed 0: 51 went as
-  planned; with this tolerance 0.15-0.4 mm and 54, for 36 % more simulated steps)."""
-  return ArmConfig(time_step=0.002, settle_tolerance=0.0003, settle_steps=500)
+  planned; with this tolerance 0.15-0.4 mm and 54, for 36 % more simulated steps).
+
+  The pads squeeze with 20 N each, not PyBullet's 40: MuJoCo's soft contacts let 40 N
+  pads sink 1-2 mm into a handle where its bars meet (contact forces of kN), and the
+  object came up with the opened fingers (handled kit objects alone, 48 moves: 41 placed
+  as planned at 40 N, 4 of them toppled; 43 at 20 N; 30 at the 10 N the URDF's effort
+  limit had left)."""
+  return ArmConfig(time_step=0.002, settle_tolerance=0.0003, settle_steps=500,
+                   grip_force=20.0)
 
 
 @functools.lru_cache(maxsize=1)
@@ -114,7 +123,7 @@ def build_spec(scene: Scene, cfg: ArmConfig) -> mujoco.MjSpec:
   # The servo drives the left finger; the mimic constraint pushes the right one, so the
   # pads share its force: twice grip_force squeezes with grip_force a pad (PyBullet's two
   # finger motors have grip_force each).
-  act.forcelimited, act.forcerange = True, [-2.0 * cfg.grip_force, 2.0 * cfg.grip_force]
+  act.forcelimited, act.forcerange = True, [-2.0 * cfg.grip_force, FINGER_OPEN_FORCE]
   return spec
 
 

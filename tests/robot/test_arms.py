@@ -261,6 +261,25 @@ def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
     assert abs(force - arm.config.grip_force) < 0.15 * arm.config.grip_force, pads
 
 
+@pytest.mark.parametrize("category, index, yaw", [("pitcher", 2, 0.0), ("pitcher", 2, 180.0),
+                                                  ("teapot", 0, 180.0)])
+def test_mujoco_carries_heavy_things_by_their_handles(category, index, yaw):
+  """A 0.7-0.8 kg pitcher or teapot held 5-7 cm from its centre of mass by the handle
+  stays in the pads (with 10 N a pad they dropped it or swung it into the table)."""
+  from tsjax.robot.mujoco_arm import MujocoArm
+  from tsjax.world import objects
+  arm = MujocoArm()
+  thing = objects.instances(category)[index]
+  scene = arm.settle(make_scene(PlacedObject(thing, 0.05, -0.1, yaw)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 30.0)
+  o = scene.objects[0]
+  assert plan.grasp.strategy == "part"
+  assert math.hypot(plan.grasp.x - o.x, plan.grasp.y - o.y) > 0.04  # by the handle
+  _, rep = arm.execute(scene, plan)
+  assert rep.success, rep
+  assert rep.position_error < 0.01 and rep.yaw_error < 2.0
+
+
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
   from tsjax.robot.mujoco_arm import _Sim, default_config
   mj = _Sim(_box_scene(), default_config())

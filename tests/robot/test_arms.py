@@ -280,6 +280,22 @@ def test_mujoco_carries_heavy_things_by_their_handles(category, index, yaw):
   assert rep.position_error < 0.01 and rep.yaw_error < 2.0
 
 
+def test_mujoco_puts_a_cup_down_again_when_it_comes_up_with_the_fingers():
+  """A finger beside a cup's thin handle catches on its wall; let go narrowly, the cup
+  came up with the hand and toppled. The script puts it down again and opens wider."""
+  from tsjax.robot.mujoco_arm import MujocoArm
+  from tsjax.world import objects
+  arm = MujocoArm()
+  cup = objects.instances("cup")[0]
+  scene = arm.settle(make_scene(PlacedObject(cup, 0.05, -0.1, 90.0)))
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 30.0)
+  assert plan.grasp.strategy == "part"
+  new, rep = arm.execute(scene, plan)
+  assert rep.success and not rep.toppled, rep
+  assert rep.position_error < 0.02
+  assert abs(new.objects[0].z) < 0.005  # on the table, not in the hand
+
+
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):
   from tsjax.robot.mujoco_arm import _Sim, default_config
   mj = _Sim(_box_scene(), default_config())

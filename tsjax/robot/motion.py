@@ -10,7 +10,9 @@ object and grasp-point positions. ``pick_and_place`` plans the whole joint path 
   touches its support -> release -> back up -> retreat
 
 (with a suction grasp the fingers stay closed, and "close" and "release" switch the cup
-at their tips on and off: ``ArmSim.attach`` / ``detach``)
+at their tips on and off: ``ArmSim.attach`` / ``detach``; a jaw-held object that came up
+with the fingers, which let go only ``release_margin`` wide, is put down again and let go
+at the pre-shaped opening)
 
 and says what went wrong, if anything. Positions are in the table frame of
 ``tsjax.camera`` (metres, z = 0 on the table); a hand yaw is the direction (degrees
@@ -347,9 +349,18 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   done = lower_to_contact(sim, path[7], plan.obj, cfg)
   release(let_go_w)
   # Back up the way it came down, then retreat from the place pose.
+  z_placed = float(sim.object_position(plan.obj)[2])
   back = done[-2::-1] + [path[5].targets[-1]]
   sim.track(back, path[7].steps, let_go_w, force)
-  return Outcome(True, blocked=not go(6, let_go_w))  # retreat
+  retreated = go(6, let_go_w)
+  if suction or float(sim.object_position(plan.obj)[2]) - z_placed <= cfg.lift_check:
+    return Outcome(True, blocked=not retreated)
+  # It came up with the fingers (a finger caught on a cup's wall beside its handle): put
+  # it down again the same way, open to the pre-shape and retreat once more.
+  sim.track(path[6].targets[::-1] + back[::-1], path[7].steps, let_go_w, force)
+  release(open_w)
+  sim.track(back, path[7].steps, open_w, force)
+  return Outcome(True, blocked=not go(6, open_w))
 
 
 def read_scene(scene, object_pose):

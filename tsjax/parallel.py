@@ -19,10 +19,11 @@ on one machine.
 Ensembles: the members of an ensemble train side by side, member k on lane k mod L of
 ``lanes`` (L blocks of every process's devices), data-parallel within its lane. A CPU's
 cores can be split into several devices for that alone (``split_cpu``): two programs on the
-two devices of a 2-core machine keep the cores busier than one program on both (1.37× the
-images per second of the quick scorer's training, ``experiments.bench``). Such devices
-share the same cores, so everything else runs on the first of them: ``mesh`` and
-``local_mesh`` then hold one device per process, and ``ensemble_mesh`` all of them.
+two devices of a 2-core machine keep the cores busier than one program on both
+(``experiments.bench`` measures the quick scorer's training both ways:
+``scorer.ensemble_split_speedup``). Such devices share the same cores, so everything else
+runs on the first of them: ``mesh`` and ``local_mesh`` then hold one device per process,
+and ``ensemble_mesh`` all of them.
 """
 
 from __future__ import annotations

@@ -281,8 +281,8 @@ def test_mujoco_carries_heavy_things_by_their_handles(category, index, yaw):
 
 
 def test_mujoco_puts_a_cup_down_again_when_it_comes_up_with_the_fingers():
-  """A finger beside a cup's thin handle catches on its wall; let go narrowly, the cup
-  came up with the hand and toppled. The script puts it down again and opens wider."""
+  """A finger at a cup's thin handle catches on it; let go narrowly, the cup came up with
+  the hand and toppled. The script puts it down again and opens wider."""
   from tsjax.robot.mujoco_arm import MujocoArm
   from tsjax.world import objects
   arm = MujocoArm()

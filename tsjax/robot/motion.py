@@ -355,7 +355,7 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
   retreated = go(6, let_go_w)
   if suction or float(sim.object_position(plan.obj)[2]) - z_placed <= cfg.lift_check:
     return Outcome(True, blocked=not retreated)
-  # It came up with the fingers (a finger caught on a cup's wall beside its handle): put
+  # It came up with the fingers (a finger caught in a cup's handle or on its wall): put
   # it down again the same way, open to the pre-shape and retreat once more.
   sim.track(path[6].targets[::-1] + back[::-1], path[7].steps, let_go_w, force)
   release(open_w)

@@ -5,9 +5,10 @@ The arm is ``pybullet_data/franka_panda/panda.urdf`` compiled by MuJoCo's URDF i
 kept so that ``panda_grasptarget`` carries the grasp site), attached to the scene of
 ``tsjax.render.mujoco.scene_xml(scene, table_z=...)`` with ``mujoco.MjSpec``. Joint
 position actuators (gravity compensated links), a force-limited position actuator on the
-fingers (each pad squeezes with ``ArmConfig.grip_force``, as in PyBullet), elliptic
-friction cones with noslip iterations for grasping by friction. IK is damped least squares
-on ``mj_jacSite`` (``ik.dls_ik``) in a kinematic copy of the data.
+fingers (each pad squeezes with ``ArmConfig.grip_force``, as PyBullet's finger motors do;
+20 N here, ``default_config``), elliptic friction cones with noslip iterations for
+grasping by friction. IK is damped least squares on ``mj_jacSite`` (``ik.dls_ik``) in a
+kinematic copy of the data.
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ PAD_HALF = (0.0085, 0.002, 0.011)  # fingertip pad boxes, half extents in the fi
 PAD_SOLREF = (0.004, 1.0)  # stiffer than the default 0.02: light objects, a firm squeeze
 HAND_BODY = "panda/panda_hand"  # the fingers' parent: suction welds objects to it
 FINGER_KP, FINGER_KV = 2000.0, 50.0  # the fingers' position servo (N/m, N s/m)
-FINGER_OPEN_FORCE = 20.0  # N, at most, opening (the URDF's effort limit): at 80 N a pad
-#                           opening from a pitcher's handle pressed its wall with 37 N
+FINGER_OPEN_FORCE = 20.0  # N, at most, opening (as the URDF's effort limit): opening with
+#                           80 N, a pad beside a pitcher's handle pressed its wall with 37 N
 
 
 def default_config() -> ArmConfig:

@@ -226,6 +226,13 @@ def test_mujoco_suction_moves_a_plate():
   assert rep.reason == "grasp_missed"
 
 
+def _move_alone(arm, instance, yaw, target_yaw=30.0):
+  """``instance`` settled alone on the table at (0.05, -0.1), turned by ``yaw``, and the
+  plan that moves it to (0.05, 0.12) with its major axis at ``target_yaw``."""
+  scene = arm.settle(make_scene(PlacedObject(instance, 0.05, -0.1, yaw)))
+  return scene, places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, target_yaw)
+
+
 def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
   """Each pad presses on what it holds with ``grip_force`` (the URDF's 20 N effort limit
   on the finger joint had left 10 N a pad, and a mug by its handle swung in them)."""
@@ -250,8 +257,7 @@ def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
 
   monkeypatch.setattr(mujoco_arm._Sim, "grip", recorded)
   arm = mujoco_arm.MujocoArm()
-  scene = arm.settle(make_scene(PlacedObject(box_instance(0.08, 0.02, 0.05), 0.05, -0.1, 0.0)))
-  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 0.0)
+  scene, plan = _move_alone(arm, box_instance(0.08, 0.02, 0.05), 0.0, target_yaw=0.0)
   assert plan.grasp.strategy == "centroid"
   _, rep = arm.execute(scene, plan)
   assert rep.success, rep
@@ -269,9 +275,7 @@ def test_mujoco_carries_heavy_things_by_their_handles(category, index, yaw):
   from tsjax.robot.mujoco_arm import MujocoArm
   from tsjax.world import objects
   arm = MujocoArm()
-  thing = objects.instances(category)[index]
-  scene = arm.settle(make_scene(PlacedObject(thing, 0.05, -0.1, yaw)))
-  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 30.0)
+  scene, plan = _move_alone(arm, objects.instances(category)[index], yaw)
   o = scene.objects[0]
   assert plan.grasp.strategy == "part"
   assert math.hypot(plan.grasp.x - o.x, plan.grasp.y - o.y) > 0.04  # by the handle
@@ -286,9 +290,7 @@ def test_mujoco_puts_a_cup_down_again_when_it_comes_up_with_the_fingers():
   from tsjax.robot.mujoco_arm import MujocoArm
   from tsjax.world import objects
   arm = MujocoArm()
-  cup = objects.instances("cup")[0]
-  scene = arm.settle(make_scene(PlacedObject(cup, 0.05, -0.1, 90.0)))
-  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, 30.0)
+  scene, plan = _move_alone(arm, objects.instances("cup")[0], 90.0)
   assert plan.grasp.strategy == "part"
   new, rep = arm.execute(scene, plan)
   assert rep.success and not rep.toppled, rep

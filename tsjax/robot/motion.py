@@ -348,19 +348,23 @@ def pick_and_place(sim: ArmSim, plan: PlacePlan, cfg: ArmConfig) -> Outcome:
     return Outcome(True, blocked=True)
   done = lower_to_contact(sim, path[7], plan.obj, cfg)
   release(let_go_w)
-  # Back up the way it came down, then retreat from the place pose.
   z_placed = float(sim.object_position(plan.obj)[2])
   back = done[-2::-1] + [path[5].targets[-1]]
-  sim.track(back, path[7].steps, let_go_w, force)
-  retreated = go(6, let_go_w)
+
+  def back_off(width: float) -> bool:
+    """Back up the way it came down, then retreat from the place pose; False if the
+    retreat was stopped short."""
+    sim.track(back, path[7].steps, width, force)
+    return go(6, width)
+
+  retreated = back_off(let_go_w)
   if suction or float(sim.object_position(plan.obj)[2]) - z_placed <= cfg.lift_check:
     return Outcome(True, blocked=not retreated)
   # It came up with the fingers (a finger caught in a cup's handle or on its wall): put
   # it down again the same way, open to the pre-shape and retreat once more.
   sim.track(path[6].targets[::-1] + back[::-1], path[7].steps, let_go_w, force)
   release(open_w)
-  sim.track(back, path[7].steps, open_w, force)
-  return Outcome(True, blocked=not go(6, open_w))
+  return Outcome(True, blocked=not back_off(open_w))
 
 
 def read_scene(scene, object_pose):

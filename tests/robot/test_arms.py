@@ -15,6 +15,9 @@ from tsjax.world.scene import Instance, Part, PlacedObject
 
 from robot_scenes import box_instance, make_scene, observe
 
+# Held by their handles (suction on their tops is preferred where it seals).
+BY_HANDLE = PlannerConfig(suction_lever=math.inf)
+
 
 @pytest.fixture(scope="module")
 def pybullet_arm():
@@ -123,7 +126,7 @@ def test_pybullet_kit_mug_by_its_wall_or_handle(pybullet_arm):
   from tsjax.world import objects
   mug = objects.instances("mug")[1]
   scene = pybullet_arm.settle(make_scene(PlacedObject(mug, 0.05, -0.05, 0.0)))
-  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.15, 0.0)
+  plan = places.plan_pick_place(*observe(scene), 0, 0.05, 0.15, 0.0, BY_HANDLE)
   assert plan.grasp.strategy in ("rim", "part")  # 8.2 cm across: no centroid grasp
   _, rep = pybullet_arm.execute(scene, plan)
   assert rep.success, rep
@@ -226,11 +229,12 @@ def test_mujoco_suction_moves_a_plate():
   assert rep.reason == "grasp_missed"
 
 
-def _move_alone(arm, instance, yaw, target_yaw=30.0):
+def _move_alone(arm, instance, yaw, target_yaw=30.0, config=PlannerConfig()):
   """``instance`` settled alone on the table at (0.05, -0.1), turned by ``yaw``, and the
   plan that moves it to (0.05, 0.12) with its major axis at ``target_yaw``."""
   scene = arm.settle(make_scene(PlacedObject(instance, 0.05, -0.1, yaw)))
-  return scene, places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, target_yaw)
+  return scene, places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, target_yaw, config)
+
 
 
 def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
@@ -275,7 +279,7 @@ def test_mujoco_carries_heavy_things_by_their_handles(category, index, yaw):
   from tsjax.robot.mujoco_arm import MujocoArm
   from tsjax.world import objects
   arm = MujocoArm()
-  scene, plan = _move_alone(arm, objects.instances(category)[index], yaw)
+  scene, plan = _move_alone(arm, objects.instances(category)[index], yaw, config=BY_HANDLE)
   o = scene.objects[0]
   assert plan.grasp.strategy == "part"
   assert math.hypot(plan.grasp.x - o.x, plan.grasp.y - o.y) > 0.04  # by the handle
@@ -290,12 +294,27 @@ def test_mujoco_puts_a_cup_down_again_when_it_comes_up_with_the_fingers():
   from tsjax.robot.mujoco_arm import MujocoArm
   from tsjax.world import objects
   arm = MujocoArm()
-  scene, plan = _move_alone(arm, objects.instances("cup")[0], 90.0)
+  scene, plan = _move_alone(arm, objects.instances("cup")[0], 90.0, config=BY_HANDLE)
   assert plan.grasp.strategy == "part"
   new, rep = arm.execute(scene, plan)
   assert rep.success and not rep.toppled, rep
   assert rep.position_error < 0.02
   assert abs(new.objects[0].z) < 0.005  # on the table, not in the hand
+
+
+@pytest.mark.parametrize("index, yaw", [(3, 180.0), (4, 180.0)])
+def test_mujoco_sucks_a_cup_on_its_top_rather_than_by_its_handle(index, yaw):
+  """Pinched 2 cm under its top, a cup's 8 mm handle let a pad slip through its loop's
+  hole and hook it: both cups toppled. Sucked on the flat top they are placed within
+  5 mm and 1 degree."""
+  from tsjax.robot.mujoco_arm import MujocoArm
+  from tsjax.world import objects
+  arm = MujocoArm()
+  scene, plan = _move_alone(arm, objects.instances("cup")[index], yaw)
+  assert plan.grasp.strategy == "suction"
+  new, rep = arm.execute(scene, plan)
+  assert rep.success and not rep.toppled, rep
+  assert rep.position_error < 0.005 and rep.yaw_error < 1.0
 
 
 def test_mujoco_and_pybullet_share_the_arm_kinematics(pybullet_arm):

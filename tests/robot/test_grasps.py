@@ -292,6 +292,19 @@ def test_a_cup_with_a_handle_is_held_by_the_handle():
     assert g.width < 0.025
 
 
+def test_a_handle_gives_way_to_suction_on_a_flat_top():
+  """The handle's grasp lies 5 cm from the footprint's centroid, beyond ``suction_lever``
+  (2.5 cm): the cup's flat top is sucked near its centre instead. Without suction, or with
+  the lever allowed, the handle is held."""
+  xy, h, mask, centre = _round(handle=True)
+  g = grasps.plan_grasp_on(xy, h, mask, PlannerConfig())[0]
+  assert g.strategy == "suction"
+  assert math.hypot(g.x - centre[0], g.y - centre[1]) < PlannerConfig().suction_lever
+  for cfg in (PlannerConfig(suction=False), PlannerConfig(suction_lever=0.06)):
+    g = grasps.plan_grasp_on(xy, h, mask, cfg)[0]
+    assert g.strategy == "part" and g.x - centre[0] > 0.04
+
+
 @pytest.mark.parametrize("gap,centroid", [(0.008, False), (0.05, True)])
 def test_the_centroid_grasps_fingers_do_not_come_down_on_a_neighbour(gap, centroid):
   """A knife-like bar (20 x 2 cm, 1 cm high) and a 3 cm high box ``gap`` beside it across

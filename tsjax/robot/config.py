@@ -43,6 +43,11 @@ class PlannerConfig:
   max_lever: float = 0.08  # sampled jaw grasps this close to the footprint's centroid:
   #                          the pads resist little torque (a laptop held by its lid's
   #                          edge swings out of them), metres
+  # A sampled jaw grasp farther than this from the footprint's centroid (a handle) gives
+  # way to a suction grasp on the top where one seals: the object hangs off the pads and
+  # swings in them (cups and mugs by their handles were placed up to 3 cm and 30 degrees
+  # off), and a pad can slip through a loop handle's hole and hook it (MuJoCo), metres.
+  suction_lever: float = 0.025
   robot_base: tuple[float, float] = (-0.46, 0.0)  # table (x, y) of the arm's base
   base_weight: float = 0.3  # cost per metre of distance from the base (prefer near rims)
   suction: bool = True  # no parallel-jaw grasp: a suction grasp on a flat top (plan_suction)

@@ -22,7 +22,9 @@ knob, a lid, a neck). If none is feasible, ``suction.suction_grasps`` looks for 
 grasp (the hand turned as little as needed to clear the neighbours): the closed fingertips
 carry a suction cup, pressed on a flat part of the top (plates, books, keyboards, trays;
 the arms hold the object by a force-limited rigid attachment while the cup is on, as
-simulated suction usually is). If that fails too (or ``PlannerConfig(suction=False)``),
+simulated suction usually is). Suction also wins over a jaw grasp farther than
+``suction_lever`` from the footprint's centroid (a mug's handle), where the object would
+hang off the pads. If that fails too (or ``PlannerConfig(suction=False)``),
 the grasp's ``strategy`` is ``"none"`` (its other fields are the centroid grasp's): the
 arm executors try that anyway (``ArmConfig.attempt_without_grasp``) and a miss is
 reported as ``reason="no_grasp"``; ``make_executor(..., fallback="teleport")`` teleports
@@ -152,8 +154,16 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
     # A thin thing's side (a knife's blade) slips out of the pads; a cup on its top holds.
     held = sucked() if config.suction and not pinches(grasp, config) else None
     return (grasp if held is None else held), float(major), top_all, centre
-  for kind in grasp_order(top_all, config):
-    found = sucked() if kind == "suction" else sample_grasps(xy, heights, mask, centre, config)
+  order = grasp_order(top_all, config)
+  for kind in order:
+    if kind == "suction":
+      found = sucked()
+    else:
+      found = sample_grasps(xy, heights, mask, centre, config)
+      if (found is not None and order[-1] == "suction"
+          and np.hypot(*(np.array([found.x, found.y]) - pts.mean(axis=0)))
+          > config.suction_lever):
+        found = sucked() or found
     if found is not None:
       return found, float(major), top_all, centre
   return grasp._replace(strategy="none"), float(major), top_all, centre

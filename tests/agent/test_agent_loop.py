@@ -333,3 +333,40 @@ def test_hands_are_perceived_only_with_the_hand_check():
   hands = np.asarray(checked.hands)
   assert hands[:2].any((1, 2, 3)).all() and not hands[2].any()  # the mug, the book; a slot
   np.testing.assert_array_equal(np.asarray(checked.valid), np.asarray(plain.valid))
+
+
+def test_a_move_whose_hand_cannot_clear_its_place_gives_way_to_the_next_candidate():
+  """A 20 x 1.5 cm blade, 1 cm high, turned along y in cell (7, 5), 5.5 cm beside a 15 cm
+  tower: no suction disc fits on it, and its centroid grasp's palm, 4.7 cm above the
+  table, 21 cm long across the blade, comes down on the tower, which the search's
+  mask-level hand check does not see. With the hand check the root's next candidate,
+  cell (7, 7), is played instead; without it (teleport) the most visited one."""
+  from tsjax.mcts import tree as tree_lib
+  from tsjax.render import render
+  from tsjax.types import ROOT
+  from tsjax.world.scene import Instance, Part
+
+  def box(length, width, height, category):
+    part = Part("box", (length / 2, width / 2, height / 2), (0.0, 0.0, height / 2))
+    return Instance(category, 0, (part,), 0.2, (length, width), height)
+
+  scene = Scene("office", (PlacedObject(box(0.20, 0.015, 0.01, "blade"), 0.05, -0.15, 0.0),
+                           PlacedObject(box(0.04, 0.04, 0.15, "tower"), 0.0, 0.15, 0.0)))
+  obs = render(scene)
+  beside, far = np.array([0, 7, 5, 1], np.int32), np.array([0, 7, 7, 1], np.int32)
+  e = agent.Episode("t", "office", scene)
+  checked = with_search(agent.AgentConfig(), hand_check=True)
+  assert not loop._clears(obs, beside, e, checked) and loop._clears(obs, far, e, checked)
+  t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 3, 2))(
+      np.zeros((1, 2, 3), np.int32)))
+  t.child_action[0, ROOT] = [beside, far]
+  t.child_valid[0, ROOT] = True
+  t.child_visits[0, ROOT] = [5, 2]
+  acting = {0: (obs, None)}
+  played = loop.placeable({0: e}, acting, beside[None], t, checked)
+  np.testing.assert_array_equal(played[0], far)
+  kept = loop.placeable({0: e}, acting, beside[None], t, agent.AgentConfig())
+  np.testing.assert_array_equal(kept[0], beside)
+  t.child_valid[0, ROOT] = [True, False]  # no other candidate: the move is kept
+  np.testing.assert_array_equal(loop.placeable({0: e}, acting, beside[None], t, checked)[0],
+                                beside)

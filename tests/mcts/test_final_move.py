@@ -25,6 +25,30 @@ def test_root_move_by_visits_or_mean_value():
   np.testing.assert_array_equal(np.asarray(move(t, "value")), [actions[0], [mcts.NO_ACTION] * 4])
 
 
+def test_root_moves_rank_the_candidates_best_first():
+  """Tree 0 of the test above, by visits: 1 (5), 0 (3), 2 (0); 3 is invalid and last. By
+  mean value only visited candidates are playable: 0 (0.9), 1 (0.5). Tied visits keep
+  the earlier candidate first."""
+  t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 3, 4))(
+      np.zeros((2, 2, 3), np.int32)))
+  actions = np.arange(16, dtype=np.int32).reshape(4, 4)
+  t.child_action[:, ROOT] = actions
+  t.child_valid[:, ROOT] = [[True, True, True, False], [True, True, True, True]]
+  t.child_visits[:, ROOT] = [[3, 5, 0, 9], [2, 4, 4, 1]]
+  t.child_value_sum[:, ROOT] = [2.7, 2.5, 0.0, 9.0]
+  ranked = jax.jit(mcts.root_moves, static_argnums=1)
+  got, ok = map(np.asarray, ranked(t, "visits"))
+  np.testing.assert_array_equal(got[0], actions[[1, 0, 2, 3]])
+  np.testing.assert_array_equal(ok[0], [True, True, True, False])
+  np.testing.assert_array_equal(got[1], actions[[1, 2, 0, 3]])
+  got, ok = map(np.asarray, ranked(t, "value"))
+  np.testing.assert_array_equal(got[0, :2], actions[[0, 1]])
+  np.testing.assert_array_equal(ok[0], [True, True, False, False])
+  for mode in ("visits", "value"):
+    np.testing.assert_array_equal(np.asarray(ranked(t, mode)[0])[:, 0],
+                                  np.asarray(mcts.root_move(t, mode)))
+
+
 def test_root_move_max_follows_the_best_state_in_a_subtree():
   """Root candidates 0 and 1 lead to nodes 1 and 2; node 2's child (node 3) holds the best
   leaf value in the tree, so "max" plays candidate 1 although candidate 0 is more visited

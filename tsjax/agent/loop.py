@@ -29,7 +29,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from tsjax import hands, perception, render, robot
+from tsjax import hands, mcts, perception, render, robot
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.episode import Episode, Frame
 from tsjax.agent.planners import Compiled
@@ -215,6 +215,7 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     rows = [last.get(k, next(iter(last.values()))) for k in range(len(chunk))]
     scenes = stack(_pad_rows(rows, config.batch))
     actions, tree = compiled.plan(scenes, fold_in(key, step))
+    actions = placeable({k: chunk[k] for k in acting}, acting, actions, tree, config)
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(step, chunk, scenes, predicted[0], tree)
@@ -287,6 +288,8 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
                       for r in range(b)], np.int32)
     actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids_b, steps))
+    actions = placeable({r: episodes[rows[r]] for r in acting}, acting, actions, tree,
+                        config)
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,
@@ -299,6 +302,44 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
 def _episode_keys(key: Array, ids: Array, steps: Array) -> Array:
   """[B] keys: ``fold_in(fold_in(key, ids[b]), steps[b])``, episode ids[b]'s plan steps[b]."""
   return jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t))(ids, steps)
+
+
+def _clears(obs, action, e: Episode, config: AgentConfig) -> bool:
+  """Whether the low-level planner places ``action`` with a hand that comes down on no
+  other object (some grasp's ``PlacePlan.hand_clearance`` >= 0; NaN: not measured)."""
+  avoid = e.missed.get(int(action[0]), ()) if config.grasp_retry else ()
+  try:
+    return not action_to_plan(obs, action, config, avoid).hand_clearance < 0.0
+  except robot.PlanError:
+    return False
+
+
+def placeable(episodes: dict[int, Episode], acting: dict[int, tuple], actions,
+              tree, config: AgentConfig) -> np.ndarray:
+  """``actions`` [B, 4], each acting row's move replaced, where the low-level planner finds
+  no grasp whose hand clears its place, by the best of its root's candidates
+  (``mcts.root_moves``, the search's final-move order) whose hand does; kept if none does.
+
+  The search's hand check (``SearchConfig.hand_check``) tests the fingers' footprint
+  against the other objects' masks; the place check also tests the palm, 4 cm above
+  the grasp point and 21 cm long, against their heights: a knife placed beside a 19 cm
+  pitcher passes the first and fails the second (its palm knocked the pitcher over).
+  Only with the hand check and the planner's ``place_check``, on searched trees."""
+  actions = np.array(actions)
+  if not (config.search.hand_check and planner_config(config).place_check) or tree is None:
+    return actions
+  ranked = None
+  for r, e in episodes.items():
+    obs = acting[r][0]
+    if actions[r, 0] < 0 or _clears(obs, actions[r], e, config):
+      continue
+    if ranked is None:
+      ranked = tuple(np.asarray(x) for x in mcts.root_moves(tree, config.search.final_move))
+    for cand, ok in zip(*(x[r] for x in ranked)):
+      if ok and not np.array_equal(cand, actions[r]) and _clears(obs, cand, e, config):
+        actions[r] = cand
+        break
+  return actions
 
 
 def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):

@@ -48,6 +48,34 @@ def best_arrangement(values: Array, valid: Array) -> Array:
   return jnp.argmax(jnp.where(valid, values, -jnp.inf), -1)
 
 
+def root_moves(trees: Tree, final_move: str = "visits") -> tuple[Array, Array]:
+  """The root's candidates of searched trees [B, ...], best first by ``final_move``'s
+  measure (``root_move``; the earlier candidate among equals).
+
+  Returns:
+    (actions [B, C, 4] int32, playable [B, C] bool): a candidate is playable where
+    ``root_move`` could pick it (valid; visited for "value", expanded for "max").
+  """
+  visits = trees.child_visits[:, ROOT]
+  ok = trees.child_valid[:, ROOT]
+  if final_move == "visits":
+    key = jnp.where(ok, visits, -1).astype(jnp.float32)
+  elif final_move == "value":
+    mean = trees.child_value_sum[:, ROOT] / jnp.maximum(visits, 1)
+    ok = ok & (visits > 0)
+    key = jnp.where(ok, mean, -jnp.inf)
+  elif final_move == "max":
+    child = trees.child_index[:, ROOT]  # [B, C]
+    best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
+    ok = ok & (child >= 0)
+    key = jnp.where(ok, best, -jnp.inf)
+  else:
+    raise SearchConfigError(f"final_move={final_move!r} is not one of {names.FINAL_MOVES}")
+  order = jnp.argsort(-key, axis=-1, stable=True)
+  actions = jnp.take_along_axis(trees.child_action[:, ROOT], order[..., None], 1)
+  return actions, jnp.take_along_axis(ok, order, 1)
+
+
 def root_move(trees: Tree, final_move: str = "visits") -> Array:
   """The move to play from searched trees [B, ...]: the root's most visited valid
   candidate ("visits", the paper), the one of best mean value among those visited
@@ -58,18 +86,5 @@ def root_move(trees: Tree, final_move: str = "visits") -> Array:
   Returns:
     [B, 4] int32.
   """
-  visits = trees.child_visits[:, ROOT]
-  ok = trees.child_valid[:, ROOT]
-  if final_move == "visits":
-    pick = jnp.argmax(jnp.where(ok, visits, -1), -1)
-  elif final_move == "value":
-    mean = trees.child_value_sum[:, ROOT] / jnp.maximum(visits, 1)
-    pick = jnp.argmax(jnp.where(ok & (visits > 0), mean, -jnp.inf), -1)
-  elif final_move == "max":
-    child = trees.child_index[:, ROOT]  # [B, C]
-    best = jnp.take_along_axis(subtree_max(trees), jnp.maximum(child, 0), 1)
-    pick = best_arrangement(best, ok & (child >= 0))
-  else:
-    raise SearchConfigError(f"final_move={final_move!r} is not one of {names.FINAL_MOVES}")
-  action = jnp.take_along_axis(trees.child_action[:, ROOT], pick[:, None, None], 1)[:, 0]
-  return jnp.where(jnp.any(ok, -1)[:, None], action, NO_ACTION)
+  actions, ok = root_moves(trees, final_move)
+  return jnp.where(jnp.any(ok, -1)[:, None], actions[:, 0], NO_ACTION)

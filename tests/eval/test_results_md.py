@@ -210,6 +210,48 @@ groups = [{label = "scorers", stages = ["scorer", "scorer_e1"]}]
   assert text.count("| total | 1,260 | 530 | 2.38× |") == 2
 
 
+def test_run_metrics_table_by_hand(tmp_path):
+  root = str(tmp_path / "results")
+  prov = {"commit": "a" * 40, "command": "python -m experiments.train", "config": {}}
+  _write(root, "m/f32.json", {"scorer": {"val_mse": 0.040, "by_t": [0.1, 0.9]},
+                              "provenance": prov})
+  _write(root, "m/bf16.json", {"scorer": {"val_mse": 0.042, "by_t": [0.2, 0.9]},
+                               "provenance": prov})
+  _write(root, "m/experiment.toml", """title = "Dtypes"
+
+[[settings]]
+name = "f32"
+files = ["m/f32.json"]
+
+[[settings]]
+name = "bf16"
+files = ["m/bf16.json"]
+
+[[tables]]
+kind = "run_metrics"
+settings = ["f32", "bf16"]
+rows = [{key = "scorer.val_mse", label = "val MSE", fmt = ".3f"},
+        {key = "scorer.by_t.0", label = "mean at t = 1", fmt = ".2f"}]
+""")
+  text = results_md.render(root)
+  # 0.042 / 0.040 = 1.05: +5.0 %; 0.2 / 0.1: +100.0 %.
+  assert "| val MSE | `scorer.val_mse` | 0.040 | 0.042 | +5.0 % |" in text
+  assert "| mean at t = 1 | `scorer.by_t.0` | 0.10 | 0.20 | +100.0 % |" in text
+  _write(root, "m/experiment.toml", """title = "Dtypes"
+
+[[settings]]
+name = "f32"
+files = ["m/f32.json"]
+
+[[tables]]
+kind = "run_metrics"
+settings = ["f32"]
+rows = [{key = "judge.val_mse", label = "judge"}]
+""")
+  with pytest.raises(EvaluationError, match="judge.val_mse"):
+    results_md.render(root)
+
+
 def test_expand_ranges():
   assert results_store.expand("a/s{1..3}.json") == ["a/s1.json", "a/s2.json", "a/s3.json"]
   assert results_store.expand("x{0..1}_{5..6}") == ["x0_5", "x0_6", "x1_5", "x1_6"]

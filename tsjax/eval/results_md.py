@@ -31,6 +31,9 @@ setting may name files of another experiment's folder. The kinds of table:
   ``label``, ``fmt`` and ``target``.
 * ``stages``: ``settings`` (each one main job's ``metrics.json``), ``groups`` (optional
   ``label`` and ``stages`` to sum): wall seconds per stage, and the first's ÷ each other's.
+* ``run_metrics``: ``settings`` (each one main job's ``metrics.json``), ``rows`` of ``key``
+  (dotted, e.g. ``scorer.val_mse``), ``label`` and ``fmt``: the figures side by side, and
+  each other's relative to the first's.
 
 Episodes pair across settings by ``(env, scene)``: a pair is a win for a setting when its
 episode is judged tidy and the other setting's is not. No JAX.
@@ -47,8 +50,8 @@ from typing import Callable
 
 from tsjax.eval.errors import EvaluationError
 from tsjax.eval.results_store import EXPERIMENT, Store, expand
-from tsjax.eval.results_tables import (bench, closed_loop, place_check, score_bands,
-                                       stages, stop_thresholds)
+from tsjax.eval.results_tables import (bench, closed_loop, place_check, run_metrics,
+                                       score_bands, stages, stop_thresholds)
 
 HEADER = """# Results
 
@@ -74,7 +77,7 @@ under each section say which commit wrote them and how.
 TABLES: dict[str, Callable[[Store, dict, dict], list[str]]] = {
     "closed_loop": closed_loop, "stop_thresholds": stop_thresholds,
     "score_bands": score_bands, "place_check": place_check, "bench": bench,
-    "stages": stages}
+    "stages": stages, "run_metrics": run_metrics}
 
 
 def _notes(rels: list[str], provs: list[dict]) -> str:

@@ -238,3 +238,35 @@ def stages(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
     rows.append(row)
   return md_table(["stage"] + [f"{n} (s)" for n in names_]
                   + [f"{names_[0]} ÷ {n}" for n in names_[1:]], rows)
+
+
+def _dotted(res: dict, key: str, where: str):
+  """``res``'s value at a dotted ``key`` ("scorer.val_mse"; a list's item by its index)."""
+  v: Any = res
+  for part in key.split("."):
+    try:
+      v = v[int(part)] if isinstance(v, list) else v[part]
+    except (KeyError, IndexError, ValueError, TypeError):
+      raise EvaluationError(f"{where} has no {key!r}") from None
+  return v
+
+
+def run_metrics(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
+  """Figures of main jobs side by side (each setting one run's ``metrics.json``; the
+  table's ``rows``: ``key`` dotted into it, ``label``, ``fmt``), and each other setting's
+  figure relative to the first's (+x %)."""
+  names_ = table["settings"]
+  runs = []
+  for name in names_:
+    files = setting_files(settings[name])
+    if len(files) != 1:
+      raise EvaluationError(f"a run_metrics table reads one file per setting ({name!r})")
+    runs.append((files[0], store.load(files[0])))
+  rows = []
+  for r in table["rows"]:
+    vals = [_dotted(res, r["key"], f) for f, res in runs]
+    row = [r["label"], f"`{r['key']}`"] + [format(v, r.get("fmt", "")) for v in vals]
+    row += [f"{100.0 * (v / vals[0] - 1.0):+.1f} %" if vals[0] else "–" for v in vals[1:]]
+    rows.append(row)
+  return md_table(["figure", "key"] + names_
+                  + [f"{n} vs {names_[0]}" for n in names_[1:]], rows)

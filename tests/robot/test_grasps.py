@@ -359,3 +359,17 @@ def test_a_blade_lying_flat_is_sucked_rather_than_pinched_by_its_edge():
   seg, depth = synthetic([(0.0, 0.0, 0.0, 0.15, 0.03, 0.006)])
   g, _ = grasps.plan_grasp(seg, depth, 0, cfg)
   assert g.strategy == "centroid" and grasps.pinches(g, cfg)
+
+
+@pytest.mark.parametrize("width, tight", [(0.060, False), (0.070, True)])
+def test_a_box_the_fingers_may_not_fit_around_is_sucked(width, tight):
+  """A 12 cm box, 10 cm tall: 6 cm across, its centroid grasp leaves the fingers 10 mm a
+  side; 7 cm across, within a pixel of the 4 mm margin, it is sucked on its flat top
+  (still held by the fingers without suction)."""
+  seg, depth = synthetic([(0.05, 0.1, 0.0, 0.12, width, 0.10)])
+  xy, h = backproject(depth)
+  g = grasps.plan_grasp_on(xy, h, seg == 1, PlannerConfig())[0]
+  assert g.strategy == ("suction" if tight else "centroid")
+  pixel_m = float(np.mean(camera.metres_per_pixel(seg.shape)))
+  g = grasps.plan_grasp_on(xy, h, seg == 1, PlannerConfig(suction=False))[0]
+  assert g.strategy == "centroid" and grasps.tight(g.width, pixel_m, PlannerConfig()) == tight

@@ -151,8 +151,10 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
   if config.grasp_mode == "centroid":
     return grasp, float(major), top_all, centre
   if fits and reaches(grasp, config):
-    # A thin thing's side (a knife's blade) slips out of the pads; a cup on its top holds.
-    held = sucked() if config.suction and not pinches(grasp, config) else None
+    # A thin thing's side (a knife's blade) slips out of the pads, and fingers that may
+    # not fit knock a glass over; a cup on its top holds.
+    weak = not pinches(grasp, config) or tight(width, pixel_m, config)
+    held = sucked() if config.suction and weak else None
     return (grasp if held is None else held), float(major), top_all, centre
   order = grasp_order(top_all, config)
   for kind in order:
@@ -161,12 +163,21 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
     else:
       found = sample_grasps(xy, heights, mask, centre, config)
       if (found is not None and order[-1] == "suction"
-          and np.hypot(*(np.array([found.x, found.y]) - pts.mean(axis=0)))
-          > config.suction_lever):
+          and (np.hypot(*(np.array([found.x, found.y]) - pts.mean(axis=0)))
+               > config.suction_lever or tight(found.width, pixel_m, config))):
         found = sucked() or found
     if found is not None:
       return found, float(major), top_all, centre
   return grasp._replace(strategy="none"), float(major), top_all, centre
+
+
+def tight(width: float, pixel_m: float, config: PlannerConfig) -> bool:
+  """Whether a jaw grasp's fingers may not fit around a slice of estimated ``width`` with
+  ``min_finger_margin`` a side: a width counted in pixels may be a pixel short (each edge
+  lies between an end pixel's centre and the next one's). Such grasps give way to suction
+  where it seals: a glass 7.4 cm across, read as 7.1 cm at 6 mm pixels, was knocked over
+  by fingers that open to 8 cm."""
+  return width + pixel_m + 2.0 * config.min_finger_margin > GRIPPER_MAX_OPENING
 
 
 def fingers_at(d: np.ndarray, yaw_deg: float, width: float, config: PlannerConfig

@@ -214,18 +214,25 @@ def bench(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
   return md_table(["figure", "key", "measured", "target"], rows)
 
 
+def _one_file_each(store: Store, settings: dict[str, dict], table: dict
+                   ) -> list[tuple[str, dict]]:
+  """(path, contents) of the one file of each of the table's ``settings``, in order."""
+  runs = []
+  for name in table["settings"]:
+    files = setting_files(settings[name])
+    if len(files) != 1:
+      raise EvaluationError(f"a {table['kind']} table reads one file per setting ({name!r})")
+    runs.append((files[0], store.load(files[0])))
+  return runs
+
+
 def stages(store: Store, settings: dict[str, dict], table: dict) -> list[str]:
   """Wall seconds per stage of main jobs (each setting one run's ``metrics.json``, its
   ``seconds``), and how many times longer the first setting took than each other. The
   table's optional ``groups`` (``[{label, stages}]``) sum stages that the jobs split
   differently; by default every stage is a row. The last row is the total."""
   names_ = table["settings"]
-  runs = []
-  for name in names_:
-    files = setting_files(settings[name])
-    if len(files) != 1:
-      raise EvaluationError(f"a stages table reads one file per setting ({name!r})")
-    runs.append(store.load(files[0])["seconds"])
+  runs = [res["seconds"] for _, res in _one_file_each(store, settings, table)]
   groups = table.get("groups") or [
       {"label": k, "stages": [k]}
       for k in dict.fromkeys(k for r in runs for k in r if k != "total")]
@@ -256,12 +263,7 @@ def run_metrics(store: Store, settings: dict[str, dict], table: dict) -> list[st
   table's ``rows``: ``key`` dotted into it, ``label``, ``fmt``), and each other setting's
   figure relative to the first's (+x %)."""
   names_ = table["settings"]
-  runs = []
-  for name in names_:
-    files = setting_files(settings[name])
-    if len(files) != 1:
-      raise EvaluationError(f"a run_metrics table reads one file per setting ({name!r})")
-    runs.append((files[0], store.load(files[0])))
+  runs = _one_file_each(store, settings, table)
   rows = []
   for r in table["rows"]:
     vals = [_dotted(res, r["key"], f) for f, res in runs]

@@ -11,6 +11,6 @@ from tsjax.mcts.tree import NO_ACTION, NO_PARENT, Tree
 __all__ = [
     "NO_ACTION", "NO_PARENT", "ReferenceOutput", "SearchConfig",
     "SearchConfigError", "SearchOutput", "SearchParams", "Selection", "Tree",
-    "best_arrangement", "reference_search", "root_move", "root_moves", "search", "search_trees", "select",
-    "select_candidate", "subtree_max", "uct", "uniform_prior", "uniform_rollout",
+    "best_arrangement", "reference_search", "root_move", "root_moves", "search", "search_trees",
+    "select", "select_candidate", "subtree_max", "uct", "uniform_prior", "uniform_rollout",
 ]

@@ -323,7 +323,7 @@ def placeable(episodes: dict[int, Episode], acting: dict[int, tuple], actions,
   The search's hand check (``SearchConfig.hand_check``) tests the fingers' footprint
   against the other objects' masks; the place check also tests the palm, 4 cm above
   the grasp point and 21 cm long, against their heights: a knife placed beside a 19 cm
-  pitcher passes the first and fails the second (its palm knocked the pitcher over).
+  pitcher passes the first and fails the second (the PyBullet Panda's hand knocked it).
   Only with the hand check and the planner's ``place_check``, on searched trees."""
   actions = np.array(actions)
   if not (config.search.hand_check and planner_config(config).place_check) or tree is None:

@@ -356,17 +356,19 @@ def test_a_move_whose_hand_cannot_clear_its_place_gives_way_to_the_next_candidat
   beside, far = np.array([0, 7, 5, 1], np.int32), np.array([0, 7, 7, 1], np.int32)
   e = agent.Episode("t", "office", scene)
   checked = with_search(agent.AgentConfig(), hand_check=True)
-  assert not loop._clears(obs, beside, e, checked) and loop._clears(obs, far, e, checked)
+  assert not loop._clears(loop._plan(obs, beside, e, checked))
+  assert loop._clears(loop._plan(obs, far, e, checked))
   t = jax.tree.map(np.array, jax.vmap(lambda q: tree_lib.init(q, 3, 2))(
       np.zeros((1, 2, 3), np.int32)))
   t.child_action[0, ROOT] = [beside, far]
   t.child_valid[0, ROOT] = True
   t.child_visits[0, ROOT] = [5, 2]
   acting = {0: (obs, None)}
-  played = loop.placeable({0: e}, acting, beside[None], t, checked)
+  played, plans = loop.placeable({0: e}, acting, beside[None], t, checked)
   np.testing.assert_array_equal(played[0], far)
-  kept = loop.placeable({0: e}, acting, beside[None], t, agent.AgentConfig())
+  assert loop._clears(plans[0])  # the played move's plan, for _execute
+  kept, _ = loop.placeable({0: e}, acting, beside[None], t, agent.AgentConfig())
   np.testing.assert_array_equal(kept[0], beside)
   t.child_valid[0, ROOT] = [True, False]  # no other candidate: the move is kept
-  np.testing.assert_array_equal(loop.placeable({0: e}, acting, beside[None], t, checked)[0],
+  np.testing.assert_array_equal(loop.placeable({0: e}, acting, beside[None], t, checked)[0][0],
                                 beside)

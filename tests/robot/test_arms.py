@@ -236,7 +236,6 @@ def _move_alone(arm, instance, yaw, target_yaw=30.0, config=PlannerConfig()):
   return scene, places.plan_pick_place(*observe(scene), 0, 0.05, 0.12, target_yaw, config)
 
 
-
 def test_mujoco_pads_squeeze_with_the_grip_force(monkeypatch):
   """Each pad presses on what it holds with ``grip_force`` (the URDF's 20 N effort limit
   on the finger joint had left 10 N a pad, and a mug by its handle swung in them)."""

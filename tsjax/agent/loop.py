@@ -215,11 +215,11 @@ def _run_chunk(chunk: list[Episode], compiled: Compiled, config: AgentConfig,
     rows = [last.get(k, next(iter(last.values()))) for k in range(len(chunk))]
     scenes = stack(_pad_rows(rows, config.batch))
     actions, tree = compiled.plan(scenes, fold_in(key, step))
-    actions = placeable({k: chunk[k] for k in acting}, acting, actions, tree, config)
+    actions, planned = placeable({k: chunk[k] for k in acting}, acting, actions, tree, config)
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(step, chunk, scenes, predicted[0], tree)
-    _act({k: chunk[k] for k in acting}, acting, *predicted, config, executor, hooks)
+    _act({k: chunk[k] for k in acting}, acting, *predicted, config, executor, hooks, planned)
   for e in chunk:
     e.out_of_workspace = len(off_workspace(e.scene, config.off_tolerance))
 
@@ -288,14 +288,15 @@ def run_pool(episodes: Sequence[Episode], compiled: Compiled, config: AgentConfi
     steps = np.array([len(episodes[rows[r]].frames) - 1 if r in acting else 0
                       for r in range(b)], np.int32)
     actions, tree = compiled.plan_rows(scenes, _episode_keys(key, ids_b, steps))
-    actions = placeable({r: episodes[rows[r]] for r in acting}, acting, actions, tree,
-                        config)
+    actions, planned = placeable({r: episodes[rows[r]] for r in acting}, acting, actions,
+                                 tree, config)
     predicted = _predict(compiled, scenes, actions)
     if hooks.on_plan is not None:
       hooks.on_plan(plans, [None if i is None else episodes[i] for i in rows], scenes,
                     predicted[0], tree)
     plans += 1
-    _act({r: episodes[rows[r]] for r in acting}, acting, *predicted, config, executor, hooks)
+    _act({r: episodes[rows[r]] for r in acting}, acting, *predicted, config, executor, hooks,
+         planned)
 
 
 @jax.jit
@@ -304,42 +305,55 @@ def _episode_keys(key: Array, ids: Array, steps: Array) -> Array:
   return jax.vmap(lambda i, t: jax.random.fold_in(jax.random.fold_in(key, i), t))(ids, steps)
 
 
-def _clears(obs, action, e: Episode, config: AgentConfig) -> bool:
-  """Whether the low-level planner places ``action`` with a hand that comes down on no
-  other object (some grasp's ``PlacePlan.hand_clearance`` >= 0; NaN: not measured)."""
+def _plan(obs, action, e: Episode, config: AgentConfig) -> robot.PlacePlan | None:
+  """The low-level plan of ``action`` in episode ``e`` (avoiding the grasps that missed
+  its object, with ``grasp_retry``); None if the planner cannot plan it."""
   avoid = e.missed.get(int(action[0]), ()) if config.grasp_retry else ()
   try:
-    return not action_to_plan(obs, action, config, avoid).hand_clearance < 0.0
+    return action_to_plan(obs, action, config, avoid)
   except robot.PlanError:
-    return False
+    return None
+
+
+def _clears(plan: robot.PlacePlan | None) -> bool:
+  """Whether ``plan``'s hand comes down on no other object (some grasp's
+  ``PlacePlan.hand_clearance`` >= 0; NaN: not measured)."""
+  return plan is not None and not plan.hand_clearance < 0.0
 
 
 def placeable(episodes: dict[int, Episode], acting: dict[int, tuple], actions,
-              tree, config: AgentConfig) -> np.ndarray:
+              tree, config: AgentConfig) -> tuple[np.ndarray, dict]:
   """``actions`` [B, 4], each acting row's move replaced, where the low-level planner finds
   no grasp whose hand clears its place, by the best of its root's candidates
   (``mcts.root_moves``, the search's final-move order) whose hand does; kept if none does.
+  Also {row: the plan of its move} for the rows it planned (``_execute`` reuses them).
 
   The search's hand check (``SearchConfig.hand_check``) tests the fingers' footprint
   against the other objects' masks; the place check also tests the palm, 4 cm above
   the grasp point and 21 cm long, against their heights: a knife placed beside a 19 cm
   pitcher passes the first and fails the second (the PyBullet Panda's hand knocked it).
   Only with the hand check and the planner's ``place_check``, on searched trees."""
-  actions = np.array(actions)
+  actions, plans = np.array(actions), {}
   if not (config.search.hand_check and planner_config(config).place_check) or tree is None:
-    return actions
+    return actions, plans
   ranked = None
   for r, e in episodes.items():
     obs = acting[r][0]
-    if actions[r, 0] < 0 or _clears(obs, actions[r], e, config):
+    if actions[r, 0] < 0:
+      continue
+    plans[r] = _plan(obs, actions[r], e, config)
+    if _clears(plans[r]):
       continue
     if ranked is None:
       ranked = tuple(np.asarray(x) for x in mcts.root_moves(tree, config.search.final_move))
     for cand, ok in zip(*(x[r] for x in ranked)):
-      if ok and not np.array_equal(cand, actions[r]) and _clears(obs, cand, e, config):
-        actions[r] = cand
+      if not ok or np.array_equal(cand, actions[r]):
+        continue
+      plan = _plan(obs, cand, e, config)
+      if _clears(plan):
+        actions[r], plans[r] = cand, plan
         break
-  return actions
+  return actions, plans
 
 
 def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):
@@ -350,13 +364,16 @@ def _predict(compiled: Compiled, scenes: PatchScene, actions: Array):
 
 def _act(episodes: dict[int, Episode], acting: dict[int, tuple], actions: np.ndarray,
          pred_rgb: np.ndarray, pred_psi: np.ndarray, config: AgentConfig,
-         executor: robot.Executor, hooks: Hooks) -> None:
-  """Each acting row's episode plays its row's move, or stops (``no_gain``)."""
+         executor: robot.Executor, hooks: Hooks, plans: dict | None = None) -> None:
+  """Each acting row's episode plays its row's move, or stops (``no_gain``); ``plans``:
+  {row: its move's plan} where ``placeable`` made one."""
+  plans = plans or {}
   for r, e in episodes.items():
     if no_gain(e.final_score, float(pred_psi[r]), e.steps, config):
       e.done, e.tidy = True, True
       continue
-    _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor)
+    _execute(e, acting[r][0], actions[r], pred_rgb[r], float(pred_psi[r]), config, executor,
+             plans.get(r))
     if hooks.on_step is not None:
       hooks.on_step()
 
@@ -376,8 +393,10 @@ def no_gain(score: float, predicted: float, steps: int, config: AgentConfig) -> 
 
 
 def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi: float,
-             config: AgentConfig, executor: robot.Executor) -> None:
-  """Carry out one chosen move of one episode and apply the failure rules."""
+             config: AgentConfig, executor: robot.Executor,
+             plan: robot.PlacePlan | None = None) -> None:
+  """Carry out one chosen move of one episode and apply the failure rules; ``plan``: the
+  move's low-level plan if already made (``placeable``), else it is planned here."""
   if action[0] < 0:  # no valid action anywhere: a terminal state that is not tidy
     e.done, e.failure = True, "no_valid_action"
     return
@@ -387,10 +406,8 @@ def _execute(e: Episode, obs, action: np.ndarray, pred_rgb: np.ndarray, pred_psi
       predicted_score=pred_psi)
   e.steps += 1
   e.pending = True
-  try:
-    avoid = e.missed.get(a[0], ()) if config.grasp_retry else ()
-    plan = action_to_plan(obs, a, config, avoid)
-  except robot.PlanError:
+  plan = _plan(obs, a, e, config) if plan is None else plan
+  if plan is None:
     e.reports.append(None)
     return
   e.scene, report = executor.execute(e.scene, plan)

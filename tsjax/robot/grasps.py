@@ -148,6 +148,14 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
     found = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config), config)
     return found[0] if found else None
 
+  middle = pts.mean(axis=0)  # the footprint's centroid (``jaw_grasps``' max_lever's)
+
+  def hangs(g: Grasp) -> bool:
+    """A sampled jaw grasp that suction replaces where it seals: farther than
+    ``suction_lever`` from the centroid (a handle), or ``tight``."""
+    return (math.hypot(g.x - middle[0], g.y - middle[1]) > config.suction_lever
+            or tight(g.width, pixel_m, config))
+
   if config.grasp_mode == "centroid":
     return grasp, float(major), top_all, centre
   if fits and reaches(grasp, config):
@@ -162,9 +170,7 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
       found = sucked()
     else:
       found = sample_grasps(xy, heights, mask, centre, config)
-      if (found is not None and order[-1] == "suction"
-          and (np.hypot(*(np.array([found.x, found.y]) - pts.mean(axis=0)))
-               > config.suction_lever or tight(found.width, pixel_m, config))):
+      if found is not None and order[-1] == "suction" and hangs(found):
         found = sucked() or found
     if found is not None:
       return found, float(major), top_all, centre

@@ -4,6 +4,9 @@
   scorer.infer_img_per_s, scorer.train_img_per_s  (width 64), with scorer.size / batch / width;
   scorer.w32.infer_img_per_s, scorer.w32.train_img_per_s  (width 32);
   nn.im2col_speedup_small_map  (lax conv time / im2col time for a 3x3 conv on a 2x2 map);
+  nn.pool_grad_speedup  (a width-16 training step with max pooling differentiated by JAX's
+  rules for reduce_window ÷ with ``layers.max_pool``'s own gradient; interleaved rounds,
+  the median of their ratios);
   scorer.ensemble_img_per_s, scorer.ensemble_split_img_per_s, scorer.ensemble_split_speedup
   (the quick preset's four planner scorers, width 16, stepped in turn on one CPU device and
   side by side on the CPU split into one device per core, ``tsjax.parallel.split_cpu``;
@@ -16,6 +19,7 @@ prints the dict as JSON.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import statistics
 import subprocess
@@ -74,6 +78,28 @@ def _scorer_throughput(width: int, infer_iters: int, train_iters: int) -> tuple[
 
   train_s = _seconds_per_call(step, (x,), train_iters)
   return BATCH / infer_s, BATCH / train_s
+
+
+@contextlib.contextmanager
+def _pooling(fn):
+  """``layers.max_pool`` is ``fn`` while the networks are traced in this block."""
+  saved, layers.max_pool = layers.max_pool, fn
+  try:
+    yield
+  finally:
+    layers.max_pool = saved
+
+
+def _pool_grad_speedup(rounds: int, iters: int) -> float:
+  """Training-step time with ``layers.max_pool_autodiff`` ÷ with ``layers.max_pool``, a
+  width-16 ResNet-18 (the quick scorer's), median over interleaved rounds."""
+  ratios = []
+  for _ in range(rounds):
+    with _pooling(layers.max_pool_autodiff):
+      _, autodiff = _scorer_throughput(16, 1, iters)
+    _, own = _scorer_throughput(16, 1, iters)
+    ratios.append(own / autodiff)
+  return statistics.median(ratios)
 
 
 def _im2col_speedup(iters: int) -> float:
@@ -160,6 +186,7 @@ def run(quick: bool = False) -> dict:
     results[f"{prefix}.infer_img_per_s"] = infer
     results[f"{prefix}.train_img_per_s"] = train
   results["nn.im2col_speedup_small_map"] = _im2col_speedup(conv_iters)
+  results["nn.pool_grad_speedup"] = _pool_grad_speedup(*((1, 3) if quick else (3, 10)))
   results.update(_ensemble_split(*((1, 5) if quick else (3, 20))))
   return results
 

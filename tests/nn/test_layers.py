@@ -169,6 +169,54 @@ def test_max_pool_pads_with_minus_infinity():
   np.testing.assert_array_equal(y[0, :, :, 0], [[-1.0, -2.0], [-5.0, -6.0]])
 
 
+POOL_CASES = [((2, 7, 9, 3), 3, 2, 1), ((2, 8, 8, 3), 2, 2, 0), ((2, 9, 11, 3), 3, 1, 1),
+              ((2, 10, 12, 4), 3, 2, "SAME")]
+
+
+@pytest.mark.parametrize("case", POOL_CASES)
+@pytest.mark.parametrize("jit", [False, True])
+def test_max_pool_gradient_is_reduce_windows_bit_for_bit(case, jit):
+  """The same map and the same gradient bits as lax's pooling, ties included: on small
+  integers most windows hold several maxima (the first in row-major order takes the
+  gradient), and with stride 1 an input sums up to nine windows' gradients."""
+  shape, window, stride, padding = case
+  rng = np.random.default_rng(0)
+  for x in (rng.integers(0, 3, shape).astype(np.float32),
+            np.maximum(_rand(1, *shape), 0.0)):
+    y, back = jax.vjp(lambda x: layers.max_pool(x, window, stride, padding), x)
+    y_lax, back_lax = jax.vjp(
+        lambda x: layers.max_pool_autodiff(x, window, stride, padding), x)
+    g = _rand(2, *y.shape)
+    grad = jax.jit(back) if jit else back
+    np.testing.assert_array_equal(y, y_lax)
+    np.testing.assert_array_equal(grad(g)[0], back_lax(g)[0])
+
+
+def test_max_pool_gradient_survives_a_fused_producer():
+  """conv -> batch norm -> ReLU -> pool in one jit: XLA may recompute the producer in
+  another fusion, to other last bits; the first maxima are found with the pooled values
+  themselves, so the jitted gradient is the eager one up to rounding (found by comparing
+  recomputed inputs with the pooled map, a third of it went missing)."""
+  w, x = _rand(0, 7, 7, 3, 8) * 0.1, np.random.default_rng(1).random((4, 32, 40, 3), np.float32)
+  p, s = layers.batch_norm_init(8)
+  weight = _rand(2, 4, 8, 10, 8)
+
+  def f(w, p):
+    y, _ = layers.batch_norm(p, s, layers.conv2d(w, x, 2, 3), True)
+    return jnp.sum(layers.max_pool(layers.relu(y)) * weight)
+
+  eager, jitted = jax.grad(f, (0, 1))(w, p), jax.jit(jax.grad(f, (0, 1)))(w, p)
+  for a, b in zip(jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted)):
+    np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-4 * float(np.max(np.abs(a))))
+
+
+def test_max_pool_gradient_finite_difference():
+  with jax.enable_x64(True):
+    x = _rand(3, 2, 7, 9, 3, dtype=np.float64)  # distinct values: no ties
+    check_grads(lambda x: jnp.sum(jnp.sin(layers.max_pool(x))), (x,), order=1,
+                modes=("rev",), eps=1e-6, atol=1e-6, rtol=1e-6)
+
+
 def test_global_avg_pool_and_relu():
   x = np.arange(24, dtype=np.float32).reshape(2, 3, 2, 2) - 10.0
   np.testing.assert_allclose(layers.global_avg_pool(x), x.mean(axis=(1, 2)))

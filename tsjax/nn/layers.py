@@ -14,6 +14,7 @@ Shapes use B batch, H x W_ feature map, C channels.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -156,11 +157,73 @@ def relu(x: Array) -> Array:
   return jnp.maximum(x, 0.0)
 
 
-def max_pool(x: Array, window: int = 3, stride: int = 2, padding: Padding = 1) -> Array:
-  """Max pooling of [B, H, W_, C] with -inf padding (torch's MaxPool2d(3, 2, 1) by default)."""
-  pads = (_pads(x.shape[1], window, stride, padding), _pads(x.shape[2], window, stride, padding))
+def _pool_pads(x_shape, window: int, stride: int, padding: Padding):
+  return (_pads(x_shape[1], window, stride, padding), _pads(x_shape[2], window, stride, padding))
+
+
+def _window_view(xp: Array, i: int, j: int, stride: int, ho: int, wo: int) -> Array:
+  """[B, Ho, Wo, C]: the element at offset (i, j) of every pooling window of ``xp``."""
+  b, _, _, c = xp.shape
+  return lax.slice(xp, (0, i, j, 0), (b, i + stride * (ho - 1) + 1, j + stride * (wo - 1) + 1,
+                                      c), (1, stride, stride, 1))
+
+
+def max_pool_autodiff(x: Array, window: int = 3, stride: int = 2,
+                      padding: Padding = 1) -> Array:
+  """``max_pool`` as ``lax.reduce_window`` alone, differentiated by JAX's own rules (the
+  reference of its tests and of ``experiments.bench``'s ``nn.pool_grad_speedup``)."""
   return lax.reduce_window(x, -jnp.inf, lax.max, (1, window, window, 1),
-                           (1, stride, stride, 1), ((0, 0), *pads, (0, 0)))
+                           (1, stride, stride, 1),
+                           ((0, 0), *_pool_pads(x.shape, window, stride, padding), (0, 0)))
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(1, 2, 3))
+def max_pool(x: Array, window: int = 3, stride: int = 2, padding: Padding = 1) -> Array:
+  """Max pooling of [B, H, W_, C] with -inf padding (torch's MaxPool2d(3, 2, 1) by default).
+
+  Differentiated, the gradient goes to the first maximum of each window in row-major
+  order and each input sums its windows' gradients in their row-major order, as
+  ``jax.grad`` of ``lax.reduce_window`` does (the same bits where XLA fuses the two alike),
+  as ``window²`` strided selects and pads instead of the argmax and scatter XLA makes of
+  that gradient, which its CPU backend runs several times slower (``experiments.bench``:
+  ``nn.pool_grad_speedup``, the quick scorer's whole training step).
+  """
+  return max_pool_autodiff(x, window, stride, padding)
+
+
+def _max_pool_fwd(x, window, stride, padding):
+  """The pooled map and, per window, the offset i * window + j of its first maximum in
+  row-major order, found in one pass over the same values (a maximum recomputed in another
+  fusion could differ in its last bit and match no element)."""
+  (pt, pb), (pl, pr) = _pool_pads(x.shape, window, stride, padding)
+  xp = jnp.pad(x, ((0, 0), (pt, pb), (pl, pr), (0, 0)), constant_values=-jnp.inf)
+  ho = (xp.shape[1] - window) // stride + 1
+  wo = (xp.shape[2] - window) // stride + 1
+  y = _window_view(xp, 0, 0, stride, ho, wo)
+  first = jnp.zeros(y.shape, jnp.int8)
+  for k in range(1, window * window):
+    v = _window_view(xp, k // window, k % window, stride, ho, wo)
+    first = jnp.where(v > y, jnp.int8(k), first)
+    y = lax.max(y, v)
+  return y, (first, x.shape)
+
+
+def _max_pool_bwd(window, stride, padding, res, g):
+  first, x_shape = res
+  (pt, pb), (pl, pr) = _pool_pads(x_shape, window, stride, padding)
+  hp, wp = x_shape[1] + pt + pb, x_shape[2] + pl + pr
+  ho, wo = g.shape[1:3]
+  zero = jnp.zeros((), g.dtype)
+  dxp = jnp.zeros((x_shape[0], hp, wp, x_shape[3]), g.dtype)
+  for k in reversed(range(window * window)):  # row-major windows reach an input at falling k
+    i, j = divmod(k, window)
+    dxp = dxp + lax.pad(jnp.where(first == k, g, zero), zero, (
+        (0, 0, 0), (i, hp - i - stride * (ho - 1) - 1, stride - 1),
+        (j, wp - j - stride * (wo - 1) - 1, stride - 1), (0, 0, 0)))
+  return (dxp[:, pt:pt + x_shape[1], pl:pl + x_shape[2]],)
+
+
+max_pool.defvjp(_max_pool_fwd, _max_pool_bwd)
 
 
 def global_avg_pool(x: Array) -> Array:

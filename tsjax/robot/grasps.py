@@ -148,11 +148,11 @@ def plan_grasp_on(xy: np.ndarray, heights: np.ndarray, mask: np.ndarray,
     found = suction_grasps(xy, heights, mask, centre, hand_turns(close_yaw, config), config)
     return found[0] if found else None
 
-  middle = pts.mean(axis=0)  # the footprint's centroid (``jaw_grasps``' max_lever's)
-
   def hangs(g: Grasp) -> bool:
     """A sampled jaw grasp that suction replaces where it seals: farther than
-    ``suction_lever`` from the centroid (a handle), or ``tight``."""
+    ``suction_lever`` from the footprint's centroid (``jaw_grasps``' max_lever's; a
+    handle), or ``tight``."""
+    middle = pts.mean(axis=0)
     return (math.hypot(g.x - middle[0], g.y - middle[1]) > config.suction_lever
             or tight(g.width, pixel_m, config))
 

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from experiments import bench
-from experiments.benchmarks import memory
+from experiments.benchmarks import host_memory, memory
 from tsjax import config as config_lib
 
 
@@ -35,3 +35,30 @@ def test_bench_preset_reports_the_scale_figures(capsys):
     assert out[key] > 0, key
   assert "scale.memory.peak_bytes" in out  # None on CPU: the backend keeps no statistics
   assert out["memory.plan_bytes_per_tree"] < out["memory.unchunked_plan_bytes_per_tree"]
+
+
+def test_host_memory_stage_peaks_follow_the_stages_done():
+  """Each sample counts for the stage running when it was taken: the one after those done
+  (the first before any is done), "end" after the last."""
+  samples = [(0, 5), (0, 9), (1, 4), (1, 7), (2, 3), (3, 8)]
+  assert host_memory.stage_peaks(samples, ["data", "scorer", "policy"]) == {
+      "data": 9, "scorer": 7, "policy": 3, "end": 8}
+
+
+def test_host_memory_line_fit():
+  """Two sizes: the line through them. Three: y = 10 + 2x plus residuals +3, -6, +3 over
+  x = 0, 1, 2, which are orthogonal to 1 and to x, so the fit is the line itself (mean y 12
+  at mean x 1: intercept 12 - 2 = 10)."""
+  assert host_memory.fit_line([160, 480], [1000.0, 1320.0]) == pytest.approx((1.0, 840.0))
+  slope, intercept = host_memory.fit_line([0, 1, 2], [10 + 3, 12 - 6, 14 + 3])
+  assert slope == pytest.approx(2.0) and intercept == pytest.approx(10.0)
+  with pytest.raises(ValueError, match="two distinct"):
+    host_memory.fit_line([160, 160], [1.0, 2.0])
+
+
+def test_host_memory_refuses_fewer_than_two_sizes(capsys):
+  with pytest.raises(SystemExit, match="two or more distinct"):
+    host_memory.main(["--trajectories", "32,32"])
+  with pytest.raises(SystemExit):
+    host_memory.main(["--trajectories", "32,x"])
+  assert "comma-separated" in capsys.readouterr().err

@@ -247,3 +247,32 @@ def test_stack_pads_patches_to_the_largest_side_and_draws_each_scene_as_alone():
       np.testing.assert_array_equal(np.asarray(draw(one, q)), np.asarray(draw(s, q)))
   with pytest.raises(perception.ObservationError, match="mix patch dtypes"):
     perception.stack([scenes[0], perception.observe(*_observation(big), num_objects_max=2)])
+
+
+def test_nearest_warp_copies_the_rounded_source_pixel_or_zero():
+  """``_warp_nearest`` against its definition: output pixel (r, c) is the source pixel at
+  the rounded ``source_points``, zero where that lies off the image (maps that send points
+  far off it, and shifts by exactly half a pixel, included)."""
+  rng = np.random.default_rng(3)
+  src = rng.random((37, 53, 4)).astype(np.float32)
+  maps = [np.array([[1.0, 0.0, -10.5], [0.0, 1.0, -3.5]]),
+          np.array([[0.0, 1.0, 400.0], [-1.0, 0.0, -900.0]])]
+  maps += [np.hstack([rng.normal(size=(2, 2)) * 2, rng.normal(size=(2, 1)) * 40])
+           for _ in range(20)]
+  for m in maps:
+    x, y = (np.rint(v).astype(np.int64) for v in perception.source_points(m, 24))
+    inside = (x >= 0) & (x < 53) & (y >= 0) & (y < 37)
+    want = np.zeros((24, 24, 4), np.float32)
+    want[inside] = src[y[inside], x[inside]]
+    assert np.array_equal(perception._warp_nearest(src, m, 24), want)
+
+
+def test_premultiplied_source_equals_the_whole_image_formula():
+  """Computed on the mask's bounding box only, the same bits as over the whole image."""
+  rng = np.random.default_rng(4)
+  rgb = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+  for mask in (rng.random((40, 60)) > 0.97, np.zeros((40, 60), bool)):
+    alpha = mask.astype(np.float32)
+    want = np.concatenate([rgb.astype(np.float32) / 255.0 * alpha[..., None],
+                           alpha[..., None]], -1)
+    assert perception._premultiplied(rgb, mask).tobytes() == want.tobytes()

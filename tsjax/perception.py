@@ -93,12 +93,26 @@ def source_points(m: np.ndarray, patch: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _warp_nearest(src: np.ndarray, m: np.ndarray, patch: int) -> np.ndarray:
   """``cv2.warpAffine(src, m, (patch, patch))`` with nearest-neighbour sampling that rounds
-  to the nearest source pixel (OpenCV's INTER_NEAREST truncates, a half-pixel shift)."""
-  x, y = (np.rint(v).astype(np.int64) for v in source_points(m, patch))
+  to the nearest source pixel (OpenCV's INTER_NEAREST truncates, a half-pixel shift): the
+  rounded source points, clipped to one pixel off the image (still outside, and within
+  int16), copied by ``cv2.remap`` (zero off the source)."""
   h, w = src.shape[:2]
-  inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-  out = np.zeros((patch, patch) + src.shape[2:], src.dtype)
-  out[inside] = src[y[inside], x[inside]]
+  x, y = source_points(m, patch)
+  xy = np.stack([np.clip(np.rint(x), -1, w), np.clip(np.rint(y), -1, h)], -1)
+  return cv2.remap(src, xy.astype(np.int16), None, cv2.INTER_NEAREST,
+                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def _premultiplied(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+  """[H, W_, 4] float32: RGB in [0, 1] times the mask, and the mask; computed only on the
+  mask's bounding box (elsewhere both are 0 anyway)."""
+  out = np.zeros(mask.shape + (4,), np.float32)
+  rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+  if rows.size:
+    box = np.s_[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+    alpha = mask[box].astype(np.float32)
+    out[box + (slice(0, 3),)] = rgb[box].astype(np.float32) / 255.0 * alpha[..., None]
+    out[box + (3,)] = alpha
   return out
 
 
@@ -123,9 +137,7 @@ def object_patches(rgb: np.ndarray, mask: np.ndarray, num_bins: int, patch: int,
      Ellipse of the mask).
   """
   e = fit_ellipse(mask, depth)
-  alpha = mask.astype(np.float32)
-  src = np.concatenate([rgb.astype(np.float32) / 255.0 * alpha[..., None], alpha[..., None]],
-                       axis=-1)
+  src = _premultiplied(rgb, mask)
   out = np.zeros((num_bins, patch, patch, 4), np.float32)
   for r in range(num_bins):
     m = bin_warp(e, r, num_bins, patch)

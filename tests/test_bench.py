@@ -2,6 +2,8 @@
 runs ``--preset paper``), here at the tiny preset."""
 
 import json
+import os
+import sys
 
 import pytest
 
@@ -62,3 +64,25 @@ def test_host_memory_refuses_fewer_than_two_sizes(capsys):
   with pytest.raises(SystemExit):
     host_memory.main(["--trajectories", "32,x"])
   assert "comma-separated" in capsys.readouterr().err
+
+
+def test_host_memory_attributes_a_peak_to_the_stage_that_made_it(tmp_path):
+  """A job that holds 300 MB only while its second stage runs (it writes ``metrics.json``
+  as the main job does): that stage's peak is 300 MB above the others'."""
+  script = (
+      "import json, os, sys, time\n"
+      "import numpy as np\n"
+      "run = sys.argv[1]\n"
+      "def done(names):\n"
+      "  tmp = os.path.join(run, 'm.tmp')\n"
+      "  json.dump({'stages_done': names}, open(tmp, 'w'))\n"
+      "  os.replace(tmp, os.path.join(run, 'metrics.json'))\n"
+      "time.sleep(1.0); done(['a'])\n"
+      "x = np.ones(300 * 2**20 // 8); time.sleep(1.5); del x; done(['a', 'b'])\n"
+      "time.sleep(1.0); done(['a', 'b', 'c'])\n")
+  got = host_memory.peak_rss([sys.executable, "-c", script, str(tmp_path)], str(tmp_path),
+                             dict(os.environ), str(tmp_path))
+  peaks = got["stages"]
+  assert set(peaks) <= {"a", "b", "c", "end"} and {"a", "b", "c"} <= set(peaks)
+  assert peaks["b"] - max(peaks["a"], peaks["c"]) > 250 * 2**20
+  assert got["anon"] == max(peaks.values())

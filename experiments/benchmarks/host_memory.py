@@ -170,13 +170,19 @@ def peak_rss(cmd: list[str], cwd: str, env: dict, run_dir: str | None = None) ->
   return out
 
 
-def run(quick: bool = False, trajectories: tuple[int, ...] | None = None) -> dict:
+def run(quick: bool = False, trajectories: tuple[int, ...] | None = None,
+        malloc_arena_max: int | None = None) -> dict:
+  """The keys above. ``malloc_arena_max``: glibc's ``MALLOC_ARENA_MAX`` for the jobs (None:
+  the environment's, glibc's default of 8 per core otherwise): one arena keeps freed
+  memory from staying behind in the decoding threads' arenas."""
   counts = tuple(trajectories or (QUICK_TRAJECTORIES if quick else TRAJECTORIES))
   if len(set(counts)) < 2 or min(counts) < 1:
     raise ValueError(f"host_memory: need two or more distinct positive sizes, got {counts}")
   root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
   env = {**os.environ, "PYTHONPATH": os.pathsep.join(
       [root] + [p for p in [os.environ.get("PYTHONPATH")] if p])}
+  if malloc_arena_max is not None:
+    env["MALLOC_ARENA_MAX"] = str(malloc_arena_max)
   out: dict = {"host.size": SIZE}
   with tempfile.TemporaryDirectory() as tmp:
     for n in counts:
@@ -205,6 +211,7 @@ def run(quick: bool = False, trajectories: tuple[int, ...] | None = None) -> dic
     if None not in ys:
       out[f"host.stage_bytes_per_frame.{stage}"] = fit_line(frames, ys)[0]
   out["host.trajectories"] = list(counts)
+  out["host.malloc_arena_max"] = env.get("MALLOC_ARENA_MAX")
   out["host.train_flags"] = " ".join(TRAIN_FLAGS)
   return out
 
@@ -224,9 +231,12 @@ def main(argv=None) -> int:
                       help=f"{QUICK_TRAJECTORIES} trajectories instead of {TRAJECTORIES}")
   parser.add_argument("--trajectories", type=_sizes, default=None,
                       help="comma-separated dataset sizes (two or more), e.g. 32,96,480")
+  parser.add_argument("--malloc-arena-max", type=int, default=None,
+                      help="glibc's MALLOC_ARENA_MAX for the jobs (default: the environment's)")
   args = parser.parse_args(argv)
   try:
-    out = run(quick=args.quick, trajectories=args.trajectories)
+    out = run(quick=args.quick, trajectories=args.trajectories,
+              malloc_arena_max=args.malloc_arena_max)
   except ValueError as e:
     raise SystemExit(str(e)) from None
   from tsjax.provenance import provenance  # pylint: disable=import-outside-toplevel

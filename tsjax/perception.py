@@ -103,13 +103,20 @@ def _warp_nearest(src: np.ndarray, m: np.ndarray, patch: int) -> np.ndarray:
                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
+def mask_box(mask: np.ndarray) -> tuple[slice, slice] | None:
+  """(rows, cols) slices of the bounding box of a [H, W_] bool mask; None if it is empty."""
+  rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+  if not rows.size:
+    return None
+  return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
 def _premultiplied(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
   """[H, W_, 4] float32: RGB in [0, 1] times the mask, and the mask; computed only on the
-  mask's bounding box (elsewhere both are 0 anyway)."""
+  mask's bounding box (``mask_box``; elsewhere both are 0 anyway)."""
   out = np.zeros(mask.shape + (4,), np.float32)
-  rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-  if rows.size:
-    box = np.s_[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+  box = mask_box(mask)
+  if box is not None:
     alpha = mask[box].astype(np.float32)
     out[box + (slice(0, 3),)] = rgb[box].astype(np.float32) / 255.0 * alpha[..., None]
     out[box + (3,)] = alpha

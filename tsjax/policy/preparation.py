@@ -60,12 +60,10 @@ def crop(observed: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
   """One pooled observed patch [S, S, 4] uint8 -> (its crop to the bounding box of alpha > 0,
   (row, col) of the crop's top-left in the patch). Pixels outside carry no alpha and no
   (premultiplied) colour, so pasting the crop pastes the patch."""
-  on = observed[..., 3] > 0
-  if not on.any():
+  box = perception.mask_box(observed[..., 3] > 0)
+  if box is None:
     return observed[:0, :0], (0, 0)
-  rows, cols = np.flatnonzero(on.any(1)), np.flatnonzero(on.any(0))
-  r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-  return observed[r0:r1, c0:c1], (int(r0), int(c0))
+  return observed[box], (box[0].start, box[1].start)
 
 
 class Task(NamedTuple):

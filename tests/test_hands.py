@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.robot.robot_scenes import synthetic
-from tsjax import camera, dynamics, hands, perception, validity
+from tsjax import camera, dynamics, hands, perception, planning_state, validity
 from tsjax.ellipse import fit_ellipse
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject
@@ -147,7 +147,7 @@ def test_a_hand_past_the_patch_grows_the_patch_side():
   scene, seg, depth, small = perceive(boxes, patch=16)
   p = scene.patches.shape[2]
   assert p > 16 and (p - 16) % 2 == 0 and scene.hands.shape == (2, 2, p, p)
-  grown = perception.resize_patches(small, p)
+  grown = planning_state.resize_patches(small, p)
   for x, y in zip(grown, scene._replace(hands=None)):
     if x is not None:
       np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -161,12 +161,12 @@ def test_a_hand_past_the_patch_grows_the_patch_side():
 def test_compact_and_stack_keep_the_hands():
   boxes, _ = _beside(1.5 * FINGER_THICKNESS)
   scene, _, _, _ = perceive(boxes, n=3)
-  small = perception.compact(scene)
+  small = planning_state.compact(scene)
   assert small.patches.shape[2] < scene.patches.shape[2]
   valid = lambda s: np.asarray(validity.valid_actions(s, s.poses, hands=True))
   np.testing.assert_array_equal(valid(small), valid(scene))
   other, _, _, _ = perceive([(0.0, 0.0, 10.0, 0.2, 0.03, 0.02)], n=3)
-  both = perception.stack([small, perception.compact(other)])
+  both = planning_state.stack([small, planning_state.compact(other)])
   assert both.hands.shape == both.patches.shape[:-1] and both.hands.shape[:2] == (2, 3)
   one = lambda b: type(small)(*(None if x is None else x[b] for x in both))
   np.testing.assert_array_equal(valid(one(0)), valid(small))

@@ -22,7 +22,7 @@ height, lies inside the hand's region in the table frame: the rotated region sam
 the patch's pixel centres, as a renderer would draw it. The pixel under
 each finger's centre (the cup's) is always a hand pixel, so a feasible grasp never has an
 empty hand, however coarse the pixels. A hand reaching past the P×P patch grows the whole
-scene's patch side (centred zero padding, ``perception.resize_patches``) until every
+scene's patch side (centred zero padding, ``planning_state.resize_patches``) until every
 bin's hand fits: nothing is clipped.
 
 Grasps are planned on the observation alone: in a predicted state deeper in the search
@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-from tsjax import camera, perception
+from tsjax import camera, perception, planning_state
 from tsjax.ellipse import fit_ellipse
 from tsjax.robot.config import PlannerConfig
 from tsjax.robot.depth import backproject
@@ -145,7 +145,7 @@ def with_hands(scene, seg, depth, config: PlannerConfig = PlannerConfig(),
                depth_axis: bool = False):
   """The PatchScene of an observation with its ``hands`` [N, R, P', P'] bool, P' >= P
   (patches, observed patches and hands zero-padded about their centres when a hand needs
-  more room, ``perception.resize_patches``).
+  more room, ``planning_state.resize_patches``).
 
   Args:
     scene: ``perception.observe(rgb, seg, ..., depth=depth if depth_axis else None)`` of
@@ -176,7 +176,7 @@ def with_hands(scene, seg, depth, config: PlannerConfig = PlannerConfig(),
     if h is not None:
       k = (side - h.shape[-1]) // 2
       hands[i, :, k:side - k, k:side - k] = h
-  return perception.resize_patches(scene, side)._replace(hands=jnp.asarray(hands))
+  return planning_state.resize_patches(scene, side)._replace(hands=jnp.asarray(hands))
 
 
 def without(scene, objects):

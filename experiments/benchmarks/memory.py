@@ -12,7 +12,7 @@ Compiling the same search at B and 2·B separates the two.
                                   at 360×480 with the paper preset's networks (ResNet-18
                                   width 64 scorer, ``policy_paper`` prior and rollouts),
                                   ``search_paper`` at K = 256, compact scenes
-                                  (``perception.compact``), network calls chunked to
+                                  (``planning_state.compact``), network calls chunked to
                                   ``memory.max_batch`` images
   memory.scene_bytes_per_tree     the planning state alone, per tree
   memory.temp_bytes_per_tree      the temporaries' part per tree alone
@@ -42,7 +42,7 @@ import numpy as np
 from experiments.benchmarks import cli
 from experiments.benchmarks.search import synthetic_observation
 from tsjax import config as config_lib
-from tsjax import mcts, perception, policy, scorer
+from tsjax import mcts, perception, planning_state, policy, scorer
 from tsjax.nn import resnet
 
 NUM_OBJECTS = 6  # AgentConfig.max_objects
@@ -69,8 +69,8 @@ def scenes_of(size, b: int, compact: bool, num_objects: int = NUM_OBJECTS):
   for _ in range(b):
     rgb, seg = synthetic_observation(rng, num_objects, size)
     s = perception.observe(rgb, seg, num_objects)
-    out.append(perception.compact(s) if compact else s)
-  return perception.stack(out)
+    out.append(planning_state.compact(s) if compact else s)
+  return planning_state.stack(out)
 
 
 def analysis(scenes, search: config_lib.SearchConfig, score_fn, prior_fn) -> dict:

@@ -29,7 +29,7 @@ class AgentConfig:
   num_bins: int = 2  # R
   max_objects: int = 6  # N slots of a PatchScene
   patch: int | None = None  # P (None: perception's default for the size)
-  compact: bool = True  # plan on ``perception.compact`` scenes: uint8, patches cut to size
+  compact: bool = True  # plan on ``planning_state.compact`` scenes: uint8, patches cut to size
   renderer: str = "pybullet"  # what every state is observed through (the planner's input)
   judge_renderer: str | None = None  # what the judge grades states through (None: renderer)
   batch: int = 8  # B episodes in lockstep

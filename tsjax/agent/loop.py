@@ -29,7 +29,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from tsjax import hands, mcts, perception, render, robot
+from tsjax import hands, mcts, perception, planning_state, render, robot
 from tsjax.agent.config import AgentConfig, AgentError
 from tsjax.agent.episode import Episode, Frame
 from tsjax.agent.planners import Compiled
@@ -60,13 +60,13 @@ def observe(scene: Scene, config: AgentConfig):
   if config.search.hand_check:
     ps = hands.with_hands(ps, obs.seg, obs.depth, planner_config(config),
                           config.plan.depth_axis)
-  return obs, perception.compact(ps) if config.compact else ps
+  return obs, planning_state.compact(ps) if config.compact else ps
 
 
 def stack(scenes: Sequence[PatchScene]) -> PatchScene:
   """B PatchScenes -> one batched PatchScene (leading axis B on every field; patches padded
-  to the largest side, ``perception.stack``)."""
-  return perception.stack(list(scenes))
+  to the largest side, ``planning_state.stack``)."""
+  return planning_state.stack(list(scenes))
 
 
 STUCK_AFTER_MISSES = 2  # missed grasps of one object before the loop gives it up

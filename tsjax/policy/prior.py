@@ -15,7 +15,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tsjax import camera, dynamics, perception
+from tsjax import camera, dynamics, perception, planning_state
 from tsjax import validity
 from tsjax.config import IQLConfig, PolicyError
 from tsjax.nn.preprocess import to_unit
@@ -82,13 +82,13 @@ def pool_scene(scene: PatchScene, factor: int) -> PatchScene:
 def encoder_patches(patches: Array, size: tuple[int, int]) -> Array:
   """Bin-0 patches [..., P, P, 4] at the side the encoder learned from, the default patch
   side of an image of ``size`` (``perception.default_patch_size``): centred zero padding
-  (or cropping) by whole pixels, so a compact scene's tight patches (``perception.compact``)
+  (or cropping) by whole pixels, so a compact scene's tight patches (``planning_state.compact``)
   show the encoder its objects at the scale of its training data. An odd difference is
   left as it is."""
   ref = perception.default_patch_size(size)
   if (ref - patches.shape[-2]) % 2:
     return patches
-  return perception.fit_side(patches, ref)
+  return planning_state.fit_side(patches, ref)
 
 
 class PolicyCache(NamedTuple):

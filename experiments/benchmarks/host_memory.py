@@ -27,8 +27,6 @@ Keys:
   host.total_bytes_per_frame, host.total_paper_bytes  the same of the total
   host.stage_bytes_per_frame.<stage>  slope of that stage's peaks over frames
   host.seconds.<n>              the job's wall time
-  host.heap                     the jobs' heap: "retain" (``tsjax.heap.retain``, the
-                                commands' default) or "glibc" (glibc's own settings)
 On a CPU the devices' buffers (activations, parameters) are host memory too.
 This part is not in the default set (it renders and trains for minutes): name it.
 """
@@ -45,8 +43,6 @@ import threading
 import time
 
 import numpy as np
-
-from tsjax import heap
 
 TRAJECTORIES = (32, 96)
 QUICK_TRAJECTORIES = (8, 24)
@@ -177,8 +173,8 @@ def peak_rss(cmd: list[str], cwd: str, env: dict, run_dir: str | None = None) ->
 def run(quick: bool = False, trajectories: tuple[int, ...] | None = None,
         malloc_arena_max: int | None = None) -> dict:
   """The keys above. ``malloc_arena_max``: glibc's ``MALLOC_ARENA_MAX`` for the jobs (None:
-  the environment's). The jobs' heap is ``tsjax.heap.retain``'s unless the environment
-  or ``malloc_arena_max`` chooses glibc's (``host.heap``)."""
+  the environment's, glibc's default of 8 per core otherwise): one arena keeps freed
+  memory from staying behind in the decoding threads' arenas."""
   counts = tuple(trajectories or (QUICK_TRAJECTORIES if quick else TRAJECTORIES))
   if len(set(counts)) < 2 or min(counts) < 1:
     raise ValueError(f"host_memory: need two or more distinct positive sizes, got {counts}")
@@ -216,7 +212,6 @@ def run(quick: bool = False, trajectories: tuple[int, ...] | None = None,
       out[f"host.stage_bytes_per_frame.{stage}"] = fit_line(frames, ys)[0]
   out["host.trajectories"] = list(counts)
   out["host.malloc_arena_max"] = env.get("MALLOC_ARENA_MAX")
-  out["host.heap"] = "glibc" if heap.chosen_elsewhere(env) else "retain"
   out["host.train_flags"] = " ".join(TRAIN_FLAGS)
   return out
 

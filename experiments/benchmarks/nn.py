@@ -10,11 +10,7 @@
   scorer.ensemble_img_per_s, scorer.ensemble_split_img_per_s, scorer.ensemble_split_speedup
   (the quick preset's four planner scorers, width 16, stepped in turn on one CPU device and
   side by side on the CPU split into one device per core, ``tsjax.parallel.split_cpu``;
-  each in a fresh process, interleaved rounds, the ratio the median of the rounds');
-  nn.heap_retain_speedup, nn.page_faults_per_step.glibc, nn.page_faults_per_step.retain
-  (the same ensemble side by side, in fresh processes with glibc's own heap and with
-  ``tsjax.heap.retain``'s: images per second with ``retain`` ÷ with glibc's, the median of
-  interleaved rounds, and each heap's page faults per member step).
+  each in a fresh process, interleaved rounds, the ratio the median of the rounds').
 A 1-output ResNet-18 at 96x128, batch 32, jitted; compilation and warm-up are excluded and
 every timed call ends with block_until_ready. The training step is forward + backward + an
 Adam update with train-mode batch norm. ``python -m experiments.benchmarks.nn [--quick]``
@@ -34,7 +30,6 @@ import jax
 import jax.numpy as jnp
 
 from experiments.benchmarks import cli
-from tsjax import heap
 from tsjax.nn import layers, optim, resnet
 
 SIZE = (96, 128)
@@ -118,13 +113,11 @@ def _im2col_speedup(iters: int) -> float:
   return _seconds_per_call(direct, (w, x), iters) / _seconds_per_call(im2col, (w, x), iters)
 
 
-def ensemble_rate(devices: int, steps: int, members: int = 4) -> tuple[float, float]:
-  """(images per second, page faults per member step) of the quick preset's ``members``
-  planner scorers stepped in turn, member k on lane k mod L of the CPU split into
-  ``devices`` (1: no split). Must run in a process whose JAX backend has not started."""
+def ensemble_rate(devices: int, steps: int, members: int = 4) -> float:
+  """Images per second of the quick preset's ``members`` planner scorers stepped in turn,
+  member k on lane k mod L of the CPU split into ``devices`` (1: no split). Must run in a
+  process whose JAX backend has not started."""
   # pylint: disable=import-outside-toplevel
-  import resource
-
   import numpy as np
   from tsjax import config as config_lib
   from tsjax import parallel
@@ -154,28 +147,18 @@ def ensemble_rate(devices: int, steps: int, members: int = 4) -> tuple[float, fl
     jax.block_until_ready(ts)
 
   steps_of(2)
-  faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
   start = time.perf_counter()
   steps_of(steps)
-  seconds = time.perf_counter() - start
-  faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
-  return steps * members * cfg.batch / seconds, faults / (steps * members)
+  return steps * members * cfg.batch / (time.perf_counter() - start)
 
 
-def _ensemble_child(devices: int, steps: int, glibc_heap: bool = False) -> tuple[float, float]:
-  """(images per second, page faults per member step) of ``ensemble_rate`` in a fresh
-  process, whose heap is ``tsjax.heap.retain``'s (importing ``experiments`` sets it) or,
-  with ``glibc_heap``, glibc's own."""
+def _ensemble_child(devices: int, steps: int) -> float:
   code = (f"from experiments.benchmarks.nn import ensemble_rate; "
-          f"print(*ensemble_rate({devices}, {steps}))")
-  env = {k: v for k, v in os.environ.items()
-         if k != "XLA_FLAGS" and k not in heap.GLIBC_ENV and k != heap.ENV}
-  if glibc_heap:
-    env[heap.ENV] = "glibc"
+          f"print(ensemble_rate({devices}, {steps}))")
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env=env, check=True)
-  rate, faults = out.stdout.strip().splitlines()[-1].split()
-  return float(rate), float(faults)
+  return float(out.stdout.strip().splitlines()[-1])
 
 
 def _ensemble_split(rounds: int, steps: int) -> dict:
@@ -183,20 +166,15 @@ def _ensemble_split(rounds: int, steps: int) -> dict:
   device per core (at most 4), ``rounds`` interleaved rounds of a fresh process each."""
   from tsjax import cores  # pylint: disable=import-outside-toplevel
   split = max(2, min(4, cores.local_cores()))
-  one, many, glibc = [], [], []
+  one, many = [], []
   for _ in range(rounds):
     one.append(_ensemble_child(1, steps))
     many.append(_ensemble_child(split, steps))
-    glibc.append(_ensemble_child(split, steps, glibc_heap=True))
-  rate = lambda runs: statistics.median(r for r, _ in runs)
-  ratio = lambda a, b: statistics.median(y[0] / x[0] for x, y in zip(a, b))
-  return {"scorer.ensemble_img_per_s": rate(one),
-          "scorer.ensemble_split_img_per_s": rate(many),
+  return {"scorer.ensemble_img_per_s": statistics.median(one),
+          "scorer.ensemble_split_img_per_s": statistics.median(many),
           "scorer.ensemble_split_devices": split,
-          "scorer.ensemble_split_speedup": ratio(one, many),
-          "nn.heap_retain_speedup": ratio(glibc, many),
-          "nn.page_faults_per_step.glibc": statistics.median(f for _, f in glibc),
-          "nn.page_faults_per_step.retain": statistics.median(f for _, f in many)}
+          "scorer.ensemble_split_speedup": statistics.median(
+              [b / a for a, b in zip(one, many)])}
 
 
 def run(quick: bool = False) -> dict:

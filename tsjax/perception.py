@@ -1,7 +1,7 @@
 """Perception: an observation (RGB + object masks) -> the PatchScene the search plans on
 (paper §V-C): the object-free background, each object's patches pre-rotated to its rotation
 bins about its ellipse axis (``tsjax.ellipse``), its pose on the grid. The compact, stackable
-form of PatchScenes the closed loop plans on is ``tsjax.compact``'s.
+form of PatchScenes the closed loop plans on is ``tsjax.planning_state``'s.
 """
 
 from __future__ import annotations

@@ -10,7 +10,12 @@
   scorer.ensemble_img_per_s, scorer.ensemble_split_img_per_s, scorer.ensemble_split_speedup
   (the quick preset's four planner scorers, width 16, stepped in turn on one CPU device and
   side by side on the CPU split into one device per core, ``tsjax.parallel.split_cpu``;
-  each in a fresh process, interleaved rounds, the ratio the median of the rounds').
+  each in a fresh process, interleaved rounds, the ratio the median of the rounds');
+  nn.huge_pages_speedup, nn.page_faults_per_step.huge_pages, nn.page_faults_per_step.glibc
+  (the same ensemble side by side, in fresh processes whose heap is on transparent huge
+  pages, as the commands' is, ``tsjax.heap``, and glibc's own: images per second on huge
+  pages ÷ without, the median of interleaved rounds, and the page faults per member step of
+  each; absent where glibc or the kernel cannot lend huge pages).
 A 1-output ResNet-18 at 96x128, batch 32, jitted; compilation and warm-up are excluded and
 every timed call ends with block_until_ready. The training step is forward + backward + an
 Adam update with train-mode batch norm. ``python -m experiments.benchmarks.nn [--quick]``
@@ -30,6 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from experiments.benchmarks import cli
+from tsjax import heap
 from tsjax.nn import layers, optim, resnet
 
 SIZE = (96, 128)
@@ -113,11 +119,13 @@ def _im2col_speedup(iters: int) -> float:
   return _seconds_per_call(direct, (w, x), iters) / _seconds_per_call(im2col, (w, x), iters)
 
 
-def ensemble_rate(devices: int, steps: int, members: int = 4) -> float:
-  """Images per second of the quick preset's ``members`` planner scorers stepped in turn,
-  member k on lane k mod L of the CPU split into ``devices`` (1: no split). Must run in a
-  process whose JAX backend has not started."""
+def ensemble_rate(devices: int, steps: int, members: int = 4) -> tuple[float, float]:
+  """(images per second, page faults per member step) of the quick preset's ``members``
+  planner scorers stepped in turn, member k on lane k mod L of the CPU split into
+  ``devices`` (1: no split). Must run in a process whose JAX backend has not started."""
   # pylint: disable=import-outside-toplevel
+  import resource
+
   import numpy as np
   from tsjax import config as config_lib
   from tsjax import parallel
@@ -147,34 +155,53 @@ def ensemble_rate(devices: int, steps: int, members: int = 4) -> float:
     jax.block_until_ready(ts)
 
   steps_of(2)
+  faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
   start = time.perf_counter()
   steps_of(steps)
-  return steps * members * cfg.batch / (time.perf_counter() - start)
+  seconds = time.perf_counter() - start
+  faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+  return steps * members * cfg.batch / seconds, faults / (steps * members)
 
 
-def _ensemble_child(devices: int, steps: int) -> float:
+def _ensemble_child(devices: int, steps: int, huge_pages: bool = True) -> tuple[float, float]:
+  """``ensemble_rate`` in a fresh process whose heap is on huge pages (where ``tsjax.heap``
+  can lend them) or, without ``huge_pages``, glibc's own."""
   code = (f"from experiments.benchmarks.nn import ensemble_rate; "
-          f"print(ensemble_rate({devices}, {steps}))")
+          f"print(*ensemble_rate({devices}, {steps}))")
   env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  env = heap.without_huge_pages(env)
+  if huge_pages and heap.wanted({}, heap.glibc_version(), heap.thp_mode()):
+    env = heap.with_huge_pages({k: v for k, v in env.items() if k != heap.ENV})
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env=env, check=True)
-  return float(out.stdout.strip().splitlines()[-1])
+  rate, faults = out.stdout.strip().splitlines()[-1].split()
+  return float(rate), float(faults)
 
 
 def _ensemble_split(rounds: int, steps: int) -> dict:
   """The ensemble's images per second on one CPU device and on the CPU split into one
-  device per core (at most 4), ``rounds`` interleaved rounds of a fresh process each."""
+  device per core (at most 4), ``rounds`` interleaved rounds of a fresh process each; the
+  split one also on glibc's own heap where the commands' is on huge pages."""
   from tsjax import cores  # pylint: disable=import-outside-toplevel
   split = max(2, min(4, cores.local_cores()))
-  one, many = [], []
+  lent = heap.wanted({}, heap.glibc_version(), heap.thp_mode())
+  one, many, glibc = [], [], []
   for _ in range(rounds):
     one.append(_ensemble_child(1, steps))
     many.append(_ensemble_child(split, steps))
-  return {"scorer.ensemble_img_per_s": statistics.median(one),
-          "scorer.ensemble_split_img_per_s": statistics.median(many),
-          "scorer.ensemble_split_devices": split,
-          "scorer.ensemble_split_speedup": statistics.median(
-              [b / a for a, b in zip(one, many)])}
+    if lent:
+      glibc.append(_ensemble_child(split, steps, huge_pages=False))
+  rate = lambda runs: statistics.median(r for r, _ in runs)
+  ratio = lambda a, b: statistics.median(y[0] / x[0] for x, y in zip(a, b))
+  out = {"scorer.ensemble_img_per_s": rate(one),
+         "scorer.ensemble_split_img_per_s": rate(many),
+         "scorer.ensemble_split_devices": split,
+         "scorer.ensemble_split_speedup": ratio(one, many)}
+  if lent:
+    out.update({"nn.huge_pages_speedup": ratio(glibc, many),
+                "nn.page_faults_per_step.huge_pages": statistics.median(f for _, f in many),
+                "nn.page_faults_per_step.glibc": statistics.median(f for _, f in glibc)})
+  return out
 
 
 def run(quick: bool = False) -> dict:

@@ -45,7 +45,7 @@ def _command(tmp_path, **env):
   return eval(tunables), opt_out, int(faults)  # pylint: disable=eval-used
 
 
-_LENT = heap.wanted({}, heap.glibc_version(), heap.thp_mode())
+_LENT = heap.available()
 
 
 @pytest.mark.skipif(not _LENT, reason="needs glibc >= 2.35 and transparent huge pages")
@@ -85,6 +85,7 @@ def test_the_environments_with_and_without_huge_pages():
   assert on == {"PATH": "/bin",
                 "GLIBC_TUNABLES": "glibc.malloc.arena_max=2:glibc.malloc.hugetlb=1"}
   assert heap.with_huge_pages({})["GLIBC_TUNABLES"] == "glibc.malloc.hugetlb=1"
+  assert heap.with_huge_pages(heap.without_huge_pages(on)) == on
   assert heap.without_huge_pages(on) == {**env, "TSJAX_HUGE_PAGES": "0"}
   assert heap.without_huge_pages({"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}) == {
       "TSJAX_HUGE_PAGES": "0"}

@@ -65,30 +65,33 @@ def wanted(environ: Mapping[str, str], glibc: tuple[int, int] | None,
           and thp in ("always", "madvise"))
 
 
+def available() -> bool:
+  """Whether this machine can lend huge pages to a process started now: glibc knows the
+  tunable and the kernel's transparent huge pages are on (``wanted`` of an empty
+  environment)."""
+  return wanted({}, glibc_version(), thp_mode())
+
+
+def _other_tunables(environ: Mapping[str, str]) -> list[str]:
+  """The colon-separated entries of ``GLIBC_TUNABLES`` other than the hugetlb one."""
+  return [t for t in environ.get(TUNABLES, "").split(":") if t and not t.startswith(TUNABLE)]
+
+
 def with_huge_pages(environ: Mapping[str, str]) -> dict[str, str]:
-  """A copy of ``environ`` whose ``GLIBC_TUNABLES`` also sets ``glibc.malloc.hugetlb=1``
-  (glibc's tunables are colon-separated)."""
-  tunables = [t for t in environ.get(TUNABLES, "").split(":") if t]
-  return {**environ, TUNABLES: ":".join(tunables + [f"{TUNABLE}=1"])}
+  """A copy of ``environ`` whose ``GLIBC_TUNABLES`` sets ``glibc.malloc.hugetlb=1`` beside
+  its other tunables (an opt-out ``TSJAX_HUGE_PAGES`` dropped)."""
+  env = {k: v for k, v in environ.items() if k != ENV}
+  return {**env, TUNABLES: ":".join(_other_tunables(environ) + [f"{TUNABLE}=1"])}
 
 
 def without_huge_pages(environ: Mapping[str, str]) -> dict[str, str]:
   """A copy of ``environ`` in which a process keeps glibc's own heap: no hugetlb tunable
   and ``TSJAX_HUGE_PAGES=0``."""
-  tunables = [t for t in environ.get(TUNABLES, "").split(":")
-              if t and not t.startswith(TUNABLE)]
   env = {k: v for k, v in environ.items() if k != TUNABLES}
+  tunables = _other_tunables(environ)
   if tunables:
     env[TUNABLES] = ":".join(tunables)
   return {**env, ENV: "0"}
-
-
-def active(environ: Mapping[str, str] | None = None) -> bool:
-  """Whether this process's heap asks for huge pages (its tunable set at start)."""
-  environ = os.environ if environ is None else environ
-  tunables = environ.get(TUNABLES, "").split(":")
-  glibc = glibc_version()
-  return f"{TUNABLE}=1" in tunables and glibc is not None and glibc >= MIN_GLIBC
 
 
 def reexec() -> None:

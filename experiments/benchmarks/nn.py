@@ -163,15 +163,13 @@ def ensemble_rate(devices: int, steps: int, members: int = 4) -> tuple[float, fl
   return steps * members * cfg.batch / seconds, faults / (steps * members)
 
 
-def _ensemble_child(devices: int, steps: int, huge_pages: bool = True) -> tuple[float, float]:
-  """``ensemble_rate`` in a fresh process whose heap is on huge pages (where ``tsjax.heap``
-  can lend them) or, without ``huge_pages``, glibc's own."""
+def _ensemble_child(devices: int, steps: int, huge_pages: bool) -> tuple[float, float]:
+  """``ensemble_rate`` in a fresh process whose heap is on huge pages or, without
+  ``huge_pages``, glibc's own."""
   code = (f"from experiments.benchmarks.nn import ensemble_rate; "
           f"print(*ensemble_rate({devices}, {steps}))")
   env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-  env = heap.without_huge_pages(env)
-  if huge_pages and heap.wanted({}, heap.glibc_version(), heap.thp_mode()):
-    env = heap.with_huge_pages({k: v for k, v in env.items() if k != heap.ENV})
+  env = heap.with_huge_pages(env) if huge_pages else heap.without_huge_pages(env)
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env=env, check=True)
   rate, faults = out.stdout.strip().splitlines()[-1].split()
@@ -184,11 +182,11 @@ def _ensemble_split(rounds: int, steps: int) -> dict:
   split one also on glibc's own heap where the commands' is on huge pages."""
   from tsjax import cores  # pylint: disable=import-outside-toplevel
   split = max(2, min(4, cores.local_cores()))
-  lent = heap.wanted({}, heap.glibc_version(), heap.thp_mode())
+  lent = heap.available()  # the commands' heap: on huge pages where the machine lends them
   one, many, glibc = [], [], []
   for _ in range(rounds):
-    one.append(_ensemble_child(1, steps))
-    many.append(_ensemble_child(split, steps))
+    one.append(_ensemble_child(1, steps, huge_pages=lent))
+    many.append(_ensemble_child(split, steps, huge_pages=lent))
     if lent:
       glibc.append(_ensemble_child(split, steps, huge_pages=False))
   rate = lambda runs: statistics.median(r for r, _ in runs)
